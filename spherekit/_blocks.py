@@ -29,26 +29,47 @@ def _workers() -> int:
     return max(1, min(8, n))
 
 
-def run_row_blocks(fn: Any, rows: int, row_elems: int) -> None:
+def run_row_blocks(fn: Any, rows: int, row_elems: int, block_elems: int = _BLOCK_ELEMS) -> None:
     """Call ``fn(r0, r1)`` over consecutive row blocks covering ``range(rows)``.
 
-    Blocks hold about ``_BLOCK_ELEMS`` elements so that a chain of in-place numpy
-    operations stays in cache; with more than one block they run on a small
-    thread pool (numpy releases the GIL inside its loops), as many threads as numba uses.
+    Blocks hold about ``block_elems`` elements so that a chain of in-place numpy
+    operations stays in cache (short chains of long numpy calls do better with
+    larger blocks: each call hands the GIL over once). With more than one block, the calling thread and
+    ``n - 1`` pool threads (``n`` as many as numba uses) take blocks from a shared
+    counter until none are left: one task per thread rather than one per block,
+    since waking a pool thread costs tens of microseconds on a busy machine. numpy
+    releases the GIL inside its loops, so the blocks run in parallel.
     """
     global _POOL, _POOL_PID
-    step = max(1, _BLOCK_ELEMS // max(1, row_elems))
+    step = max(1, block_elems // max(1, row_elems))
     blocks = [(r, min(rows, r + step)) for r in range(0, rows, step)]
-    n = _workers()
-    if len(blocks) < 4 or n == 1:
+    n = min(_workers(), len(blocks) // 2)
+    if n <= 1:
         for r0, r1 in blocks:
             fn(r0, r1)
         return
-    if _POOL is None or _POOL_PID != os.getpid() or _POOL._max_workers != n:
+    if _POOL is None or _POOL_PID != os.getpid() or _POOL._max_workers < n - 1:
         # a new pool after fork (e.g. in DataLoader workers): the parent's threads do not exist there
         from concurrent.futures import ThreadPoolExecutor
 
-        _POOL = ThreadPoolExecutor(max_workers=n, thread_name_prefix="spherekit-flow")
+        _POOL = ThreadPoolExecutor(max_workers=max(1, _workers() - 1), thread_name_prefix="spherekit-blocks")
         _POOL_PID = os.getpid()
-    for f in [_POOL.submit(fn, r0, r1) for r0, r1 in blocks]:
+    todo = iter(blocks)  # next() on a list iterator is atomic under the GIL
+    failed: list[BaseException] = []
+
+    def worker() -> None:
+        for r0, r1 in todo:
+            if failed:
+                return
+            try:
+                fn(r0, r1)
+            except BaseException as exc:  # noqa: BLE001 - re-raised in the calling thread
+                failed.append(exc)
+                return
+
+    futures = [_POOL.submit(worker) for _ in range(n - 1)]
+    worker()
+    for f in futures:
         f.result()
+    if failed:
+        raise failed[0]
