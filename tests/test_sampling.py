@@ -114,6 +114,38 @@ def test_broadcasting_and_batches():
         grid(rng.random((3, 2, 6, 12)))
 
 
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+@pytest.mark.parametrize("mode", ["nearest", "bilinear", "bicubic"])
+def test_strided_and_channels_last_images(kernel, mode):
+    """Channels-last views, sliced and broadcast images give what their contiguous copies give."""
+    if kernel == "numba" and not sk.has_numba():
+        pytest.skip("needs numba")
+    from spherekit.sampling.grid import _stacked
+
+    rng = np.random.default_rng(1)
+    H, W = 12, 24
+    hwc = rng.random((2, H, W, 3))
+    views = {
+        "channels last": np.moveaxis(hwc, -1, -3),
+        "one channels-last image": np.moveaxis(hwc[1], -1, -3),
+        "sliced": rng.random((3, H, 2 * W))[:, :, ::2],
+        "broadcast": np.broadcast_to(np.moveaxis(hwc[0], -1, -3), (4, 3, H, W)),
+        "uint8 channels last": np.moveaxis((hwc * 255).astype(np.uint8), -1, -3),
+    }
+    one = SamplingGrid.from_rotation(sk.random_rotation(seed=3), H, W)
+    two = SamplingGrid.from_rotation(sk.random_rotation(2, seed=4), H, W)
+    for name, img in views.items():
+        for grid in (one, two):
+            if img.shape[:-3] not in ((), (2,)) and grid is two:
+                continue
+            want = grid(np.ascontiguousarray(img), mode, kernel=kernel)
+            np.testing.assert_array_equal(grid(img, mode, kernel=kernel), want, err_msg=name)
+    # a channels-last image is used in place: its planes are one strided stack over the same memory
+    planes = _stacked(views["one channels-last image"], H, W)
+    assert planes is not None and np.shares_memory(planes, hwc) and planes.strides[0] == hwc.itemsize
+    assert _stacked(views["channels last"], H, W) is None           # no single stack: sampled image by image
+
+
 def test_float_dtypes_preserved():
     rng = np.random.default_rng(0)
     x, y = _random_positions(rng, (3, 4), 5, 10)

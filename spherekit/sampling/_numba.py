@@ -16,12 +16,11 @@ outputs are rounded half up and clipped.
 from __future__ import annotations
 
 import math
-import os
-import types
 
 import numpy as np
 from numba import njit, prange
 
+from .._parallel import twin_kernels
 from ._rules import CUBIC_A
 
 _TILE = 16
@@ -187,25 +186,8 @@ def _kernel_body(src, base, fx, fy, xs, ys, slow, out, mode, boundary, H, W, is_
             _store(out, c, p, _general(src, c, xs[i, j], ys[i, j], mode, boundary, H, W, a), is_int, lo, hi)
 
 
-_kernel_parallel = njit(parallel=True, cache=True, boundscheck=False)(_kernel_body)
-# The serial build runs in processes forked after the parallel one started its thread pool (e.g. torch
-# DataLoader workers): GNU OpenMP aborts in such children ("fork() called from a process already using GNU
-# OpenMP"), and a fork-safe layer would cost thread safety in the parent.
-# A distinct Python function, so that numba's on-disk cache (keyed by qualified name) keeps the two builds apart.
-_kernel_body_serial = types.FunctionType(_kernel_body.__code__, globals(), "_kernel_body_serial")
-_kernel_body_serial.__qualname__ = "_kernel_body_serial"
-_kernel_serial = njit(cache=True, boundscheck=False)(_kernel_body_serial)
-_PARALLEL_PID: list[int] = []
-
-
-def _kernel(*args) -> None:
-    pid = os.getpid()
-    if not _PARALLEL_PID:
-        _PARALLEL_PID.append(pid)
-    if _PARALLEL_PID[0] == pid:
-        _kernel_parallel(*args)
-    else:
-        _kernel_serial(*args)
+# parallel, and a serial twin for processes forked after the thread pool started (see spherekit._parallel)
+_kernel = twin_kernels(_kernel_body, globals(), boundscheck=False)
 
 
 def plan(xs: np.ndarray, ys: np.ndarray, mode: int, H: int, W: int) -> tuple[np.ndarray, ...]:

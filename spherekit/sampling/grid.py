@@ -301,13 +301,12 @@ class SamplingGrid:
         else:
             out = np.empty(bshape + (C, Ho, Wo), dtype=res_dtype)
         gb = self.batch_shape
-        if all(g == 1 for g in gb):
-            planes = np.ascontiguousarray(work).reshape(-1, H, W)
-            if planes.shape[0] != int(np.prod(bshape, dtype=np.int64)) * C:  # image broadcast against a size-1 grid batch
-                planes = np.ascontiguousarray(np.broadcast_to(work, bshape + (C, H, W))).reshape(-1, H, W)
+        planes = _stacked(work, H, W) if all(g == 1 for g in gb) else None
+        if planes is not None and planes.shape[0] == int(np.prod(bshape, dtype=np.int64)) * C:
+            # one grid for every image, and the images' planes are one strided stack: a single kernel call
             fn(planes, xs.reshape(Ho, Wo), ys.reshape(Ho, Wo), code, self._boundary, out.reshape(-1, Ho, Wo),
                (0,) * len(gb))
-        else:
+        else:  # per image: grid batches, broadcasting, and layouts that are no single stack
             nb = len(bshape)
             work_b = work.reshape((1,) * (nb - (work.ndim - 3)) + work.shape)
             xs_b = xs.reshape((1,) * (nb - len(gb)) + xs.shape)
@@ -316,7 +315,7 @@ class SamplingGrid:
                 ii = tuple(i if s > 1 else 0 for i, s in zip(idx, work_b.shape[:nb]))
                 gi = tuple(i if s > 1 else 0 for i, s in zip(idx, xs_b.shape[:nb]))
                 gidx = gi[nb - len(gb):]
-                fn(np.ascontiguousarray(work_b[ii]), xs_b[gi], ys_b[gi], code, self._boundary, out[idx], gidx)
+                fn(_planes(work_b[ii], H, W), xs_b[gi], ys_b[gi], code, self._boundary, out[idx], gidx)
         if dest is not None:
             if out is not dest_np:
                 dest_np[...] = out  # float16 images, non-contiguous or overlapping destinations
@@ -404,3 +403,32 @@ def sample_erp(image: Any, x: Any, y: Any, mode: str = "bilinear", *, kernel: st
     """
     check_image(image)
     return SamplingGrid(x, y, tuple(image.shape[-2:]), boundary="sphere")(image, mode, kernel=kernel)
+
+
+def _stacked(work: np.ndarray, H: int, W: int) -> np.ndarray | None:
+    """``work (..., C, H, W)`` as planes ``(N, H, W)`` whose pixels flatten to ``(N, H·W)``, without a copy; else None.
+
+    Contiguous images qualify, and so do channels-last images seen as ``(C, H, W)``
+    (``np.moveaxis(img_hwc, -1, -3)``): the kernels index planes by strides, and for
+    channels-last data a neighbour's channels share a cache line (a 3-channel
+    rotation measured ~30% faster than from planar data).
+    """
+    if work.ndim == 3:
+        planes = work
+    else:
+        try:
+            planes = np.reshape(work, (-1, H, W), copy=False)  # numpy >= 2.1: raises instead of copying
+        except TypeError:  # pragma: no cover - older numpy
+            planes = work.reshape(-1, H, W)
+            if not np.may_share_memory(planes, work):
+                return None
+        except ValueError:
+            return None
+    st = planes.strides
+    return planes if st[1] == W * st[2] and st[2] > 0 and (planes.shape[0] == 1 or st[0] > 0) else None
+
+
+def _planes(work: np.ndarray, H: int, W: int) -> np.ndarray:
+    """:func:`_stacked`, or a contiguous copy when ``work`` is no such stack."""
+    planes = _stacked(work, H, W)
+    return planes if planes is not None else np.ascontiguousarray(work).reshape(-1, H, W)
