@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     R = sk.random_rotation(seed=1)
     grid_o = sk.SamplingGrid.from_rotation(sk.R_ORTHO, H, W).prepare()
     grid_r = sk.SamplingGrid.from_rotation(R, H, W).prepare()
-    sk.convert_flow(flow, R)  # builds and caches the conversion plans (grid + correction)
+    sk.convert_flow(flow, R)  # builds and caches the conversion grids (positions + kernel plan)
     sk.flow_to_orthogonal(flow)
     fns = {
         "cached rotation of a 2-channel image (R_o)": lambda: grid_o(flow),
@@ -54,6 +54,16 @@ def main(argv: list[str] | None = None) -> int:
     }
     ms = interleaved_ms(fns, args.repeats)
     rows = [(size, k, f"{v:.1f}") for k, v in ms.items()]
+    # float64 for reference (no target): its rotation baseline in the same loop
+    flow64 = flow.astype(np.float64)
+    grid64 = sk.SamplingGrid.from_rotation(R, H, W, dtype=np.float64).prepare()
+    sk.convert_flow(flow64, R)
+    ms64 = interleaved_ms({"cached rotation of a 2-channel image, float64 (random R)": lambda: grid64(flow64),
+                           "convert_flow, float64, random R (cached plan)": lambda: sk.convert_flow(flow64, R)},
+                          args.repeats)
+    rows += [(size, k, f"{v:.1f}") for k, v in ms64.items()]
+    v64 = list(ms64.values())
+    notes = [f"float64 convert_flow / float64 rotation: {v64[1] / v64[0]:.2f} (no target)"]
     base_o = ms["cached rotation of a 2-channel image (R_o)"]
     base_r = ms["cached rotation of a 2-channel image (random R)"]
     checks = [
@@ -61,7 +71,6 @@ def main(argv: list[str] | None = None) -> int:
         ("convert_flow (random R) <= 3x cached 2-channel rotation", ms["convert_flow, random R (cached plan)"] / base_r, 3.0),
         ("sepe <= 3x cached 2-channel rotation", ms["sepe per pixel"] / base_o, 3.0),
     ]
-    notes = []
     if args.device != "cpu":
         try:
             import torch

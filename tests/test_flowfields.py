@@ -25,6 +25,7 @@ from spherekit.flowfields import (
     warp_erp,
     wrap_flow,
 )
+from spherekit.flowfields import _displacement as _disp
 from spherekit.metrics import sepe
 
 from .conftest import devices
@@ -397,6 +398,18 @@ def test_row_block_pool_survives_fork():
     assert np.all(out == 1.0)
 
 
+def test_conversion_in_a_forked_child_after_the_parent_used_the_kernels():
+    """DataLoader-style workers: the compiled conversion passes switch to their serial twins, same result."""
+    import multiprocessing as mp
+
+    f = _smooth_motion(16, 32, np.eye(3), np.array([0.3, -0.2, 0.5]), 0.2).astype(np.float32)
+    R = sk.random_rotation(seed=5)
+    ref = convert_flow(f, R)  # starts the parallel kernels' thread pool here
+    with mp.get_context("fork").Pool(1) as pool:
+        out = pool.apply(convert_flow, (f, R))
+    np.testing.assert_array_equal(out, ref)
+
+
 def test_endpoint_rays_values_and_unit_length():
     H, W = 8, 16
     f = np.random.default_rng(0).normal(0, 5, (3, 2, H, W))
@@ -548,16 +561,159 @@ def test_batched_flows_and_rotations():
     assert convert_flow(flows[0], sk.R_ORTHO.tolist()).shape == (2, H, W)
 
 
-def test_signed_permutation_fast_path_matches_general_path():
-    """R_ORTHO takes a matmul-free path; a rotation within 1e-15 of it takes the general one."""
+def test_conversion_is_continuous_in_R():
+    """Axis permutations (R_ORTHO) and rotations within 1e-15 of them give the same flow."""
     H, W = 16, 32
     f = _smooth_motion(H, W, np.eye(3), np.array([0.3, -0.2, 0.5]), 0.2)
-    near = sk.R_ORTHO @ sk.axis_angle_to_matrix(np.array([1e-15, 0, 0]))
-    assert not np.array_equal(near, sk.R_ORTHO)
     cycle = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     for R in (sk.R_ORTHO, sk.R_ORTHO.T, sk.rotation_z(np.pi / 2), np.diag([-1.0, -1.0, 1.0]), cycle):
         np.testing.assert_allclose(convert_flow(f, R), convert_flow(f, R @ sk.axis_angle_to_matrix(np.array([1e-15, 0, 0]))),
                                    atol=1e-9)
+
+
+# ---------------------------------------------------------------------------------------------- the compiled path
+needs_numba = pytest.mark.skipif(not _disp.fast_path(np.zeros(1)), reason="needs numba")
+
+
+def _flows_for_paths(rng, H, W, dtype):
+    """Small, large (beyond ±W/2 and across the poles), tiny and NaN flows, all in one batch."""
+    f = np.stack([rng.normal(0, 2.0, (2, H, W)), rng.normal(0, 0.7 * W, (2, H, W)), rng.normal(0, 1e-5, (2, H, W))])
+    f[1, 1] *= H / W
+    f[0, :, 3, 5] = np.nan
+    return f.astype(dtype)
+
+
+@needs_numba
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_compiled_passes_match_the_array_api_passes(dtype):
+    """The numba row-block passes compute the same displacements and flows as the array-API ones."""
+    H, W = 24, 48
+    rng = np.random.default_rng(4)
+    f = _flows_for_paths(rng, H, W, dtype)
+    Rt = np.swapaxes(sk.random_rotation(3, seed=8), -1, -2).astype(dtype)
+    rtol = 2e-5 if dtype == "float32" else 1e-12
+    fast, ref = _disp.displacement(f, Rt), _disp._displacement_xp(f, Rt)
+    assert fast.dtype == np.dtype(dtype) and fast.shape == (3, 3, H, W)
+    scale = np.maximum(np.abs(ref), np.linalg.norm(ref, axis=-3, keepdims=True))
+    np.testing.assert_array_less(np.abs(fast - ref)[np.isfinite(ref)], (rtol * scale + 1e-30)[np.isfinite(ref)])
+    assert np.array_equal(np.isnan(fast), np.isnan(ref))
+    back, back_ref = _disp.displacement_to_flow(fast), _disp._to_flow_xp(fast)
+    ok = np.isfinite(back_ref)
+    assert np.array_equal(ok, np.isfinite(back))
+    du = (back - back_ref)[:, 0]
+    du = (du + W / 2) % W - W / 2                       # -W/2 and a hair below W/2 are the same endpoint
+    np.testing.assert_allclose(du[ok[:, 0]], 0.0, atol=W * rtol)
+    np.testing.assert_allclose(back[:, 1][ok[:, 1]], back_ref[:, 1][ok[:, 1]], atol=H * rtol, rtol=rtol)
+    # broadcasting: one flow against three rotations, three flows against one rotation
+    np.testing.assert_array_equal(_disp.displacement(f[1], Rt)[2], _disp.displacement(f[1], Rt[2]))
+    np.testing.assert_array_equal(_disp.displacement(f, Rt[0])[1], _disp.displacement(f[1], Rt[0]))
+
+
+@needs_numba
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_compiled_sine_cosine_and_arctangent(dtype):
+    """The kernels' own sin/cos (|x| ≤ π/2) and atan2 against numpy, including signed zeros and NaN."""
+    from numba import njit
+
+    from spherekit.flowfields import _numba as kernels
+
+    k = kernels._KERNELS[np.dtype(dtype).str[1:]]
+    c = kernels.constants(np.dtype(dtype))
+    sin_cos, atan2 = k["sin_cos"], k["atan2"]
+
+    @njit
+    def both(x, red, cs, cc):
+        s = np.empty_like(x)
+        co = np.empty_like(x)
+        for i in range(x.size):
+            s[i], co[i] = sin_cos(x[i], red, cs, cc)
+        return s, co
+
+    @njit
+    def arc(y, x, red, ca):
+        out = np.empty_like(x)
+        for i in range(x.size):
+            out[i] = atan2(y[i], x[i], red, ca)
+        return out
+
+    rng = np.random.default_rng(0)
+    eps = float(np.finfo(dtype).eps)
+    x = np.concatenate([rng.uniform(-np.pi / 2, np.pi / 2, 20000), np.geomspace(1e-30, 1.0, 200),
+                        [0.0, -0.0, np.pi / 4, -np.pi / 4, np.pi / 2, -np.pi / 2]]).astype(dtype)
+    s, co = both(x, c["red"], c["sin"], c["cos"])
+    x64 = x.astype(np.float64)
+    assert np.all(np.abs(s - np.sin(x64)) <= 2 * eps * np.maximum(np.abs(np.sin(x64)), 1e-300) + 1e-300)
+    assert np.all(np.abs(co - np.cos(x64)) <= 2 * eps)
+    y = np.concatenate([rng.normal(0, 1, 20000), rng.normal(0, 1e-6, 2000), rng.normal(0, 1e6, 2000)]).astype(dtype)
+    xx = np.concatenate([rng.normal(0, 1, 20000), rng.normal(0, 1, 2000), rng.normal(0, 1, 2000)]).astype(dtype)
+    got, want = arc(y, xx, c["red"], c["atan"]), np.arctan2(y.astype(np.float64), xx.astype(np.float64))
+    assert np.all(np.abs(got - want) <= 3 * eps * np.maximum(np.abs(want), 1.0))
+    small = np.abs(want) < 1e-3
+    assert np.all(np.abs(got - want)[small] <= 3 * eps * np.abs(want)[small])   # tiny angles: relative
+    special_y = np.array([0.0, -0.0, 0.0, -0.0, 0.0, -0.0, 1.0, -1.0, np.nan, 1.0, 3.0, -2.0], dtype)
+    special_x = np.array([0.0, 0.0, -0.0, -0.0, -1.0, -1.0, 0.0, 0.0, 1.0, np.nan, -3.0, 2.0], dtype)
+    got = arc(special_y, special_x, c["red"], c["atan"])
+    np.testing.assert_allclose(got, np.arctan2(special_y, special_x), rtol=3 * eps, atol=0)
+    np.testing.assert_array_equal(np.signbit(got), np.signbit(np.arctan2(special_y, special_x)))
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_tiny_flows_keep_their_relative_precision(dtype):
+    """No cancellation: 1e-6 px flows come back from the identity conversion to a relative 1e-5 (float32 too)."""
+    H, W = 16, 32
+    f = np.random.default_rng(2).normal(0, 1e-6, (2, H, W)).astype(dtype)
+    got = convert_flow(f, np.eye(3))
+    tol = 1e-5 if dtype == "float32" else 1e-9
+    np.testing.assert_allclose(got, f, rtol=tol, atol=tol * 1e-6)
+    assert not np.any(convert_flow(np.zeros((2, H, W), dtype), sk.random_rotation(seed=3)))
+
+
+def test_concurrent_conversions_and_uncached_buffers(monkeypatch):
+    """Threads converting at once (one gets the cached buffers, the others new ones) give the serial results."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from spherekit.flowfields import convert as conv
+
+    rng = np.random.default_rng(6)
+    flows = [rng.normal(0, 3.0, (2, 64, 128)).astype(np.float32) for _ in range(6)]
+    Rs = sk.random_rotation(6, seed=4)
+    want = [convert_flow(f, R) for f, R in zip(flows, Rs)]
+    with ThreadPoolExecutor(3) as pool:
+        for _ in range(3):
+            got = list(pool.map(convert_flow, flows, Rs))
+            for g, w in zip(got, want):
+                np.testing.assert_array_equal(g, w)
+    monkeypatch.setattr(conv, "_SCRATCH_MAX_BYTES", 0)          # too large to keep: fresh buffers every call
+    np.testing.assert_array_equal(convert_flow(flows[0], Rs[0]), want[0])
+
+
+def test_conversion_without_numba(monkeypatch):
+    """numpy without numba runs the array-API passes (and the numpy sampler): the same flow to float rounding."""
+    f = _smooth_motion(24, 48, np.eye(3), np.array([0.3, -0.2, 0.5]), 0.2)
+    R = sk.random_rotation(seed=12)
+    want = convert_flow(f, R)
+    monkeypatch.setattr(_disp, "_numba", None)
+    assert not _disp.fast_path(f)
+    np.testing.assert_allclose(convert_flow(f, R), want, atol=1e-9)
+
+
+def test_row_blocks_propagate_errors_and_cover_every_row():
+    from spherekit._blocks import run_row_blocks
+
+    seen = np.zeros(1000, int)
+
+    def mark(r0, r1):
+        seen[r0:r1] += 1
+
+    run_row_blocks(mark, 1000, 64, block_elems=640)
+    assert np.all(seen == 1)
+
+    def boom(r0, r1):
+        if r0 >= 500:
+            raise KeyError("block failed")
+
+    with pytest.raises(KeyError, match="block failed"):
+        run_row_blocks(boom, 1000, 64, block_elems=640)
 
 
 def test_primitive_orthogonal_shortcuts():

@@ -91,7 +91,7 @@ def conversion_rotation(args: argparse.Namespace) -> np.ndarray:
 def convert_flow_array(flow: np.ndarray, R: np.ndarray, mode: str = "bilinear") -> np.ndarray:
     """A ``(2, H, W)`` flow expressed in the view rotated by ``R`` (NaN = invalid pixels stay NaN).
 
-    ``mode`` interpolates the endpoint-ray field (:func:`spherekit.flowfields.convert_flow`).
+    ``mode`` interpolates the ray-displacement field (:func:`spherekit.flowfields.convert_flow`).
     """
     try:
         from spherekit.flowfields import convert_flow

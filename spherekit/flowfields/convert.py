@@ -14,8 +14,9 @@ by ``R`` the same motion is the rotation ``Rᵀ Q R``.
 
 from __future__ import annotations
 
-import math
-from typing import Any
+import threading
+from contextlib import contextmanager
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -23,87 +24,51 @@ from .._array import array_namespace, check_size, is_torch
 from ..rotations import R_ORTHO, check_rotation
 from ..sampling import SamplingGrid
 from ..sampling._rules import check_mode
-from .._blocks import run_row_blocks
 from .._cache import LRUCache
-from ._common import TWO_PI, axis, check_flow, wrap_centered
-from .endpoints import endpoint_rays
+from ._common import axis, check_flow, wrap_centered
+from ._displacement import displacement, displacement_to_flow, fast_path
 
 __all__ = ["convert_flow", "flow_to_orthogonal", "flow_to_primitive", "rotation_flow"]
 
 _R_PRIM = np.ascontiguousarray(R_ORTHO.T)
-#: conversion plans kept (grid + numba plan + correction: about 64 MB each at 1024×2048 float32)
-_PLANS: "LRUCache[_Plan]" = LRUCache(4)
+#: sampling grids kept for conversions (positions + numba plan: about 42 MB each at 1024×2048 float32)
+_GRIDS: "LRUCache[SamplingGrid]" = LRUCache(4)
+#: the two displacement buffers of the last numpy conversion are kept when they are at most this large
+_SCRATCH_MAX_BYTES = 1 << 26
+_SCRATCH_LOCK = threading.Lock()
+_SCRATCH: dict[Any, tuple[np.ndarray, np.ndarray]] = {}
 
 
-class _Plan:
-    """Everything :func:`convert_flow` reuses for one ``(R, H, W, dtype)``: the grid and per-mode corrections.
-
-    ``correction(mode)`` is ``Rᵀ·interp(d)(R·d_out) − d_out``: the interpolation error of the
-    pixel-ray field ``d`` at the sampled positions, in the output frame. Subtracting it from
-    ``Rᵀ·interp(a)`` is the same as interpolating the displacement ``a − d`` (interpolation is
-    linear) and adding the exact ray ``R·d_out`` of the sample position: zero flow maps to zero
-    flow exactly, and the error of smooth motions scales with their size.
-    """
-
-    def __init__(self, R: Any, H: int, W: int, dtype: Any) -> None:
-        self.R = R
-        self.H, self.W = H, W
-        torch_R = is_torch(R)
-        self.grid = SamplingGrid.from_rotation(R, H, W, dtype=dtype, like=R if torch_R else None)
-        xp = array_namespace(R)
-        self.Rt = xp.matrix_transpose(R) if torch_R else np.ascontiguousarray(np.swapaxes(R, -1, -2))
-        self.perm = None if torch_R else _signed_permutation(self.Rt)
-        self._corr: dict[Any, Any] = {}
-
-    def correction(self, mode: str, like: Any) -> Any:
-        key = (mode, str(like.device), str(like.dtype)) if is_torch(like) else (mode,)
-        corr = self._corr.get(key)
-        if corr is None:
-            if is_torch(like) and not is_torch(self.R):
-                corr = _torch_from(self.correction(mode, self.grid.x), like)
-            else:
-                d = _pixel_rays(self.H, self.W, self.grid.x)
-                xp = array_namespace(d)
-                s = self.grid(d, mode)
-                a = self.Rt @ xp.reshape(s, s.shape[:-2] + (self.H * self.W,))
-                corr = xp.reshape(a, a.shape[:-1] + (self.H, self.W)) - d
-            if not (is_torch(corr) and corr.requires_grad):
-                self._corr[key] = corr
-        return corr
-
-
-def _torch_from(a: np.ndarray, like: Any) -> Any:
-    import torch
-
-    return torch.as_tensor(a, dtype=like.dtype, device=like.device)
-
-
-def _pixel_rays(H: int, W: int, like: Any) -> Any:
-    """Unit rays of the pixel centres, channel first ``(3, H, W)``, in ``like``'s namespace and dtype."""
-    xp = array_namespace(like)
-    lon = axis(W, like, 0.5, TWO_PI / W) - math.pi
-    lat = math.pi / 2 - axis(H, like, 0.5, math.pi / H)
-    cl = xp.cos(lat)[:, None]
-    return xp.stack([cl * xp.cos(lon), cl * xp.sin(lon), xp.broadcast_to(xp.sin(lat)[:, None], (H, W))], axis=0)
-
-
-def _signed_permutation(Rt: np.ndarray) -> tuple[tuple[int, ...], tuple[float, ...]] | None:
-    """``(perm, sign)`` with ``(Rt @ s)[i] = sign[i] * s[perm[i]]`` when ``Rt`` (3, 3) is a signed permutation."""
-    if Rt.ndim != 2 or not np.all(np.isin(Rt, (-1.0, 0.0, 1.0))) or not np.all(np.abs(Rt).sum(axis=1) == 1):
-        return None
-    perm = tuple(int(np.flatnonzero(Rt[i])[0]) for i in range(3))
-    return perm, tuple(float(Rt[i, perm[i]]) for i in range(3))
-
-
-def _plan(R: Any, H: int, W: int, flow: Any) -> _Plan:
-    """The conversion plan in ``flow``'s float dtype; cached unless ``R`` is a tensor that needs gradients."""
+def _grid(R: Any, H: int, W: int, flow: Any) -> SamplingGrid:
+    """The rotation grid in ``flow``'s float dtype; cached unless ``R`` is a tensor that needs gradients."""
     if is_torch(R) and R.requires_grad:
-        return _Plan(R.to(flow.dtype), H, W, flow.dtype)
+        return SamplingGrid.from_rotation(R.to(flow.dtype), H, W, dtype=flow.dtype, like=R)
     Rn = R.detach().cpu().numpy() if is_torch(R) else np.asarray(R)
     Rn = np.ascontiguousarray(Rn, dtype=np.float64)
     np_dtype = np.float64 if "float64" in str(flow.dtype) else np.float32
     key = (Rn.shape, Rn.tobytes(), H, W, np.dtype(np_dtype).str)
-    return _PLANS.get(key, lambda: _Plan(Rn.astype(np_dtype), H, W, np_dtype))
+    return _GRIDS.get(key, lambda: SamplingGrid.from_rotation(Rn.astype(np_dtype), H, W, dtype=np_dtype))
+
+
+@contextmanager
+def _scratch(shape: tuple[int, ...], dtype: np.dtype) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Two buffers of ``shape``: the cached pair when it is small enough and free, otherwise new ones.
+
+    Reusing them saves the page faults of ~50 MB of fresh memory per 1024×2048 conversion
+    (about 5 ms); a conversion running concurrently in another thread gets its own.
+    """
+    nbytes = 2 * int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    if nbytes > _SCRATCH_MAX_BYTES or not _SCRATCH_LOCK.acquire(blocking=False):
+        yield np.empty(shape, dtype), np.empty(shape, dtype)
+        return
+    try:
+        key = (shape, dtype.str)
+        if key not in _SCRATCH:
+            _SCRATCH.clear()
+            _SCRATCH[key] = (np.empty(shape, dtype), np.empty(shape, dtype))
+        yield _SCRATCH[key]
+    finally:
+        _SCRATCH_LOCK.release()
 
 
 def _as_rotation_like(R: Any, flow: Any, name: str = "R") -> Any:
@@ -123,20 +88,20 @@ def _as_rotation_like(R: Any, flow: Any, name: str = "R") -> Any:
 def convert_flow(flow: Any, R: Any, *, mode: str = "bilinear") -> Any:
     """Express a flow of one ERP view in the view rotated by ``R`` (``rotate_erp(·, R)``).
 
-    For every output pixel with ray ``d``: the frame-1 ray is ``R·d``; the
-    frame-2 ray ``a₂`` is read from the endpoint-ray field of ``flow``
-    (:func:`endpoint_rays`, smooth across the seam and the poles) interpolated
-    at ``R·d`` with the grid of :func:`spherekit.rotate_erp`; the new endpoint
-    is ``Rᵀ·a₂`` and the new flow the pixel difference, wrapped. Endpoint rays
-    are mapped exactly; only the sampled field is interpolated, and the known
-    interpolation error of the pixel rays themselves is removed (so zero flow
-    stays exactly zero; see ``docs/flows.md``).
+    For every output pixel with ray ``d``: the frame-1 ray is ``R·d``; its
+    frame-2 ray ``a₂`` is ``R·d`` plus the *ray displacement* field of ``flow``
+    (endpoint ray minus pixel ray, smooth across the seam and the poles)
+    interpolated at ``R·d`` with the grid of :func:`spherekit.rotate_erp`; the
+    new endpoint is ``Rᵀ·a₂`` and the new flow the pixel difference, wrapped.
+    Endpoint rays are mapped exactly and only the displacement is interpolated,
+    so zero flow stays exactly zero and the error of a smooth motion scales with
+    its size (see ``docs/flows.md``).
 
     Args:
         flow: ``(..., 2, H, W)`` flow of the original view, in pixels (numpy or torch).
         R: rotation ``(3, 3)`` or ``(B, 3, 3)`` (batch broadcast against ``flow``'s);
             numpy, torch or nested lists. A torch ``R`` with ``requires_grad`` gets gradients.
-        mode: interpolation of the endpoint-ray field: ``"nearest"``, ``"bilinear"`` or ``"bicubic"``.
+        mode: interpolation of the displacement field: ``"nearest"``, ``"bilinear"`` or ``"bicubic"``.
 
     Returns:
         ``(*broadcast, 2, H, W)`` in ``flow``'s array type, device and float dtype:
@@ -160,91 +125,17 @@ def convert_flow(flow: Any, R: Any, *, mode: str = "bilinear") -> Any:
         raise ValueError(f"R batch shape {tuple(R.shape[:-2])} does not broadcast with flow batch shape "
                          f"{tuple(flow.shape[:-3])}") from None
     H, W = flow.shape[-2:]
-    plan = _plan(R, H, W, flow)
-    rays = endpoint_rays(flow)
-    sampled = plan.grid(rays, mode)
-    corr = plan.correction(mode, flow)
-    if is_torch(flow):
-        Rt = plan.Rt if is_torch(plan.Rt) else _torch_from(plan.Rt, flow)
-        return _rays_to_flow_xp(sampled, Rt.to(flow.dtype), corr)
-    return _rays_to_flow_numpy(sampled, plan, corr, buffer=rays)
-
-
-def _rays_to_flow_xp(rays: Any, Rt: Any, corr: Any) -> Any:
-    """``Rt @ rays − corr`` (rays of any positive length) → flow from each pixel centre, generic array API."""
-    xp = array_namespace(rays)
-    H, W = rays.shape[-2:]
-    a = Rt @ xp.reshape(rays, rays.shape[:-2] + (H * W,))
-    a = xp.reshape(a, a.shape[:-1] + (H, W)) - corr
-    x, y, z = a[..., 0, :, :], a[..., 1, :, :], a[..., 2, :, :]
-    # atan2 is scale invariant: the interpolated rays need no normalisation
-    du = xp.atan2(y, x) * (W / TWO_PI) + axis(W, rays, -W / 2.0 + 0.5, -1.0)
-    dv = xp.atan2(z, xp.sqrt(x * x + y * y)) * (-H / math.pi) + axis(H, rays, -H / 2.0 + 0.5, -1.0)[:, None]
-    # du ∈ [-W + 0.5, W - 0.5]: one shift either way makes it canonical (exact by Sterbenz' lemma)
-    du = xp.where(du >= W / 2.0, du - W, du)
-    du = xp.where(du < -W / 2.0, du + W, du)
-    return xp.stack([du, dv], axis=-3)
-
-
-def _rays_to_flow_numpy(rays: np.ndarray, plan: _Plan, corr: np.ndarray, buffer: np.ndarray | None) -> np.ndarray:
-    """:func:`_rays_to_flow_xp` for numpy, in place (``rays`` and ``buffer``, both free, are overwritten)."""
-    H, W = rays.shape[-2:]
-    Rt = plan.Rt.astype(rays.dtype, copy=False)
-    bshape = np.broadcast_shapes(Rt.shape[:-2], rays.shape[:-3])
-    signs = (1.0, 1.0, 1.0)
-    use_perm = plan.perm is not None and bshape == rays.shape[:-3]
-    if use_perm:
-        # a signed permutation (R_ORTHO): a[i] = sign[i] * rays[perm[i]], no matmul; the signs are
-        # folded into the constants below (atan2(−y, x) = −atan2(y, x)) or applied to x in place
-        perm, signs = plan.perm
-        comps = [rays[..., perm[i], :, :] for i in range(3)]
-    else:
-        ok = buffer is not None and buffer.shape == bshape + (3, H, W) and buffer.dtype == rays.dtype
-        a = buffer if ok else np.empty(bshape + (3, H, W), dtype=rays.dtype)
-        comps = [a[..., i, :, :] for i in range(3)]
-    out = np.empty(bshape + (2, H, W), dtype=rays.dtype)
-    col = axis(W, rays, -W / 2.0 + 0.5, -1.0)
-    row = axis(H, rays, -H / 2.0 + 0.5, -1.0)[:, None]
-    ku, kv = signs[1] * W / TWO_PI, signs[2] * -H / math.pi
-    batch = int(np.prod(bshape, dtype=np.int64))
-
-    def block(r0: int, r1: int) -> None:
-        if not use_perm:
-            _matmul_rows(Rt, rays, a, r0, r1)
-        x, y, z = (c[..., r0:r1, :] for c in comps)
-        for i, v in enumerate((x, y, z)):  # v = sign[i] * (a[i] - corr[i])
-            (np.subtract if signs[i] > 0 else np.add)(v, corr[..., i, r0:r1, :], out=v)
-        if signs[0] < 0:
-            np.negative(x, out=x)
-        du, dv = out[..., 0, r0:r1, :], out[..., 1, r0:r1, :]
-        np.arctan2(y, x, out=du)
-        du *= ku
-        du += col
-        np.multiply(x, x, out=dv)
-        y *= y
-        dv += y
-        np.sqrt(dv, out=dv)
-        np.arctan2(z, dv, out=dv)
-        dv *= kv
-        dv += row[r0:r1]
-        # du ∈ [-W + 0.5, W - 0.5]: one shift either way makes it canonical (exact by Sterbenz' lemma)
-        np.subtract(du, W, out=du, where=du >= W / 2.0)
-        np.add(du, W, out=du, where=du < -W / 2.0)
-
-    run_row_blocks(block, H, W * batch)
-    return out
-
-
-def _matmul_rows(Rt: np.ndarray, src: np.ndarray, dst: np.ndarray, r0: int, r1: int) -> None:
-    """``dst[..., :, r0:r1, :] = Rt @ src[..., :, r0:r1, :]`` over the channel axis (BLAS on the row block)."""
-    s = src[..., r0:r1, :]
-    d = dst[..., r0:r1, :]
-    flat_s = s.reshape(s.shape[:-2] + (-1,))
-    flat_d = d.reshape(d.shape[:-2] + (-1,))
-    if np.may_share_memory(flat_d, dst):
-        np.matmul(Rt, flat_s, out=flat_d)
-    else:  # pragma: no cover - the row blocks of C-contiguous planes always flatten to views
-        d[...] = np.matmul(Rt, flat_s).reshape(d.shape)
+    grid = _grid(R, H, W, flow)
+    if fast_path(flow):
+        Rt = np.swapaxes(np.asarray(R, dtype=flow.dtype), -1, -2)
+        bshape = tuple(np.broadcast_shapes(tuple(flow.shape[:-3]), tuple(R.shape[:-2])))
+        with _scratch(bshape + (3, H, W), flow.dtype) as (d, sampled):
+            d = displacement(flow, Rt, out=d.reshape(bshape + (H, W, 3)))
+            grid(d, mode, out=sampled)
+            return displacement_to_flow(sampled)
+    xp = array_namespace(flow)
+    Rt = xp.matrix_transpose(R.to(flow.dtype)) if is_torch(R) else np.swapaxes(np.asarray(R, dtype=flow.dtype), -1, -2)
+    return displacement_to_flow(grid(displacement(flow, Rt), mode))
 
 
 def flow_to_orthogonal(flow: Any, *, mode: str = "bilinear") -> Any:

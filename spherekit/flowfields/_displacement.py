@@ -1,0 +1,169 @@
+"""Ray displacements: the field :func:`spherekit.convert_flow` interpolates, and the way back to pixels.
+
+The displacement of pixel ``p`` is ``Rᵀ·(a − d)``: its endpoint ray ``a`` minus
+its own ray ``d``, expressed in the output view. It is smooth across the seam
+and the poles for a smooth motion, zero for zero flow, and linear in what the
+sampler does, so interpolating it at ``R·d_out`` and adding the output pixel's
+ray ``d_out`` gives the new endpoint ray.
+
+Both directions are written without cancellation, so small flows keep their
+relative precision and zero flow gives exactly zero:
+
+* forwards, with half-angle identities (``cos(φ + 2b) − cos φ = −2 sin b sin(φ + b)``
+  and the like) from the sine and cosine of half the longitude and latitude changes;
+* backwards, the endpoint's longitude and latitude *relative to the pixel's*,
+  as two ``atan2`` of quantities that vanish with the displacement.
+
+Numpy arrays take the compiled path when numba is installed (:mod:`._numba`:
+one row-parallel pass each way, with its own vectorised sine, cosine and
+``atan2``). Everything else (torch tensors, autograd, numpy without numba) runs
+the array-API version below; the tests check that both agree to float rounding.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from .._array import array_namespace, is_torch
+from ._common import TWO_PI, axis
+
+try:
+    from . import _numba
+except ImportError:  # pragma: no cover - exercised only without numba
+    _numba = None
+
+__all__ = ["displacement", "displacement_to_flow", "fast_path"]
+
+
+def fast_path(a: Any) -> bool:
+    """Whether ``a`` (a flow or a displacement field) takes the compiled numpy path."""
+    return _numba is not None and isinstance(a, np.ndarray) and a.dtype in (np.float32, np.float64)
+
+
+# ---------------------------------------------------------------------------------------- tables
+def _angles(H: int, W: int, like: Any) -> tuple[Any, Any, Any, Any]:
+    """Cosine and sine of the pixel centres' latitudes ``(H,)`` and longitudes ``(W,)``, in ``like``'s dtype."""
+    lat = math.pi / 2 - (np.arange(H) + 0.5) * (math.pi / H)
+    lon = (np.arange(W) + 0.5) * (TWO_PI / W) - math.pi
+    vals = (np.cos(lat), np.sin(lat), np.cos(lon), np.sin(lon))
+    if is_torch(like):
+        import torch
+
+        return tuple(torch.as_tensor(v, dtype=like.dtype, device=like.device) for v in vals)  # type: ignore[return-value]
+    return tuple(v.astype(like.dtype) for v in vals)  # type: ignore[return-value]
+
+
+@lru_cache(maxsize=8)
+def _numpy_tables(H: int, W: int, dtype: str) -> tuple[Any, ...]:
+    """Read-only ``(cos φ, sin φ, cos θ, sin θ, dv_lo, dv_hi, kernel constants)`` for the compiled path."""
+    dt = np.dtype(dtype)
+    rows = np.arange(H, dtype=np.float64)
+    tabs = _angles(H, W, np.empty(0, dt)) + ((-0.5 - rows).astype(dt), (H - 0.5 - rows).astype(dt))
+    consts = _numba.constants(dt)
+    for t in tabs + tuple(consts.values()):
+        t.setflags(write=False)
+    return tabs + (consts,)
+
+
+def _batch_index(shape: tuple[int, ...], bshape: tuple[int, ...]) -> np.ndarray:
+    """For each element of the broadcast batch ``bshape``, the flat index of the element of ``shape`` it reads."""
+    n = int(np.prod(shape, dtype=np.int64))
+    return np.broadcast_to(np.arange(n).reshape(shape), bshape).ravel()
+
+
+# ---------------------------------------------------------------------------------------- forwards
+def displacement(flow: Any, Rt: Any, out: Any = None) -> Any:
+    """``Rt · (endpoint ray − pixel ray)`` of every pixel, channel first: ``(*broadcast, 3, H, W)``.
+
+    Args:
+        flow: ``(..., 2, H, W)`` floating flow in pixels.
+        Rt: ``(3, 3)`` or ``(..., 3, 3)`` (batch broadcast against the flow's), same array type.
+        out: optional C-contiguous numpy destination of the result (fast path only).
+    """
+    if fast_path(flow):
+        return _displacement_numpy(flow, np.asarray(Rt), out)
+    return _displacement_xp(flow, Rt)
+
+
+def _displacement_xp(flow: Any, Rt: Any) -> Any:
+    xp = array_namespace(flow)
+    H, W = flow.shape[-2:]
+    cphi, sphi, cth, sth = _angles(H, W, flow)
+    cphi, sphi = cphi[:, None], sphi[:, None]
+    a = flow[..., 0, :, :] * (math.pi / W)          # half the longitude change
+    b = flow[..., 1, :, :] * (-math.pi / (2 * H))   # half the latitude change (rows grow southwards)
+    sa, ca, sb, cb = xp.sin(a), xp.cos(a), xp.sin(b), xp.cos(b)
+    d_cphi = -2.0 * sb * (sphi * cb + cphi * sb)     # cos(φ + 2b) − cos φ
+    dz = 2.0 * sb * (cphi * cb - sphi * sb)          # sin(φ + 2b) − sin φ
+    c_e = cphi + d_cphi
+    dx = -2.0 * c_e * sa * (sth * ca + cth * sa) + cth * d_cphi
+    dy = 2.0 * c_e * sa * (cth * ca - sth * sa) + sth * d_cphi
+    d = xp.stack([dx, dy, dz], axis=-3)
+    a = Rt @ xp.reshape(d, d.shape[:-2] + (H * W,))
+    return xp.reshape(a, a.shape[:-1] + (H, W))
+
+
+def _displacement_numpy(flow: np.ndarray, Rt: np.ndarray, out: np.ndarray | None) -> np.ndarray:
+    H, W = flow.shape[-2:]
+    dt = flow.dtype
+    fb, rb = tuple(flow.shape[:-3]), tuple(Rt.shape[:-2])
+    bshape = tuple(np.broadcast_shapes(fb, rb))
+    if out is None:
+        out = np.empty(bshape + (H, W, 3), dt)
+    fidx, ridx = _batch_index(fb, bshape), _batch_index(rb, bshape)
+    f = np.ascontiguousarray(flow).reshape(-1, 2, H, W)
+    R = np.ascontiguousarray(Rt, dtype=dt).reshape(-1, 3, 3)
+    o = out.reshape(-1, H, 3 * W)
+    cphi, sphi, cth, sth, _, _, consts = _numpy_tables(H, W, dt.str)
+    for n in range(o.shape[0]):
+        _numba.displacement(f[fidx[n]], cphi, sphi, cth, sth, R[ridx[n]], consts, o[n])
+    return np.moveaxis(out, -1, -3)
+
+
+# ---------------------------------------------------------------------------------------- backwards
+def displacement_to_flow(d: Any, out: Any = None) -> Any:
+    """Flow ``(..., 2, H, W)`` of the endpoint rays ``d_pixel + d`` from displacements ``d (..., 3, H, W)``.
+
+    ``du`` is wrapped into ``[-W/2, W/2)`` and the endpoint row lies in ``[-0.5, H - 0.5]``
+    (an endpoint across a pole is the same ray reached inside the image). The
+    displacement need not keep the endpoint on the unit sphere: only its direction counts.
+    """
+    if fast_path(d):
+        return _to_flow_numpy(d, out)
+    return _to_flow_xp(d)
+
+
+def _to_flow_xp(d: Any) -> Any:
+    xp = array_namespace(d)
+    H, W = d.shape[-2:]
+    cphi, sphi, cth, sth = _angles(H, W, d)
+    cphi, sphi = cphi[:, None], sphi[:, None]
+    x, y, z = d[..., 0, :, :], d[..., 1, :, :], d[..., 2, :, :]
+    g = x * cth + y * sth                        # along the pixel's horizontal direction
+    e = y * cth - x * sth                        # east
+    hx = cphi + g
+    h = xp.sqrt(hx * hx + e * e)                 # horizontal length of the endpoint ray
+    dh = (g * (cphi + hx) + e * e) / (h + cphi)  # h − cos φ, without cancellation
+    du = xp.atan2(e, hx) * (W / TWO_PI)
+    du = xp.where(du >= W / 2.0, du - W, du)
+    dv = xp.atan2(cphi * z - sphi * dh, h * cphi + (sphi + z) * sphi) * (-H / math.pi)
+    rows = axis(H, d)[:, None]
+    dv = xp.minimum(xp.maximum(dv, -0.5 - rows), (H - 0.5) - rows)
+    return xp.stack([du, dv], axis=-3)
+
+
+def _to_flow_numpy(d: np.ndarray, out: np.ndarray | None) -> np.ndarray:
+    H, W = d.shape[-2:]
+    dt = d.dtype
+    if out is None:
+        out = np.empty(d.shape[:-3] + (2, H, W), dt)
+    src = np.ascontiguousarray(d).reshape(-1, 3, H, W)
+    o = out.reshape(-1, 2, H, W)
+    tables = _numpy_tables(H, W, dt.str)
+    for n in range(o.shape[0]):
+        _numba.displacement_to_flow(src[n], *tables, o[n])
+    return out
