@@ -638,6 +638,114 @@ def test_batch_shapes():
     assert single.counts["all"]["images"] == 1
 
 
+# ---------------------------------------------------------------- cached regions, row blocks
+
+
+def test_flow_metrics_repeated_calls_hit_the_cache(monkeypatch):
+    from spherekit.metrics import accumulator as acc_mod
+
+    monkeypatch.setattr(acc_mod, "_STATIC", acc_mod.LRUCache(4))
+    p, g = _dataset(n=3, seed=12)
+    valid = np.random.default_rng(3).uniform(size=(3, 16, 32)) > 0.3
+    for protocol in ("prior", "spherekit"):
+        first = flow_metrics(p, g, valid=valid, protocol=protocol)  # builds the masks
+        n = len(acc_mod._STATIC)
+        second = flow_metrics(p, g, valid=valid, protocol=protocol)  # reuses them
+        assert len(acc_mod._STATIC) == n
+        assert second.values == first.values and second.counts == first.counts
+    st = acc_mod._static(PROTOCOLS["prior"], 16, 32, p)
+    assert not st.masks.flags.writeable and not st.den.flags.writeable  # shared: read-only
+
+
+def test_cached_regions_are_keyed_by_size_and_region_fields(monkeypatch):
+    """A cached entry for one size / region choice is never used for another."""
+    from spherekit.metrics import accumulator as acc_mod
+
+    monkeypatch.setattr(acc_mod, "_STATIC", acc_mod.LRUCache(4))
+    variants = [
+        {"H": 16, "W": 32}, {"H": 8, "W": 16}, {"H": 16, "W": 32, "polar_lat_deg": 30.0},
+        {"H": 16, "W": 32, "polar_lat_deg": 60}, {"H": 12, "W": 24, "rounding": "official"},
+        {"H": 12, "W": 24, "rounding": "center"}, {"H": 16, "W": 32, "regions": ("poles", "all")},
+        {"H": 16, "W": 32, "area_weighted": True}, {"H": 16, "W": 32, "regions": ("center",), "polar_lat_deg": 30.0},
+    ]
+    warm = []
+    for v in variants:  # more variants than the cache holds: entries are evicted and rebuilt
+        kw = dict(v)
+        H, W = kw.pop("H"), kw.pop("W")
+        p, g = _dataset(n=2, H=H, W=W, seed=H)
+        r = flow_metrics(p, g, **kw)
+        masks = region_masks(H, W, kw.get("polar_lat_deg", 45.0), rounding=kw.get("rounding", "center"))
+        e = np.linalg.norm(p - g, axis=1)
+        for region in r.values:
+            m = masks[region]
+            assert r.counts[region]["pixels"] == 2 * int(m.sum())
+            if not kw.get("area_weighted"):
+                assert abs(r[region]["epe"] - e[:, m].mean()) < 1e-12
+        warm.append(r)
+    for v, r in zip(variants, warm):  # each one again from a cold cache: the same numbers
+        acc_mod._STATIC.clear()
+        kw = dict(v)
+        H, W = kw.pop("H"), kw.pop("W")
+        p, g = _dataset(n=2, H=H, W=W, seed=H)
+        cold = flow_metrics(p, g, **kw)
+        assert cold.values == r.values and cold.counts == r.counts
+    assert warm[2].counts["poles"] != warm[0].counts["poles"] != warm[3].counts["poles"]
+
+
+@pytest.mark.parametrize("device", devices())
+@pytest.mark.parametrize("protocol", ["default", "spherekit", "prior", "mpf", "tanimg"])
+def test_torch_input_matches_numpy_input(protocol, device):
+    torch = pytest.importorskip("torch")
+    p, g = _dataset(n=3, seed=13)
+    g = g.copy()
+    g[1, :, 2, :5] = 0.0  # zero ground truth (invalid for tanimg)
+    g[2, 0, 5, 7] = np.nan
+    valid = np.random.default_rng(4).uniform(size=(3, 16, 32)) > 0.25
+    for v in (None, valid):
+        ref = flow_metrics(p, g, valid=v, protocol=protocol)
+        vt = None if v is None else torch.tensor(v, device=device)
+        for _ in range(2):  # the second call uses the cached device masks
+            got = flow_metrics(torch.tensor(p, device=device), torch.tensor(g, device=device), valid=vt,
+                               protocol=protocol)
+            assert got.counts == ref.counts
+            for k, x in ref.as_dict().items():
+                assert abs(got.as_dict()[k] - x) <= 1e-12 * max(1.0, abs(x)), k
+
+
+@pytest.mark.parametrize("block", [1, 32, 3 * 32, 5 * 32 + 7, 1 << 20])
+def test_row_blocks_match_the_definitions(monkeypatch, block):
+    """Region sums over row blocks of any size (one row, uneven last block, one block) are the definitions."""
+    from spherekit.metrics import accumulator as acc_mod
+
+    monkeypatch.setattr(acc_mod, "_BLOCK_PIXELS", {"numpy": block, "cpu": block, "device": block})
+    p, g = _dataset(n=2, seed=14)
+    valid = np.random.default_rng(6).uniform(size=(2, 16, 32)) > 0.3
+    e = np.linalg.norm(p - g, axis=1)
+    s = sepe(p, g)
+    fl = fl_outliers(p, g)
+    a = np.broadcast_to(pixel_area(16, 32), valid.shape)
+    masks = region_masks(16, 32)
+    for v in (None, valid):
+        ok = np.ones_like(valid) if v is None else v
+        for weighted in (False, True):
+            r = flow_metrics(p, g, valid=v, area_weighted=weighted)
+            for region in ("all", "equator", "poles"):
+                sel = ok & masks[region]
+                w = a[sel] if weighted else np.ones(int(sel.sum()))
+                assert r.counts[region]["pixels"] == int(sel.sum())
+                for name, ref in (("epe", e), ("sepe", s), ("px1", e < 1), ("px3", e < 3), ("fl_all", fl)):
+                    want = (w * ref[sel]).sum() / w.sum()
+                    assert abs(r[region][name] - want) < 1e-12, (region, name, weighted, v is None)
+
+
+def test_all_valid_mask_equals_no_mask():
+    p, g = _dataset(n=3, seed=15)
+    for protocol in ("prior", "spherekit", "tanimg"):
+        a = flow_metrics(p, g, protocol=protocol)
+        b = flow_metrics(p, g, valid=np.ones((16, 32), bool), protocol=protocol)
+        assert a.values == b.values and a.counts == b.counts
+
+
 # ---------------------------------------------------------------- torchmetrics wrapper
 
 

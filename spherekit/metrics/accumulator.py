@@ -2,27 +2,94 @@
 
 The accumulator keeps, per image and region, the float64 weighted sums of
 every metric and of the weights (a handful of numbers per image, on the
-inputs' device: no host synchronisation in ``update``). ``compute()`` adds
-them with :func:`math.fsum`, so the result does not depend on how the images
-were split into batches, and :func:`spherekit.metrics.flow_metrics` (which is
-one ``update`` + ``compute``) gives exactly the same numbers.
+inputs' device: a torch ``update`` never synchronises with the host). Each
+image's sums are computed alone, the same way whatever batch it comes in, and
+``compute()`` adds them with :func:`math.fsum`, so the result does not depend
+on how the images were split into batches, and
+:func:`spherekit.metrics.flow_metrics` (which is one ``update`` + ``compute``)
+gives exactly the same numbers.
+
+The region sums are matrix products of the float64 metric maps with the
+region weights, over blocks of rows (a few MB of float64 at a time, never a
+full-size ``(K, H, W)`` map); the region masks and row weights of a protocol
+and size are built once and shared by every accumulator (a small LRU cache).
 """
 
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from .._array import array_namespace, check_array, is_torch
-from .pointwise import _pair, epe, fl_outliers, mpf_rad, sepe
+from .._cache import LRUCache
+from .pointwise import _outliers, _pair, epe, mpf_rad, sepe
 from .protocols import METRICS, Protocol, get_protocol, unit_scale
 
 __all__ = ["FlowMetricAccumulator", "FlowMetrics"]
 
 _UNKNOWN_FLOW = 1e7  # the TanImg code's UNKNOWN_FLOW_THRESH
+#: pixels per row block of the region sums: numpy (cache sized), torch on the CPU, torch on an accelerator
+_BLOCK_PIXELS = {"numpy": 1 << 14, "cpu": 1 << 17, "device": 1 << 19}
+
+
+@dataclass(frozen=True)
+class _Static:
+    """What the region sums of one protocol need at one size, on one device (read-only, shared).
+
+    Attributes:
+        masks: ``(R, H, W)`` bool region masks.
+        rows: ``(H, 1)`` float64 solid angle of each row's pixels, or ``None`` (not area weighted).
+        den: ``(R,)`` float64 Σ weights of each region when every pixel is valid.
+        cnt: ``(R,)`` float64 pixel count of each region.
+    """
+
+    masks: Any
+    rows: Any
+    den: Any
+    cnt: Any
+
+
+#: region masks and weights per (regions, rounding, polar_lat_deg, area_weighted, H, W, device):
+#: about R·H·W bytes each (8 MB for four regions at 1024×2048)
+_STATIC: LRUCache[_Static] = LRUCache(4)
+_STATIC_LOCK = threading.RLock()
+
+
+def _static(p: Protocol, H: int, W: int, like: Any) -> _Static:
+    """The cached :class:`_Static` of protocol ``p`` at ``H × W`` on ``like``'s device."""
+    device = str(like.device) if is_torch(like) else "numpy"
+    key = (p.regions, p.rounding, p.polar_lat_deg, p.area_weighted, H, W, device)
+
+    def to_device() -> _Static:
+        import torch
+
+        st = _static(p, H, W, np.empty(0))
+        return _Static(*(None if a is None else torch.as_tensor(np.array(a), device=like.device)
+                         for a in (st.masks, st.rows, st.den, st.cnt)))
+
+    with _STATIC_LOCK:
+        return _STATIC.get(key, (lambda: _build_static(p, H, W)) if device == "numpy" else to_device)
+
+
+def _build_static(p: Protocol, H: int, W: int) -> _Static:
+    """Region masks, row weights, Σ weights and counts of protocol ``p`` at ``H × W`` (numpy, read-only)."""
+    from ..area import row_areas
+    from ..regions import region_masks
+
+    m = region_masks(H, W, p.polar_lat_deg, rounding=p.rounding)
+    masks = np.stack([m[r] for r in p.regions])
+    per_row = masks.sum(axis=-1, dtype=np.float64)  # (R, H) pixels of each region in each row
+    cnt = per_row.sum(axis=-1)
+    rows = row_areas(H, W)[:, None] if p.area_weighted else None  # pixel_area is constant along rows
+    den = (per_row * rows[:, 0]).sum(axis=-1) if rows is not None else cnt.copy()
+    for a in (masks, rows, den, cnt):
+        if a is not None:
+            a.flags.writeable = False
+    return _Static(masks, rows, den, cnt)
 
 
 @dataclass(frozen=True)
@@ -91,31 +158,11 @@ class FlowMetricAccumulator:
         """Forget every accumulated image (the protocol is kept)."""
         self._rows: list[Any] = []
         self._size: tuple[int, int] | None = None
-        self._cache: dict[Any, Any] = {}
 
     @property
     def n_images(self) -> int:
         """Number of images accumulated so far."""
         return sum(int(r.shape[0]) for r in self._rows)
-
-    def _static(self, like: Any, H: int, W: int) -> tuple[Any, Any]:
-        """Region masks ``(R, H, W)`` and base weights ``(H, W)`` (float64), cached per device."""
-        key = (str(like.device) if is_torch(like) else "numpy", H, W)
-        if key not in self._cache:
-            from ..area import pixel_area
-            from ..regions import region_masks
-
-            p = self.protocol
-            m = region_masks(H, W, p.polar_lat_deg, rounding=p.rounding)
-            masks = np.stack([m[r] for r in p.regions]).astype(np.float64)
-            base = pixel_area(H, W) if p.area_weighted else np.ones((H, W))
-            if is_torch(like):
-                import torch
-
-                masks = torch.as_tensor(masks, device=like.device)
-                base = torch.as_tensor(base, device=like.device)
-            self._cache[key] = (masks, base)
-        return self._cache[key]
 
     def update(self, pred: Any, gt: Any, valid: Any = None) -> None:
         """Add a batch of images.
@@ -143,8 +190,8 @@ class FlowMetricAccumulator:
         pred_i = xp.reshape(pred, (n, 2, H, W))
         gt_i = xp.reshape(gt, (n, 2, H, W))
         valid_i = self._valid(valid, batch, n, H, W, pred)
-        masks, base = self._static(pred, H, W)
-        rows = [self._image_row(xp, pred_i[b], gt_i[b], None if valid_i is None else valid_i[b], masks, base)
+        st = _static(self.protocol, H, W, pred)
+        rows = [self._image_row(xp, pred_i[b], gt_i[b], None if valid_i is None else valid_i[b], st)
                 for b in range(n)]
         if rows:
             self._rows.append(xp.stack(rows, axis=0))
@@ -188,7 +235,7 @@ class FlowMetricAccumulator:
             raise ValueError(f"valid of shape {shape} does not broadcast to the images {batch + (H, W)}") from None
         return xp.reshape(v, (n, H, W))
 
-    def _image_row(self, xp: Any, pred: Any, gt: Any, valid: Any, masks: Any, base: Any) -> Any:
+    def _image_row(self, xp: Any, pred: Any, gt: Any, valid: Any, st: _Static) -> Any:
         """``(R, K + 2)`` float64 for one image: weighted sums of the K metrics, Σ weights, pixel count."""
         p = self.protocol
         ok = xp.isfinite(gt[0]) & xp.isfinite(gt[1])
@@ -198,29 +245,17 @@ class FlowMetricAccumulator:
             nonzero = (gt[0] != 0) | (gt[1] != 0)
             small = (xp.abs(gt[0]) <= _UNKNOWN_FLOW) & (xp.abs(gt[1]) <= _UNKNOWN_FLOW)
             ok = ok & nonzero & small
-        zero = xp.zeros_like(gt)
-        gt_c = xp.where(ok, gt, zero)
-        pred_c = xp.where(ok, pred, zero)
-        e = epe(pred_c, gt_c, wrap=p.epe_wrap)
-        if p.sepe_kind == "mpf":
-            s = mpf_rad(pred_c, gt_c) * (2.0 * math.pi / gt.shape[-1])
+        # numpy: skip the masking when every pixel is valid (torch always masks: no host synchronisation)
+        if is_torch(gt) or not bool(ok.all()):
+            gt = xp.where(ok, gt, 0.0)
+            pred = xp.where(ok, pred, 0.0)
         else:
-            s = sepe(pred_c, gt_c, endpoint=p.endpoint)
-        fl = fl_outliers(pred_c, gt_c, wrap=p.epe_wrap)
-        maps = xp.stack([_to_float64(xp, m) for m in (e, s, e < 1.0, e < 3.0, e < 5.0, fl)], axis=0)
-        okf = _to_float64(xp, ok)
-        maps = xp.where(ok, maps, xp.zeros_like(maps))
-        K = maps.shape[0]
-        flat = xp.reshape(maps, (K, -1))
-        out = []
-        for r in range(masks.shape[0]):
-            sel = masks[r] * okf
-            w = xp.reshape(sel * base, (1, -1))
-            num = xp.sum(flat * w, axis=-1)
-            den = xp.sum(w, axis=-1)
-            cnt = xp.reshape(xp.sum(sel), (1,))
-            out.append(xp.concat([num, den, cnt]))
-        return xp.stack(out, axis=0)
+            ok = None
+        if p.sepe_kind == "mpf":
+            s = mpf_rad(pred, gt) * (2.0 * math.pi / gt.shape[-1])
+        else:
+            s = sepe(pred, gt, endpoint=p.endpoint)
+        return _region_sums(xp, pred, gt, s, ok, p.epe_wrap, st)
 
     def compute(self) -> FlowMetrics:
         """Summarise everything accumulated since the last :meth:`reset` (does not reset)."""
@@ -260,12 +295,54 @@ class FlowMetricAccumulator:
         return FlowMetrics(values=values, counts=counts, protocol=p, size=(int(size[0]), int(size[1])))
 
 
-def _to_float64(xp: Any, x: Any) -> Any:
-    if is_torch(x):
-        import torch
+def _region_sums(xp: Any, pred: Any, gt: Any, s: Any, ok: Any, wrap: bool, st: _Static) -> Any:
+    """``(R, K + 2)`` rows of one image from its flows ``(2, H, W)`` and SEPE map ``s``.
 
-        return x.to(torch.float64)
-    return x.astype(np.float64)
+    ``ok`` is the ``(H, W)`` validity (the flows are zero where it is false, so
+    every map is finite there), or ``None`` when every pixel is valid: then
+    Σ weights and the counts are the cached ones. Per block of rows, the K
+    float64 metric maps (and a row of ones) form a ``(K [+ 1], n)`` matrix
+    whose product with the block's region weights ``(R, n)`` (times ``ok``;
+    and the masks, for the counts of area-weighted regions) gives every sum at once.
+    """
+    H, W = int(gt.shape[-2]), int(gt.shape[-1])
+    K, R = len(METRICS), int(st.masks.shape[0])
+    kw: dict[str, Any] = {"device": gt.device} if is_torch(gt) else {}
+    n_maps = K + (ok is not None)
+    n_w = R * (2 if ok is not None and st.rows is not None else 1)
+    kind = "numpy" if not is_torch(gt) else "cpu" if gt.device.type == "cpu" else "device"
+    step = max(1, _BLOCK_PIXELS[kind] // W)  # fixed per size and device: an image's sums never depend on its batch
+    total = None
+    for r0 in range(0, H, step):
+        r1 = min(H, r0 + step)
+        h = r1 - r0
+        gb = gt[:, r0:r1]
+        e = epe(pred[:, r0:r1], gb, wrap=wrap)
+        maps = xp.empty((n_maps, h, W), dtype=xp.float64, **kw)
+        maps[0] = e
+        maps[1] = s[r0:r1]
+        maps[2] = e < 1.0
+        maps[3] = e < 3.0
+        maps[4] = e < 5.0
+        maps[5] = _outliers(xp, e, gb)
+        m = st.masks[:, r0:r1]
+        if ok is not None:
+            maps[K] = 1.0
+            m = m & ok[r0:r1]
+        w = xp.empty((n_w, h, W), dtype=xp.float64, **kw)
+        w[:R] = m
+        if st.rows is not None:
+            w[:R] *= st.rows[r0:r1]
+            if n_w > R:
+                w[R:] = m
+        part = xp.reshape(maps, (n_maps, h * W)) @ xp.reshape(w, (n_w, h * W)).T
+        total = part if total is None else total + part
+    num = total[:K, :R].T
+    if ok is None:
+        den, cnt = st.den, st.cnt
+    else:
+        den, cnt = total[K, :R], total[K, n_w - R:]
+    return xp.concat([num, xp.reshape(den, (R, 1)), xp.reshape(cnt, (R, 1))], axis=1)
 
 
 def _to_numpy(x: Any) -> np.ndarray:

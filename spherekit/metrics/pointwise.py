@@ -374,6 +374,10 @@ def fl_outliers(pred: Any, gt: Any, *, abs_px: float = 3.0, rel: float = 0.05, w
         [True, False, True]
     """
     xp, pred, gt = _pair(pred, gt)
-    e = epe(pred, gt, wrap=wrap)
+    return _outliers(xp, epe(pred, gt, wrap=wrap), gt, abs_px, rel)
+
+
+def _outliers(xp: Any, e: Any, gt: Any, abs_px: float = 3.0, rel: float = 0.05) -> Any:
+    """The Fl-outlier test of :func:`fl_outliers` from an already computed EPE map ``e``."""
     mag = xp.sqrt(gt[..., 0, :, :] ** 2 + gt[..., 1, :, :] ** 2)
     return (e > abs_px) & (e > rel * mag)
