@@ -621,7 +621,7 @@ def test_compiled_sine_cosine_and_arctangent(dtype):
     c = kernels.constants(np.dtype(dtype))
     sin_cos, atan2 = k["sin_cos"], k["atan2"]
 
-    @njit
+    @njit(fastmath={"contract"})  # as in the kernels
     def both(x, red, cs, cc):
         s = np.empty_like(x)
         co = np.empty_like(x)
@@ -629,7 +629,7 @@ def test_compiled_sine_cosine_and_arctangent(dtype):
             s[i], co[i] = sin_cos(x[i], red, cs, cc)
         return s, co
 
-    @njit
+    @njit(fastmath={"contract"})
     def arc(y, x, red, ca):
         out = np.empty_like(x)
         for i in range(x.size):
