@@ -22,6 +22,8 @@ __all__ = [
     "check_array",
     "check_image",
     "check_size",
+    "check_positions",
+    "round_to_dtype",
 ]
 
 
@@ -104,6 +106,28 @@ def check_array(x: Any, name: str, *, min_ndim: int = 0, last_dims: tuple[int | 
 
 def _fmt(dims: tuple[int | None, ...]) -> str:
     return "(" + ", ".join("*" if d is None else str(d) for d in dims) + ")"
+
+
+def check_positions(x: Any, y: Any, *, min_ndim: int = 0) -> None:
+    """Check a pair of position arrays ``x``, ``y``: same shape, both numpy or both torch."""
+    check_array(x, "x", min_ndim=min_ndim)
+    check_array(y, "y", min_ndim=min_ndim)
+    if tuple(x.shape) != tuple(y.shape):
+        raise ValueError(f"x and y must have the same shape, got {tuple(x.shape)} and {tuple(y.shape)}")
+    if is_torch(x) != is_torch(y):
+        raise TypeError("x and y must both be numpy arrays or both torch tensors")
+
+
+def round_to_dtype(values: Any, like: Any) -> Any:
+    """Float ``values`` rounded half up and clipped into the integer dtype of ``like`` (numpy or torch)."""
+    xp = array_namespace(values)
+    if is_torch(like):
+        import torch
+
+        info = torch.iinfo(like.dtype)
+    else:
+        info = np.iinfo(like.dtype)
+    return xp.astype(xp.clip(xp.floor(values + 0.5), info.min, info.max), like.dtype)
 
 
 def check_image(image: Any, name: str = "image", *, channels: int | None = None) -> None:

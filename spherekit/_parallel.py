@@ -27,18 +27,20 @@ def parallel_allowed() -> bool:
     return _OWNER[0] == pid
 
 
-def twin_kernels(body: Callable[..., Any], namespace: dict[str, Any], **njit_options: Any) -> Callable[..., Any]:
+def twin_kernels(body: Callable[..., Any], namespace: dict[str, Any], tag: str = "",
+                 **njit_options: Any) -> Callable[..., Any]:
     """Compile ``body`` (which uses ``prange``) twice and return a caller that picks the build per process.
 
     ``namespace`` is the module globals the body sees (kernels can be specialised by
-    passing different compile-time constants). Both builds are distinct Python
-    functions, so numba's on-disk cache, keyed by qualified name, keeps them apart.
+    passing different compile-time constants, each with its own ``tag``). All builds
+    are distinct Python functions, so numba's on-disk cache, keyed by qualified name,
+    keeps them apart.
     """
     from numba import njit
 
     builds = []
     for suffix, parallel in (("parallel", True), ("serial", False)):
-        name = f"{body.__name__}_{namespace.get('__kernel_tag__', '')}{suffix}"
+        name = f"{body.__name__}_{tag}{suffix}"
         fn = types.FunctionType(body.__code__, namespace, name)
         fn.__qualname__ = name
         builds.append(njit(parallel=parallel, cache=True, **njit_options)(fn))

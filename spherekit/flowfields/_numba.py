@@ -180,14 +180,14 @@ def _build() -> dict[str, dict[str, object]]:
 
     kernels: dict[str, dict[str, object]] = {}
     for tag, (ns, nc, na) in _TERMS.items():
-        ns_ = dict(globals(), NS=ns, NC=nc, NA=na, __kernel_tag__=tag + "_")
+        ns_ = dict(globals(), NS=ns, NC=nc, NA=na)
         ns_["_sin_cos_"] = njit(inline="always", error_model="numpy")(
             type(_sin_cos)(_sin_cos.__code__, ns_, f"_sin_cos_{tag}"))
         ns_["_atan2_"] = njit(inline="always", error_model="numpy")(type(_atan2)(_atan2.__code__, ns_, f"_atan2_{tag}"))
         opts = {"error_model": "numpy", "boundscheck": False, "fastmath": {"contract"}}
         kernels[tag] = {
-            "displacement": twin_kernels(_displacement_body, ns_, **opts),
-            "to_flow": twin_kernels(_to_flow_body, ns_, **opts),
+            "displacement": twin_kernels(_displacement_body, ns_, tag + "_", **opts),
+            "to_flow": twin_kernels(_to_flow_body, ns_, tag + "_", **opts),
             "sin_cos": ns_["_sin_cos_"],
             "atan2": ns_["_atan2_"],
         }

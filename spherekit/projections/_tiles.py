@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 
 from .._cache import LRUCache
-from .._array import array_namespace, as_float, check_array, check_image, check_size, is_torch
+from .._array import (array_namespace, as_float, check_array, check_image, check_positions, check_size, is_torch,
+                      round_to_dtype)
 from ..sampling import SamplingGrid
 from .base import Projection
 from .perspective import _BEHIND, Perspective, _const, _edge_tol
@@ -355,12 +356,7 @@ class TiledSamplingGrid(SamplingGrid):
     """
 
     def __init__(self, projection: TiledProjection, x: Any, y: Any) -> None:  # noqa: D107 - documented above
-        check_array(x, "x", min_ndim=2)
-        check_array(y, "y", min_ndim=2)
-        if tuple(x.shape) != tuple(y.shape):
-            raise ValueError(f"x and y must have the same shape, got {tuple(x.shape)} and {tuple(y.shape)}")
-        if is_torch(x) != is_torch(y):
-            raise TypeError("x and y must both be numpy arrays or both torch tensors")
+        check_positions(x, y, min_ndim=2)
         xp = array_namespace(x)
         x = as_float(x)
         y = as_float(y, x.dtype)
@@ -386,14 +382,7 @@ class TiledSamplingGrid(SamplingGrid):
             if out.dtype == image.dtype:
                 return out
             return out.to(image.dtype) if is_torch(out) else out.astype(image.dtype)
-        xp = array_namespace(out)
-        if is_torch(image):
-            import torch
-
-            info = torch.iinfo(image.dtype)
-        else:
-            info = np.iinfo(image.dtype)
-        return xp.astype(xp.clip(xp.floor(out + 0.5), info.min, info.max), image.dtype)
+        return round_to_dtype(out, image)
 
     def __repr__(self) -> str:
         return (f"TiledSamplingGrid(projection={self.projection!r}, out_size={self.out_size}, "

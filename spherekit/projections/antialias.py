@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, as_float, check_image, is_torch
+from .._array import array_namespace, as_float, check_image, is_torch, round_to_dtype
 from ..rotations import check_rotation
 from .any_to_any import projection_grid, rotated_rays
 from .base import Projection
@@ -145,7 +145,7 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
         if not bool(xp.all(centre)):
             out = xp.where(centre[..., None, :, :], out, xp.zeros_like(out))
         if not floating:
-            out = _round_to(out, image)
+            out = round_to_dtype(out, image)
         return (out, centre) if return_valid else out
     xp = array_namespace(out)
     Ho, Wo = dst.size
@@ -159,7 +159,7 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
     if not bool(xp.all(centre)):
         out = xp.where(centre[..., None, :, :], out, xp.zeros_like(out))
     if not floating:
-        out = _round_to(out, image)
+        out = round_to_dtype(out, image)
     return (out, centre) if return_valid else out
 
 
@@ -177,17 +177,6 @@ def _work_dtype(a: Any) -> Any:
 
         return torch.float32
     return np.float32
-
-
-def _round_to(out: Any, image: Any) -> Any:
-    xp = array_namespace(out)
-    if is_torch(image):
-        import torch
-
-        info = torch.iinfo(image.dtype)
-    else:
-        info = np.iinfo(image.dtype)
-    return xp.astype(xp.clip(xp.floor(out + 0.5), info.min, info.max), image.dtype)
 
 
 class _Supersampled(Projection):

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, as_float, check_array, check_image, check_size, is_torch
+from .._array import array_namespace, as_float, check_image, check_positions, check_size, is_torch
 from . import _numpy
 from ._rules import check_boundary, check_mode
 
@@ -70,12 +70,7 @@ class SamplingGrid:
     def __init__(
         self, x: Any, y: Any, src_size: tuple[int, int], *, boundary: str = "sphere", _canonical: bool = False
     ) -> None:
-        check_array(x, "x", min_ndim=2)
-        check_array(y, "y", min_ndim=2)
-        if tuple(x.shape) != tuple(y.shape):
-            raise ValueError(f"x and y must have the same shape, got {tuple(x.shape)} and {tuple(y.shape)}")
-        if is_torch(x) != is_torch(y):
-            raise TypeError("x and y must both be numpy arrays or both torch tensors")
+        check_positions(x, y, min_ndim=2)
         if not (isinstance(src_size, (tuple, list)) and len(src_size) == 2):
             raise TypeError(f"src_size must be a pair (H, W), got {src_size!r}")
         H, W = check_size(*src_size)
