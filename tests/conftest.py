@@ -16,15 +16,28 @@ settings.register_profile("dev", max_examples=100, deadline=None, suppress_healt
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 REPO = Path(__file__).resolve().parents[1]
-FIXTURES = Path(os.environ.get("SPHEREKIT_FIXTURES", REPO.parent / "shared" / "fixtures"))
+#: where official fixtures are looked for, in order: the small ones travel with the repository
+#: (tests/fixtures, see its README); the large model fixtures live beside the checkout or where
+#: SPHEREKIT_FIXTURES points.
+FIXTURE_DIRS = [REPO / "tests" / "fixtures"] + (
+    [Path(os.environ["SPHEREKIT_FIXTURES"])] if os.environ.get("SPHEREKIT_FIXTURES") else []
+) + [REPO.parent / "shared" / "fixtures"]
 
 
 def fixture_path(name: str) -> Path:
-    """Path of an official fixture, skipping the test when the fixtures are not available."""
-    p = FIXTURES / name
-    if not p.exists():
-        pytest.skip(f"official fixture {p} not found (set SPHEREKIT_FIXTURES)")
-    return p
+    """Path of an official fixture file.
+
+    A missing fixture skips the test with the file's name and the folders searched; under CI
+    (the ``CI`` environment variable set) it fails instead, so parity tests never pass by skipping.
+    """
+    for d in FIXTURE_DIRS:
+        if (d / name).is_file():
+            return d / name
+    where = ", ".join(str(d) for d in FIXTURE_DIRS)
+    msg = f"official fixture {name!r} not found in {where} (set SPHEREKIT_FIXTURES to its folder)"
+    if os.environ.get("CI"):
+        pytest.fail(msg)
+    pytest.skip(msg)
 
 
 @pytest.fixture(scope="session")
