@@ -1,0 +1,142 @@
+"""GMA's global motion aggregation (Jiang et al., 2021): context attention, aggregator, update block.
+
+Shapes at 1/8 resolution `(B, C, h, w)`. Parameter names, shapes and
+registration order equal the official `core/gma.py` and `core/update.py`
+(`Attention`, `Aggregate`, `GMAUpdateBlock`), so official GMA and SKFlow
+checkpoints load unchanged.
+
+The attention is content-only (the official default: `position_only=False`,
+`position_and_content=False`): every pixel attends to every pixel of the
+frame by the similarity of its context features, which does not depend on
+pixel positions. Rolling the context map along the seam therefore permutes
+the attention exactly; the aggregator's convolutions are 1x1 (no padding), so
+neither part needs anything ERP-specific.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+
+from .layers import ERPConv2d
+from .update import BasicMotionEncoder, FlowHead, SepConvGRU, mask_head
+
+__all__ = ["RelativePositionEmbedding", "GMAAttention", "MotionAggregator", "GMAUpdateBlock"]
+
+
+class RelativePositionEmbedding(nn.Module):
+    """The official `RelPosEmb` parameters: row and column offset embeddings `(2 * max_pos_size - 1, dim_head)`.
+
+    Held so that official checkpoints load with `strict=True`; the content-only
+    attention of the released models does not use them, so they are frozen
+    (`requires_grad=False`: no optimiser or `DistributedDataParallel` waits for a
+    gradient that never comes). `rel_ind[i, j] = j - i + max_pos_size - 1` (an
+    int64 buffer, part of the state dict).
+    """
+
+    def __init__(self, max_pos_size: int = 160, dim_head: int = 128) -> None:
+        super().__init__()
+        self.rel_height = nn.Embedding(2 * max_pos_size - 1, dim_head)
+        self.rel_width = nn.Embedding(2 * max_pos_size - 1, dim_head)
+        pos = torch.arange(max_pos_size)
+        self.register_buffer("rel_ind", pos.view(1, -1) - pos.view(-1, 1) + max_pos_size - 1)
+        self.requires_grad_(False)
+
+
+def _check_heads(heads: int, dim_head: int) -> None:
+    for name, v in (("heads", heads), ("dim_head", dim_head)):
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            raise ValueError(f"{name} must be a positive int, got {v!r}")
+
+
+class GMAAttention(nn.Module):
+    """Content-only self-attention over the context features (the model's `att`).
+
+    `forward(fmap)`: context `(B, dim, h, w)` → attention `(B, heads, h*w, h*w)`,
+    row `i` = softmax over all pixels `j` of `q_i · k_j / sqrt(dim_head)` (pixels
+    in row-major order). Memory grows as `(h*w)^2`, like the all-pairs cost volume.
+
+    Args:
+        dim: context channels.
+        heads: attention heads (1 in the released models).
+        dim_head: channels per head.
+        max_pos_size: size of the (unused) relative position embedding table.
+    """
+
+    def __init__(self, dim: int = 128, heads: int = 1, dim_head: int = 128, max_pos_size: int = 160) -> None:
+        super().__init__()
+        _check_heads(heads, dim_head)
+        self.heads = heads
+        self.dim_head = dim_head
+        self.scale = dim_head**-0.5
+        self.to_qk = ERPConv2d(dim, 2 * heads * dim_head, 1, bias=False)
+        self.pos_emb = RelativePositionEmbedding(max_pos_size, dim_head)
+
+    def forward(self, fmap: torch.Tensor) -> torch.Tensor:  # noqa: D102
+        B, _, h, w = fmap.shape
+        q, k = self.to_qk(fmap).view(B, 2, self.heads, self.dim_head, h * w).unbind(1)
+        sim = torch.matmul((self.scale * q).transpose(-1, -2), k)  # (B, heads, hw, hw)
+        return sim.softmax(dim=-1)
+
+
+class MotionAggregator(nn.Module):
+    """GMA's `Aggregate`: `fmap + gamma * project(attention @ to_v(fmap))` (the update block's `aggregator`).
+
+    `forward(attention, fmap)`: attention `(B, heads, h*w, h*w)` from
+    `GMAAttention`, motion features `(B, dim, h, w)` → aggregated
+    features `(B, dim, h, w)`. `gamma` starts at 0 (the block starts as the
+    identity); `project` exists only when `heads * dim_head != dim`.
+    """
+
+    def __init__(self, dim: int = 128, heads: int = 1, dim_head: int = 128) -> None:
+        super().__init__()
+        _check_heads(heads, dim_head)
+        self.heads = heads
+        self.dim_head = dim_head
+        inner = heads * dim_head
+        self.to_v = ERPConv2d(dim, inner, 1, bias=False)
+        self.gamma = nn.Parameter(torch.zeros(1))
+        self.project: nn.Module | None = ERPConv2d(inner, dim, 1, bias=False) if inner != dim else None
+
+    def forward(self, attention: torch.Tensor, fmap: torch.Tensor) -> torch.Tensor:  # noqa: D102
+        B, _, h, w = fmap.shape
+        if attention.shape != (B, self.heads, h * w, h * w):
+            raise ValueError(f"attention must have shape {(B, self.heads, h * w, h * w)} for features "
+                             f"{tuple(fmap.shape)}, got {tuple(attention.shape)}")
+        v = self.to_v(fmap).view(B, self.heads, self.dim_head, h * w)
+        out = torch.matmul(attention, v.transpose(-1, -2))  # (B, heads, hw, dim_head)
+        out = out.transpose(-1, -2).reshape(B, self.heads * self.dim_head, h, w)
+        if self.project is not None:
+            out = self.project(out)
+        return fmap + self.gamma * out
+
+
+class GMAUpdateBlock(nn.Module):
+    """GMA's update block: RAFT's motion encoder, the aggregator, a SepConvGRU, flow and mask heads.
+
+    `forward(net, inp, corr, flow, attention)` → `(net, mask, delta_flow)`: the
+    GRU input is `[inp, motion, aggregated motion]`; returns the new hidden state
+    `(B, hidden_dim, h, w)`, upsampling-mask logits `(B, 576, h, w)` (x0.25) and
+    the flow update `(B, 2, h, w)` in 1/8-resolution pixels.
+
+    Args:
+        hidden_dim: hidden-state (and context) channels.
+        corr_levels, corr_radius: cost-lookup pyramid levels and window radius.
+        heads: attention heads of the aggregator.
+    """
+
+    def __init__(self, hidden_dim: int = 128, corr_levels: int = 4, corr_radius: int = 4, heads: int = 1) -> None:
+        super().__init__()
+        self.encoder = BasicMotionEncoder(corr_levels, corr_radius)
+        self.gru = SepConvGRU(hidden_dim=hidden_dim, input_dim=128 + 2 * hidden_dim)
+        self.flow_head = FlowHead(hidden_dim, hidden_dim=256)
+        self.mask = mask_head(hidden_dim)
+        self.aggregator = MotionAggregator(dim=128, heads=heads, dim_head=128)
+
+    def forward(
+        self, net: torch.Tensor, inp: torch.Tensor, corr: torch.Tensor, flow: torch.Tensor, attention: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:  # noqa: D102
+        motion = self.encoder(flow, corr)
+        motion_global = self.aggregator(attention, motion)
+        net = self.gru(net, torch.cat([inp, motion, motion_global], dim=1))
+        return net, 0.25 * self.mask(net), self.flow_head(net)
