@@ -1,8 +1,9 @@
-"""Optical-flow networks for ERP panoramas: PriOr-RAFT and RAFT (official-checkpoint compatible).
+"""Optical-flow networks for ERP panoramas: PriOr-RAFT, RAFT, GMA, SKFlow (official-checkpoint compatible).
 
 Public API:
     * :class:`PriorRAFT` — dual-view PriOr-RAFT, ``geometry="spherical" | "official"``;
     * :class:`RAFT` — the RAFT baseline, same geometry switch;
+    * `GMA`, `SKFlow` — the GMA and SKFlow planar baselines, same geometry switch;
     * :class:`DCCL`, :class:`ODDC` — PriOr-RAFT's cost lookup and update cell;
     * :func:`load_checkpoint` — official / RAFT checkpoints into either model;
     * :func:`sequence_loss`, :func:`prior_sequence_loss` — the training losses (Eq. 17–18);
@@ -13,14 +14,16 @@ Public API:
 
 from .checkpoint import LoadReport, load_checkpoint
 from .dccl import DCCL, OfficialCrossView
+from .gma import GMA
 from .infer import estimate_flow
 from .loss import orthogonal_ground_truth, pixel_weights, prior_sequence_loss, sequence_loss
 from .oddc import ODDC, ODDCMotionEncoder
 from .prior_raft import PriorRAFT, PriorRAFTOutput
 from .raft import RAFT
+from .skflow import SKFlow
 
 __all__ = [
-    "PriorRAFT", "PriorRAFTOutput", "RAFT", "DCCL", "OfficialCrossView", "ODDC", "ODDCMotionEncoder",
+    "PriorRAFT", "PriorRAFTOutput", "RAFT", "GMA", "SKFlow", "DCCL", "OfficialCrossView", "ODDC", "ODDCMotionEncoder",
     "load_checkpoint", "LoadReport", "sequence_loss", "prior_sequence_loss", "orthogonal_ground_truth",
     "pixel_weights", "estimate_flow", "evaluate", "train", "TrainConfig",
 ]

@@ -1,4 +1,4 @@
-"""Load official PriOr-RAFT / RAFT checkpoints into :class:`PriorRAFT` and :class:`RAFT`.
+"""Load official PriOr-RAFT, RAFT, GMA and SKFlow checkpoints into the `spherekit.flow` models.
 
 Accepted sources: a path (``torch.load`` with ``weights_only=True``) or an
 in-memory mapping; a bare state dict or a training checkpoint holding it under
@@ -22,7 +22,7 @@ from typing import Any
 import torch
 import torch.nn as nn
 
-__all__ = ["LoadReport", "load_checkpoint", "unwrap_state_dict"]
+__all__ = ["LoadReport", "load_checkpoint", "unwrap_state_dict", "checkpoint_source"]
 
 _WRAPPER_KEYS = ("state_dict", "model", "model_state_dict")
 _PREFIXES = ("module.", "_orig_mod.")
@@ -39,7 +39,8 @@ class LoadReport:
         missing: model keys left at their current values.
         unexpected: checkpoint keys not used.
         mismatched: ``{key: (checkpoint_shape, model_shape)}`` skipped for their shape.
-        source: ``"prior_raft"`` or ``"raft"`` (what the checkpoint looks like).
+        source: what the checkpoint looks like, `"prior_raft"`, `"raft"`, `"gma"` or
+            `"skflow"` (see `checkpoint_source`).
     """
 
     loaded: list[str] = field(default_factory=list)
@@ -77,6 +78,21 @@ def unwrap_state_dict(obj: Any) -> dict[str, torch.Tensor]:
     return out
 
 
+def checkpoint_source(state_dict: Mapping[str, Any]) -> str:
+    """Which model an unwrapped state dict comes from, by its keys.
+
+    `"prior_raft"` (ODDC keys), `"skflow"` (PC-block updater `update_block.gru.conv_list.*`),
+    `"gma"` (attention `att.*` or aggregator keys) or `"raft"` (anything else).
+    """
+    if any(k.startswith("ODDC.") for k in state_dict):
+        return "prior_raft"
+    if any(k.startswith("update_block.gru.conv_list.") for k in state_dict):
+        return "skflow"
+    if any(k.startswith(("att.", "update_block.aggregator.")) for k in state_dict):
+        return "gma"
+    return "raft"
+
+
 def load_checkpoint(
     model: nn.Module,
     path_or_state_dict: str | os.PathLike | Mapping[str, Any],
@@ -84,7 +100,7 @@ def load_checkpoint(
     map_location: str | torch.device = "cpu",
     weights_only: bool = True,
 ) -> LoadReport:
-    """Load official weights into ``model`` (a :class:`PriorRAFT` or :class:`RAFT`).
+    """Load official weights into ``model`` (a :class:`PriorRAFT`, :class:`RAFT`, `GMA` or `SKFlow`).
 
     Args:
         model: the model to fill in place.
@@ -112,9 +128,8 @@ def load_checkpoint(
     ckpt = unwrap_state_dict(obj)
     own = model.state_dict()
     is_prior = any(k.startswith("ODDC.") for k in own)
-    from_raft = is_prior and not any(k.startswith("ODDC.") for k in ckpt) and any(
-        k.startswith("update_block.") for k in ckpt)
-    report = LoadReport(source="prior_raft" if any(k.startswith("ODDC.") for k in ckpt) else "raft")
+    report = LoadReport(source=checkpoint_source(ckpt))
+    from_raft = is_prior and report.source == "raft" and any(k.startswith("update_block.") for k in ckpt)
     new_state: dict[str, torch.Tensor] = {}
     used: set[str] = set()
     for key, cur in own.items():
