@@ -1,31 +1,55 @@
 """Flow and error visualisation for ERP images: colour-wheel flow images, error maps, error vs latitude.
 
-All images are channel-first uint8 ``(..., 3, H, W)`` (see the conventions),
+All images are channel-first uint8 `(..., 3, H, W)` (see the conventions),
 returned as the caller's array type (numpy array, or torch tensor on the
-input's device). matplotlib and pillow are imported only by the functions that
-need them (:func:`plot_error_vs_latitude`, :func:`save_png`).
+input's device). Legends (`flow_to_color(..., legend=True)`, `color_wheel`),
+colour bars (`error_map(..., legend=True)`) and titles (`add_title`) are drawn
+with numpy and a built-in bitmap font; matplotlib and pillow are imported only
+by the functions that need them (`plot_error_vs_latitude`, `save_png`).
+
+Errors come from `spherekit.metrics` (`epe`, `sepe`), latitude bands from
+`spherekit.regions.latitude_bands` and pixel solid angles from `spherekit.area`.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any, Literal
 
 import numpy as np
 
 from spherekit._array import check_image, is_torch
+from spherekit._font import LINE_HEIGHT, text_mask, text_width
+from spherekit.area import pixel_area, row_areas
+from spherekit.metrics import epe, sepe
+from spherekit.regions import band_means, latitude_bands
 
 __all__ = [
-    "make_colorwheel",
-    "flow_to_color",
-    "error_map",
-    "ERROR_MAP_EDGES_PX",
     "ERROR_MAP_COLORS",
+    "ERROR_MAP_EDGES_PX",
+    "ERROR_SCALE_PX",
+    "INVALID_COLOR",
+    "SATURATION_PERCENTILE",
+    "add_title",
+    "color_wheel",
     "error_by_latitude",
+    "error_map",
+    "flow_to_color",
+    "make_colorwheel",
     "plot_error_vs_latitude",
+    "saturation_radius",
     "save_png",
 ]
 
+#: Default saturation rule of `flow_to_color`: this percentile of the finite flow magnitudes, each pixel
+#: weighted by its solid angle (so 5 % of the sphere is shown fully saturated).
+SATURATION_PERCENTILE = 95.0
+#: Default error (px, or equatorial pixels for SEPE) of one unit of `ERROR_MAP_EDGES_PX`, shared by
+#: `error_map`, `spherekit viz --gt` and `spherekit demo`.
+ERROR_SCALE_PX = 1.0
+#: RGB colour of a non-finite flow pixel (`flow_to_color`) and of an invalid or non-finite error (`error_map`).
+INVALID_COLOR = (0, 0, 0)
 #: Error-map bin edges in units of ``scale_px`` (KITTI devkit palette bins): 0, 1/16, ..., 16, inf.
 ERROR_MAP_EDGES_PX = (0.0, 0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, float("inf"))
 #: RGB colour of each error-map bin, from small (blue) to large (red) errors.
@@ -73,33 +97,93 @@ def _like(out: np.ndarray, ref: Any) -> Any:
     return out
 
 
-def flow_to_color(flow: Any, max_radius: float | None = None) -> Any:
+def _radius(f: np.ndarray, percentile: float) -> float:
+    """`saturation_radius` of a float64 `(..., 2, H, W)` numpy flow, pooled over the leading dimensions."""
+    H, W = f.shape[-2:]
+    u, v = f[..., 0, :, :], f[..., 1, :, :]
+    finite = np.isfinite(u) & np.isfinite(v)
+    mags = np.hypot(u[finite], v[finite])
+    if mags.size == 0:
+        return 1.0
+    weights = np.broadcast_to(row_areas(H, W)[:, None], finite.shape)[finite]
+    order = np.argsort(mags)  # ties share one magnitude, so their order does not matter
+    cum = np.cumsum(weights[order])
+    k = min(int(np.searchsorted(cum, percentile / 100.0 * cum[-1], side="left")), mags.size - 1)
+    r = float(mags[order[k]])
+    return r if r > 0 else 1.0
+
+
+def saturation_radius(flow: Any, *, percentile: float = SATURATION_PERCENTILE) -> float:
+    """The default saturation radius of `flow_to_color`: a solid-angle-weighted percentile of the flow magnitude.
+
+    The radius `r` is the smallest finite magnitude `|flow|` such that the
+    pixels with a magnitude `≤ r` cover at least `percentile` % of the solid
+    angle of all finite pixels (each pixel weighted by
+    `spherekit.area.pixel_area`), pooled over every `(2, H, W)` field given.
+    Near the poles a small motion on the sphere is a large `du` (up to `W/2`),
+    on few rows; the largest magnitude (or an unweighted percentile) would
+    wash the rest of the picture out to white.
+
+    Args:
+        flow: `(..., 2, H, W)` numpy array or torch tensor, pixels.
+        percentile: in `(0, 100]`; 100 is the largest finite magnitude.
+
+    Returns:
+        The radius in pixels; 1.0 when it is 0 or no pixel is finite.
+
+    Raises:
+        ValueError: wrong shape or `percentile` outside `(0, 100]`.
+        TypeError: `percentile` is not a number.
+
+    Examples:
+        >>> import numpy as np
+        >>> flow = np.zeros((2, 8, 16)); flow[0] = 2.0; flow[0, 0] = 50.0  # a fast polar row
+        >>> saturation_radius(flow), saturation_radius(flow, percentile=100)
+        (2.0, 50.0)
+    """
+    check_image(flow, "flow", channels=2)
+    if isinstance(percentile, bool) or not isinstance(percentile, (int, float, np.integer, np.floating)):
+        raise TypeError(f"percentile must be a number in (0, 100], got {type(percentile).__name__}")
+    if not 0 < percentile <= 100:
+        raise ValueError(f"percentile must be in (0, 100], got {percentile}")
+    return _radius(np.asarray(_to_numpy(flow), dtype=np.float64), float(percentile))
+
+
+def flow_to_color(flow: Any, max_radius: float | None = None, *, legend: bool = False) -> Any:
     """Colour a flow field with the Middlebury colour wheel.
 
     Hue is the flow direction (+u = red, +v (down) = yellow, −u = cyan,
     −v (up) = blue/violet, in the wheel order R→Y→G→C→B→M→R for directions
     turning from +u to +v), saturation the magnitude relative to
-    ``max_radius``.
+    `max_radius` (white = no motion, full colour = `max_radius` or more).
 
-    Convention: two deliberate differences from the Middlebury/``flow_vis``
+    Convention: two deliberate differences from the Middlebury/`flow_vis`
     code make the colour a continuous function of the flow (so a flow that is
     continuous across the ERP seam has no colour jump there): the wheel is
     interpolated periodically (the last entry blends into the first; the
     reference code leaves a 43-level jump in blue at the +u direction), and
-    magnitudes above ``max_radius`` saturate instead of being darkened by
-    0.75. Values are rounded, not truncated, to uint8. Non-finite pixels are
-    black.
+    magnitudes above `max_radius` saturate instead of being darkened by
+    0.75. Values are rounded, not truncated, to uint8. Non-finite pixels get
+    `INVALID_COLOR` (black).
 
     Args:
-        flow: ``(..., 2, H, W)`` numpy array or torch tensor, pixels.
-        max_radius: magnitude (px) shown fully saturated. Default: the largest
-            finite magnitude of each ``(2, H, W)`` field (1 if it is 0).
+        flow: `(..., 2, H, W)` numpy array or torch tensor, pixels.
+        max_radius: magnitude (px) shown fully saturated. Default: the
+            `saturation_radius` of each `(2, H, W)` field (the
+            `SATURATION_PERCENTILE` = 95th percentile of its finite magnitudes,
+            pixels weighted by solid angle; 1 if it is 0).
+        legend: append a legend panel on the right of each image: the colour
+            wheel of this coding (`color_wheel`) with the saturation radius
+            written under it (`rim: 5.04 px`). Images shorter than the panel
+            are padded below with white.
 
     Returns:
-        ``(..., 3, H, W)`` uint8 RGB, the caller's array type and device.
+        `(..., 3, H, W)` uint8 RGB (with `legend=True`, `(..., 3, H', W + P)`
+        with `H' ≥ H`: the image at the top left, the panel on the right), the
+        caller's array type and device.
 
     Raises:
-        ValueError: wrong shape or a non-positive ``max_radius``.
+        ValueError: wrong shape or a non-positive `max_radius`.
 
     Examples:
         >>> import numpy as np
@@ -110,16 +194,27 @@ def flow_to_color(flow: Any, max_radius: float | None = None) -> Any:
     check_image(flow, "flow", channels=2)
     if max_radius is not None and not (np.isfinite(max_radius) and max_radius > 0):
         raise ValueError(f"max_radius must be a finite number > 0 (px) or None, got {max_radius}")
+    if not isinstance(legend, (bool, np.bool_)):
+        raise TypeError(f"legend must be a bool, got {type(legend).__name__}")
     f = np.asarray(_to_numpy(flow), dtype=np.float64)
+    batch = f.shape[:-3]
+    if max_radius is None:
+        fields = f.reshape((-1,) + f.shape[-3:])
+        radii = np.array([_radius(x, SATURATION_PERCENTILE) for x in fields]).reshape(batch)
+    else:
+        radii = np.full(batch, float(max_radius))
+    out = _colorize(f, radii[..., None, None])
+    if legend:
+        out = _with_panels(out, [_flow_panel(float(r), _label_scale(f.shape[-2])) for r in radii.ravel()])
+    return _like(out, flow)
+
+
+def _colorize(f: np.ndarray, scale: Any) -> np.ndarray:
+    """Channel-first uint8 colour coding of a float64 `(..., 2, H, W)` flow saturated at `scale` px."""
     u, v = f[..., 0, :, :], f[..., 1, :, :]
     finite = np.isfinite(u) & np.isfinite(v)
     with np.errstate(over="ignore"):
         rad = np.where(finite, np.hypot(np.where(finite, u, 0), np.where(finite, v, 0)), 0.0)
-    if max_radius is None:
-        scale = rad.max(axis=(-2, -1), keepdims=True)
-        scale = np.where(scale > 0, scale, 1.0)
-    else:
-        scale = float(max_radius)
     with np.errstate(over="ignore", invalid="ignore"):
         rn = np.nan_to_num(np.clip(rad / scale, 0.0, 1.0), nan=1.0)  # nan: inf / inf from overflowing magnitudes
     angle = np.arctan2(-np.where(finite, v, 0), -np.where(finite, u, 0)) / np.pi  # in [-1, 1]
@@ -131,8 +226,126 @@ def flow_to_color(flow: Any, max_radius: float | None = None) -> Any:
     k1 = (k0 + 1) % ncols
     col = ((1 - frac) * _WHEEL[k0] + frac * _WHEEL[k1]) / 255.0
     col = 1 - rn[..., None] * (1 - col)
-    out = np.where(finite[..., None], np.round(255 * col), 0).astype(np.uint8)
-    return _like(np.ascontiguousarray(np.moveaxis(out, -1, -3)), flow)
+    out = np.where(finite[..., None], np.round(255 * col), np.asarray(INVALID_COLOR)).astype(np.uint8)
+    return np.ascontiguousarray(np.moveaxis(out, -1, -3))
+
+
+def color_wheel(size: int = 64) -> np.ndarray:
+    """The colour wheel of `flow_to_color` as a picture: the legend of its colour coding.
+
+    The pixel whose centre is at offset `(dx, dy)` from the picture's centre
+    (pixels, `dy` down, as in the images) has the colour `flow_to_color` gives
+    a flow `(dx, dy)` saturated at `size / 2 − 0.5` (the offset of the
+    outermost pixel centres): the rim is fully saturated, the centre white,
+    and a pixel moving right (+u) is red. Pixels farther than `size / 2` from
+    the centre are white.
+
+    Args:
+        size: width and height in pixels (>= 1).
+
+    Returns:
+        `(3, size, size)` uint8 RGB numpy array.
+
+    Examples:
+        >>> w = color_wheel(33)  # centre pixel 16: no motion; the rightmost pixel: +u at the full radius
+        >>> w.shape, w[:, 16, 16].tolist(), w[:, 16, 32].tolist(), w[:, 0, 0].tolist()
+        ((3, 33, 33), [255, 255, 255], [255, 0, 0], [255, 255, 255])
+    """
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)):
+        raise TypeError(f"size must be an int, got {type(size).__name__}")
+    if size < 1:
+        raise ValueError(f"size must be >= 1, got {size}")
+    c = np.arange(size, dtype=np.float64) + 0.5 - size / 2
+    dx, dy = np.broadcast_arrays(c[None, :], c[:, None])
+    out = _colorize(np.stack([dx, dy]), max(size / 2 - 0.5, 0.5))
+    out[:, np.hypot(dx, dy) > size / 2] = 255
+    return out
+
+
+def _label_scale(height: int) -> int:
+    """Pixel size of the legend font for an image `height` rows tall (1 up to 255 rows, then 1 per 128)."""
+    return max(1, int(height) // 128)
+
+
+def _format(value: float) -> str:
+    return f"{value:.3g}"
+
+
+def _draw_text(canvas: np.ndarray, text: str, x: int, y: int, scale: int) -> None:
+    """Write `text` in black into the uint8 `(3, h, w)` `canvas` with its top-left corner at `(x, y)`."""
+    ink = text_mask(text, scale)
+    h = min(ink.shape[0], canvas.shape[1] - y)
+    w = min(ink.shape[1], canvas.shape[2] - x)
+    canvas[:, y:y + h, x:x + w][:, ink[:h, :w]] = 0
+
+
+def _flow_panel(radius: float, s: int) -> np.ndarray:
+    """Legend panel: the colour wheel with `rim: <radius> px` under it."""
+    lines = ["rim:", f"{_format(radius)} px"]
+    d = 42 * s
+    m = 3 * s
+    width = max(d, max(text_width(t, s) for t in lines)) + 2 * m
+    panel = np.full((3, 2 * m + d + s + len(lines) * LINE_HEIGHT * s, width), 255, np.uint8)
+    x0 = (width - d) // 2
+    panel[:, m:m + d, x0:x0 + d] = color_wheel(d)
+    for i, t in enumerate(lines):
+        _draw_text(panel, t, (width - text_width(t, s)) // 2, m + d + s + i * LINE_HEIGHT * s, s)
+    return panel
+
+
+def _with_panels(images: np.ndarray, panels: list[np.ndarray]) -> np.ndarray:
+    """Each `(3, H, W)` image of `images` `(..., 3, H, W)` with its panel on the right, on white, stacked back."""
+    flat = images.reshape((-1,) + images.shape[-3:])
+    H, W = flat.shape[-2:]
+    gap = 3 * _label_scale(H)
+    ph = max(p.shape[1] for p in panels)
+    pw = max(p.shape[2] for p in panels)
+    out = np.full((flat.shape[0], 3, max(H, ph), W + gap + pw), 255, np.uint8)
+    out[:, :, :H, :W] = flat
+    for o, p in zip(out, panels):
+        o[:, :p.shape[1], W + gap:W + gap + p.shape[2]] = p
+    return out.reshape(images.shape[:-3] + out.shape[1:])
+
+
+def add_title(image: Any, title: str) -> Any:
+    """The image with a line of text above it, on white (for pictures a person reads without a caption).
+
+    The text is drawn in black with the built-in 5×7 font (printable ASCII
+    and `°×±≥·`), `max(1, H // 128)` pixels per font pixel, two font pixels
+    from the left edge; the picture is widened on the right (white) when the
+    title is wider than it.
+
+    Args:
+        image: `(..., 3, H, W)` uint8 numpy array or torch tensor (e.g. the output of `flow_to_color`).
+        title: one line of text.
+
+    Returns:
+        `(..., 3, H + T, max(W, text width))` uint8, the caller's array type and device.
+
+    Raises:
+        TypeError: `image` not uint8, or `title` not a string.
+        ValueError: wrong shape, or a character the font lacks.
+
+    Examples:
+        >>> import numpy as np
+        >>> add_title(np.zeros((3, 4, 8), np.uint8), "flow").shape
+        (3, 15, 27)
+    """
+    check_image(image, "image", channels=3)
+    if not isinstance(title, str):
+        raise TypeError(f"title must be a string, got {type(title).__name__}")
+    img = np.asarray(_to_numpy(image))
+    if img.dtype != np.uint8:
+        raise TypeError(f"image must have dtype uint8, got {img.dtype}")
+    H, W = img.shape[-2:]
+    s = _label_scale(H)
+    text_w = text_width(title, s) + 2 * s
+    strip = np.full((3, LINE_HEIGHT * s, max(W, text_w)), 255, np.uint8)
+    _draw_text(strip, title, 2 * s, 0, s)
+    out = np.full(img.shape[:-2] + (H + strip.shape[1], strip.shape[2]), 255, np.uint8)
+    out[..., :strip.shape[1], :] = strip
+    out[..., strip.shape[1]:, :W] = img
+    return _like(out, image)
 
 
 def _check_pair(pred: Any, gt: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -157,45 +370,35 @@ def _valid_mask(valid: Any, shape: tuple[int, ...]) -> np.ndarray:
         raise ValueError(f"valid of shape {m.shape} does not broadcast to the flow's (..., H, W) = {shape}") from None
 
 
-def _epe(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
-    """Per-pixel endpoint error ``(..., H, W)`` in px (horizontal difference not wrapped)."""
-    d = pred - gt
-    return np.hypot(d[..., 0, :, :], d[..., 1, :, :])
+def error_map(pred: Any, gt: Any, *, valid: Any = None, scale_px: float = ERROR_SCALE_PX,
+              metric: Literal["epe", "sepe"] = "epe", legend: bool = False) -> Any:
+    """Colour image of the per-pixel flow error on a fixed scale.
 
-
-def _rays(x: np.ndarray, y: np.ndarray, height: int, width: int) -> np.ndarray:
-    lon = 2 * np.pi * (x + 0.5) / width - np.pi
-    lat = np.pi / 2 - np.pi * (y + 0.5) / height
-    return np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], axis=-1)
-
-
-def _endpoint_angle(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
-    """Per-pixel geodesic angle (radians) between the predicted and true endpoint rays."""
-    height, width = pred.shape[-2:]
-    ys, xs = np.meshgrid(np.arange(height, dtype=np.float64), np.arange(width, dtype=np.float64), indexing="ij")
-    a = _rays(xs + pred[..., 0, :, :], ys + pred[..., 1, :, :], height, width)
-    b = _rays(xs + gt[..., 0, :, :], ys + gt[..., 1, :, :], height, width)
-    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
-
-
-def error_map(pred: Any, gt: Any, *, valid: Any = None, scale_px: float = 1.0) -> Any:
-    """Colour image of the per-pixel endpoint error on a fixed scale.
-
-    The EPE ``|pred − gt|`` (px, horizontal difference not wrapped, as in the
-    published tables) is binned by :data:`ERROR_MAP_EDGES_PX` ``× scale_px``
-    (``[0, 1/16)``, ``[1/16, 1/8)``, ..., ``[16, ∞)``) and painted with
-    :data:`ERROR_MAP_COLORS` (blue = small, red = large; the KITTI devkit
-    palette). The scale is fixed, so maps of different images are comparable.
-    Invalid or non-finite pixels are black.
+    The error (`metric="epe"`: `spherekit.metrics.epe`, `|pred − gt|` in px,
+    horizontal difference not wrapped, as in the published tables;
+    `metric="sepe"`: `spherekit.metrics.sepe`, the geodesic angle between
+    the endpoint rays, counted in equatorial pixels `2π/W` rad) is binned by
+    `ERROR_MAP_EDGES_PX` `× scale_px` (`[0, 1/16)`, `[1/16, 1/8)`, ...,
+    `[16, ∞)`) and painted with `ERROR_MAP_COLORS` (blue = small, red =
+    large; the KITTI devkit palette). The scale is fixed, so maps of different
+    images are comparable; `spherekit viz --gt` and `spherekit demo` use the
+    same default `ERROR_SCALE_PX`. Invalid or non-finite pixels get
+    `INVALID_COLOR` (black).
 
     Args:
-        pred: predicted flow ``(..., 2, H, W)``, numpy or torch, px.
+        pred: predicted flow `(..., 2, H, W)`, numpy or torch, px.
         gt: ground-truth flow, same shape.
-        valid: optional bool mask broadcastable to ``(..., H, W)``.
-        scale_px: EPE (px) of one unit of the bin edges.
+        valid: optional bool mask broadcastable to `(..., H, W)`.
+        scale_px: error of one unit of the bin edges: px for EPE, equatorial
+            pixels (`2π/W` rad each) for SEPE.
+        metric: `"epe"` or `"sepe"`.
+        legend: append a colour bar on the right of each image: the bins with
+            their edges in the metric's unit (px for EPE, mrad for SEPE) and
+            the invalid colour. Images shorter than the bar are padded below with white.
 
     Returns:
-        ``(..., 3, H, W)`` uint8 RGB, the type and device of ``pred``.
+        `(..., 3, H, W)` uint8 RGB (with `legend=True`, `(..., 3, H', W + P)`,
+        `H' ≥ H`), the type and device of `pred`.
 
     Examples:
         >>> import numpy as np
@@ -205,13 +408,49 @@ def error_map(pred: Any, gt: Any, *, valid: Any = None, scale_px: float = 1.0) -
     """
     if not (np.isfinite(scale_px) and scale_px > 0):
         raise ValueError(f"scale_px must be a finite number > 0, got {scale_px}")
+    if metric not in ("epe", "sepe"):
+        raise ValueError(f"metric must be 'epe' or 'sepe', got {metric!r}")
+    if not isinstance(legend, (bool, np.bool_)):
+        raise TypeError(f"legend must be a bool, got {type(legend).__name__}")
     p, g = _check_pair(pred, gt)
-    err = _epe(p, g)
+    H, W = p.shape[-2:]
+    px_rad = 2 * math.pi / W  # one equatorial pixel, radians
+    err = epe(p, g) if metric == "epe" else sepe(p, g) / px_rad
     ok = _valid_mask(valid, err.shape) & np.isfinite(err)
     edges = np.asarray(ERROR_MAP_EDGES_PX[1:-1]) * scale_px
     idx = np.searchsorted(edges, np.where(ok, err, 0), side="right")
-    out = np.where(ok[..., None], ERROR_MAP_COLORS[idx], 0).astype(np.uint8)
-    return _like(np.ascontiguousarray(np.moveaxis(out, -1, -3)), pred)
+    out = np.where(ok[..., None], ERROR_MAP_COLORS[idx], np.asarray(INVALID_COLOR)).astype(np.uint8)
+    out = np.ascontiguousarray(np.moveaxis(out, -1, -3))
+    if legend:
+        unit, per_px = ("px", 1.0) if metric == "epe" else ("mrad", 1000.0 * px_rad)
+        panel = _error_panel(metric.upper(), unit, scale_px * per_px, _label_scale(H))
+        out = _with_panels(out, [panel] * int(np.prod(out.shape[:-3], dtype=np.int64)))
+    return _like(out, pred)
+
+
+def _error_panel(name: str, unit: str, unit_value: float, s: int) -> np.ndarray:
+    """Colour bar of `error_map`: the bins bottom (small) to top (large), their edges × `unit_value` in `unit`."""
+    n = len(ERROR_MAP_COLORS)
+    box_w, box_h, m = 8 * s, 8 * s, 3 * s
+    line = LINE_HEIGHT * s
+    header = f"{name} ({unit})"
+    labels = [_format(e * unit_value) for e in ERROR_MAP_EDGES_PX[:-1]]
+    label_w = max(text_width(t, s) for t in labels + ["invalid"])
+    width = max(text_width(header, s), box_w + 4 * s + label_w) + 2 * m
+    bar_top = m + line + line // 2  # room for the header and half a label above the top box
+    bar_bottom = bar_top + n * box_h
+    height = bar_bottom + line // 2 + s + box_h + m
+    panel = np.full((3, height, width), 255, np.uint8)
+    _draw_text(panel, header, m, m, s)
+    for i in range(n):  # bin i (from the bottom) spans rows bar_bottom - (i + 1) box_h .. bar_bottom - i box_h
+        y1 = bar_bottom - i * box_h
+        panel[:, y1 - box_h:y1, m:m + box_w] = ERROR_MAP_COLORS[i][:, None, None]
+        panel[:, y1 - (s + 1) // 2:y1 + s // 2, m + box_w:m + box_w + 2 * s] = 0  # tick at the bin's lower edge
+        _draw_text(panel, labels[i], m + box_w + 4 * s, y1 - line // 2, s)
+    y = bar_bottom + line // 2 + s
+    panel[:, y:y + box_h, m:m + box_w] = np.asarray(INVALID_COLOR, np.uint8)[:, None, None]
+    _draw_text(panel, "invalid", m + box_w + 4 * s, y + (box_h - line) // 2, s)
+    return panel
 
 
 def error_by_latitude(pred: Any, gt: Any, *, bins: int = 18, metric: Literal["epe", "angular"] = "epe",
@@ -219,49 +458,45 @@ def error_by_latitude(pred: Any, gt: Any, *, bins: int = 18, metric: Literal["ep
     """Mean error in equal-width latitude bands.
 
     Each pixel row belongs to the band holding its center latitude
-    ``φ = π/2 − π (y + 0.5) / H``; a band's value is the mean of its valid,
-    finite pixel errors weighted by pixel solid angle (so it estimates the
-    mean over that part of the sphere), pooled over any leading batch
-    dimensions.
+    `φ = π/2 − π (y + 0.5) / H` (`spherekit.regions.latitude_bands`); a
+    band's value is the mean of its valid, finite pixel errors weighted by
+    pixel solid angle (`spherekit.area.pixel_area`, so it estimates the mean
+    over that part of the sphere), pooled over any leading batch dimensions
+    (`spherekit.regions.band_means`).
 
     Args:
-        pred: predicted flow ``(..., 2, H, W)``, numpy or torch, px.
+        pred: predicted flow `(..., 2, H, W)`, numpy or torch, px.
         gt: ground-truth flow, same shape.
-        bins: number of bands over ``[−90°, 90°]``.
-        metric: ``"epe"`` (endpoint error, px) or ``"angular"`` (geodesic
-            angle between the predicted and true endpoint rays, degrees).
-        valid: optional bool mask broadcastable to ``(..., H, W)``.
+        bins: number of bands over `[−90°, 90°]`.
+        metric: `"epe"` (`spherekit.metrics.epe`, px) or `"angular"`
+            (`spherekit.metrics.sepe`, the geodesic angle between the
+            predicted and true endpoint rays, in degrees).
+        valid: optional bool mask broadcastable to `(..., H, W)`.
 
     Returns:
-        ``(edges_deg, values)``: ``(bins + 1,)`` band edges from −90 to 90
-        (south to north) and ``(bins,)`` mean errors, NaN for empty bands.
+        `(values, edges_deg)`, in the order of `latitude_bands`' `(masks, edges)`:
+        `(bins,)` mean errors (NaN for empty bands) and the `(bins + 1,)` band
+        edges from −90 to 90 (south to north). (Earlier versions returned
+        `(edges_deg, values)`.)
 
     Examples:
         >>> import numpy as np
         >>> gt = np.zeros((2, 8, 16)); pred = gt + np.array([3.0, 4.0])[:, None, None]
-        >>> edges, values = error_by_latitude(pred, gt, bins=4)
-        >>> np.round(values, 12).tolist()
-        [5.0, 5.0, 5.0, 5.0]
+        >>> values, edges = error_by_latitude(pred, gt, bins=4)
+        >>> np.round(values, 12).tolist(), edges.tolist()
+        ([5.0, 5.0, 5.0, 5.0], [-90.0, -45.0, 0.0, 45.0, 90.0])
     """
     if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or bins < 1:
         raise ValueError(f"bins must be a positive int, got {bins!r}")
     if metric not in ("epe", "angular"):
         raise ValueError(f"metric must be 'epe' or 'angular', got {metric!r}")
     p, g = _check_pair(pred, gt)
-    err = _epe(p, g) if metric == "epe" else np.degrees(_endpoint_angle(p, g))
+    err = epe(p, g) if metric == "epe" else np.degrees(sepe(p, g))
     height, width = err.shape[-2:]
     ok = _valid_mask(valid, err.shape) & np.isfinite(err)
-    edges_lat = np.pi / 2 - np.pi * np.arange(height + 1) / height  # row edges, north to south
-    row_area = (2 * np.pi / width) * (np.sin(edges_lat[:-1]) - np.sin(edges_lat[1:]))
-    lat_deg = 90.0 - 180.0 * (np.arange(height) + 0.5) / height
-    band = np.minimum(((lat_deg + 90.0) / 180.0 * bins).astype(np.int64), bins - 1)
-    w = np.where(ok, row_area[:, None], 0.0).reshape(-1, height, width).sum(axis=(0, 2))
-    s = np.where(ok, err * row_area[:, None], 0.0).reshape(-1, height, width).sum(axis=(0, 2))
-    num = np.bincount(band, weights=s, minlength=bins)
-    den = np.bincount(band, weights=w, minlength=bins)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        values = np.where(den > 0, num / den, np.nan)
-    return np.linspace(-90.0, 90.0, bins + 1), values
+    masks, edges = latitude_bands(height, width, int(bins))
+    weights = np.where(ok, pixel_area(height, width), 0.0).reshape(-1, height, width)
+    return band_means(np.where(ok, err, 0.0).reshape(-1, height, width), masks, weights=weights), edges
 
 
 def plot_error_vs_latitude(pred: Any, gt: Any, path: str | os.PathLike[str] | None = None, ax: Any = None,
@@ -306,11 +541,11 @@ def plot_error_vs_latitude(pred: Any, gt: Any, path: str | os.PathLike[str] | No
                           "(or pip install matplotlib)") from exc
     if ax is None:
         ax = Figure(figsize=(6.0, 3.5), layout="constrained").add_subplot()
-    metrics = ["epe", "angular"] if metric == "both" else [metric]
+    metrics: list[Literal["epe", "angular"]] = ["epe", "angular"] if metric == "both" else [metric]
     names = {"epe": "EPE (px)", "angular": "angular error (deg)"}
     axes = [ax, ax.twinx()] if metric == "both" else [ax]
     for i, (m, a) in enumerate(zip(metrics, axes)):
-        edges, values = error_by_latitude(pred, gt, bins=bins, metric=m, valid=valid)
+        values, edges = error_by_latitude(pred, gt, bins=bins, metric=m, valid=valid)
         centers = (edges[:-1] + edges[1:]) / 2
         a.plot(centers, values, marker="o", ms=3, color=f"C{i}", ls="-" if i == 0 else "--",
                label=f"{label} {names[m]}" if label else names[m])
