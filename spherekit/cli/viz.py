@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from spherekit.viz import ERROR_SCALE_PX, SATURATION_PERCENTILE
+
 from ._common import (
     IMAGE_EXTENSIONS,
     CLIError,
@@ -23,8 +25,10 @@ __all__ = ["add_parser", "run"]
 
 EPILOG = """examples:
   spherekit viz flow.flo flow.png                       # Middlebury colour wheel, seam-continuous
+  spherekit viz flow.flo flow.png --legend              # with the colour wheel and its radius in the picture
   spherekit viz flow.flo flow.png --max-radius 20       # fixed saturation radius (px) to compare images
   spherekit viz pred.flo pred.png --gt gt.flo           # also pred_error.png: EPE map on the KITTI scale
+  spherekit viz pred.flo pred.png --gt gt.flo --error-metric sepe --legend   # angular error map, colour bar in mrad
 
 Flow files: .flo, .pfm, .npy, .npz, KITTI 16-bit .png. Output: .png or .jpg."""
 
@@ -41,9 +45,18 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--error-out", metavar="PATH",
                    help="where the error map goes (default: OUT with '_error' before the extension)")
     p.add_argument("--max-radius", type=float, metavar="R",
-                   help="flow magnitude (px) shown fully saturated (default: the flow's largest magnitude)")
-    p.add_argument("--error-scale", type=float, default=1.0, metavar="S",
-                   help="EPE (px) of one unit of the error-map bins (default: 1)")
+                   help=f"flow magnitude (px) shown fully saturated (default: the {SATURATION_PERCENTILE:g}th "
+                        "percentile of the magnitudes, pixels weighted by solid angle: "
+                        "spherekit.viz.saturation_radius)")
+    p.add_argument("--legend", action="store_true",
+                   help="add the colour wheel with its saturation radius (flow) and a colour bar with the bin "
+                        "edges and unit (error map) to the right of the pictures")
+    p.add_argument("--error-metric", choices=("epe", "sepe"), default="epe",
+                   help="error shown by the error map: endpoint error (px) or spherical endpoint error "
+                        "(geodesic angle; colour bar in mrad) (default: epe)")
+    p.add_argument("--error-scale", type=float, default=ERROR_SCALE_PX, metavar="S",
+                   help="error of one unit of the error-map bins: px for epe, equatorial pixels (2 pi / W rad) "
+                        "for sepe (default: 1, as in spherekit demo)")
     p.set_defaults(handler=run)
     return p
 
@@ -59,7 +72,8 @@ def _read(path: str, what: str) -> np.ndarray:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``spherekit viz``."""
-    from spherekit.viz import error_map, flow_to_color
+    from spherekit.metrics import epe, sepe
+    from spherekit.viz import error_map, flow_to_color, saturation_radius
 
     out = Path(args.output)
     if out.suffix.lower() not in IMAGE_EXTENSIONS:
@@ -84,19 +98,22 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError("--error-out needs --gt")
     check_writable(outputs, args.force)
     finite = np.isfinite(flow).all(0)
-    radius = args.max_radius
-    if radius is None:
-        mags = np.hypot(flow[0], flow[1])[finite]
-        radius = float(mags.max()) if mags.size and mags.max() > 0 else 1.0
+    radius = saturation_radius(flow) if args.max_radius is None else args.max_radius
     for p in outputs:
         p.parent.mkdir(parents=True, exist_ok=True)
-    write_image(out, np.asarray(flow_to_color(flow, max_radius=radius)))
+    write_image(out, np.asarray(flow_to_color(flow, max_radius=radius, legend=args.legend)))
     H, W = flow.shape[1:]
-    print(f"wrote {out} (flow {H}x{W}, saturated at {radius:.4g} px)")
+    rule = "" if args.max_radius is not None else f", the {SATURATION_PERCENTILE:g}th percentile by solid angle"
+    print(f"wrote {out} (flow {H}x{W}, saturated at {radius:.4g} px{rule})")
     if gt is not None:
         valid = finite & np.isfinite(gt).all(0)
-        write_image(outputs[1], np.asarray(error_map(flow, gt, valid=valid, scale_px=args.error_scale)))
-        epe = np.hypot(*(flow - gt)[:, valid]) if valid.any() else np.array([np.nan])
-        print(f"wrote {outputs[1]} (EPE map; mean EPE {float(epe.mean()):.4g} px over {int(valid.sum())} "
+        write_image(outputs[1], np.asarray(error_map(flow, gt, valid=valid, scale_px=args.error_scale,
+                                                     metric=args.error_metric, legend=args.legend)))
+        if args.error_metric == "epe":
+            err, name, unit = epe(flow, gt), "EPE", "px"
+        else:
+            err, name, unit = 1000.0 * sepe(flow, gt), "SEPE", "mrad"
+        mean = float(err[valid].mean()) if valid.any() else float("nan")
+        print(f"wrote {outputs[1]} ({name} map; mean {name} {mean:.4g} {unit} over {int(valid.sum())} "
               f"valid pixels, unweighted)")
     return 0

@@ -1,4 +1,4 @@
-"""``spherekit viz``: colour coding, error map against a ground truth, errors and --force."""
+"""``spherekit viz``: colour coding, legends, error maps against a ground truth, errors and --force."""
 
 from __future__ import annotations
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from spherekit.io import write_flow
-from spherekit.viz import error_map, flow_to_color
+from spherekit.metrics import epe, sepe
+from spherekit.viz import error_map, flow_to_color, saturation_radius
 
 from .helpers import assert_user_error, read_png, rotation_flow_field, run_cli
 
@@ -22,24 +23,59 @@ def test_colour_coding_equals_flow_to_color(tmp_path, capsys):
     np.testing.assert_array_equal(read_png(tmp_path / "f.png"), flow_to_color(flow, max_radius=5.0))
 
 
-def test_default_radius_is_the_largest_magnitude(tmp_path, capsys):
+def test_default_radius_is_the_library_rule(tmp_path, capsys):
     flow = rotation_flow_field(H, W)
+    flow[:, 3, 4] = np.nan  # ignored by the rule, black in the picture
     write_flow(tmp_path / "f.pfm", flow)
-    assert run_cli(capsys, "viz", tmp_path / "f.pfm", tmp_path / "f.png")[0] == 0
+    code, out, _ = run_cli(capsys, "viz", tmp_path / "f.pfm", tmp_path / "f.png")
+    assert code == 0
     np.testing.assert_array_equal(read_png(tmp_path / "f.png"), flow_to_color(flow))
+    r = saturation_radius(flow)
+    assert r < 0.5 * float(np.nanmax(np.hypot(*flow)))  # not the largest magnitude (next to a pole)
+    assert f"saturated at {r:.4g} px, the 95th percentile by solid angle" in out
+
+
+def _write_pair(tmp_path, region, shift: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(pred, gt)``: a rotation flow and a copy shifted by ``shift`` px in ``region``, as pred.flo and gt.flo."""
+    gt = rotation_flow_field(H, W)
+    pred = gt.copy()
+    pred[region] += shift
+    write_flow(tmp_path / "gt.flo", gt)
+    write_flow(tmp_path / "pred.flo", pred)
+    return pred, gt
+
+
+def test_legend_pictures_equal_the_library(tmp_path, capsys):
+    pred, gt = _write_pair(tmp_path, np.s_[:, 2:5, 3:9], 0.7)
+    code, _, err = run_cli(capsys, "viz", tmp_path / "pred.flo", tmp_path / "p.png", "--gt", tmp_path / "gt.flo",
+                           "--legend")
+    assert code == 0, err
+    np.testing.assert_array_equal(read_png(tmp_path / "p.png"), flow_to_color(pred, legend=True))
+    np.testing.assert_array_equal(read_png(tmp_path / "p_error.png"), error_map(pred, gt, legend=True))
+    code, _, err = run_cli(capsys, "viz", tmp_path / "pred.flo", tmp_path / "q.png", "--max-radius", "3",
+                           "--legend")
+    assert code == 0, err
+    np.testing.assert_array_equal(read_png(tmp_path / "q.png"), flow_to_color(pred, max_radius=3.0, legend=True))
+
+
+def test_sepe_error_map(tmp_path, capsys):
+    pred, gt = _write_pair(tmp_path, np.s_[0], 0.8)
+    code, out, err = run_cli(capsys, "viz", tmp_path / "pred.flo", tmp_path / "p.png", "--gt", tmp_path / "gt.flo",
+                             "--error-metric", "sepe", "--error-scale", "0.5")
+    assert code == 0, err
+    np.testing.assert_array_equal(read_png(tmp_path / "p_error.png"),
+                                  error_map(pred, gt, metric="sepe", scale_px=0.5))
+    assert f"mean SEPE {1000 * float(sepe(pred, gt).mean()):.4g} mrad over {H * W} valid pixels" in out
 
 
 def test_error_map_against_ground_truth(tmp_path, capsys):
-    gt = rotation_flow_field(H, W)
-    pred = gt.copy()
-    pred[:, 2:5, 3:9] += 3.0
-    write_flow(tmp_path / "gt.flo", gt)
-    write_flow(tmp_path / "pred.flo", pred)
+    pred, gt = _write_pair(tmp_path, np.s_[:, 2:5, 3:9], 3.0)
     code, out, err = run_cli(capsys, "viz", tmp_path / "pred.flo", tmp_path / "pred.png", "--gt", tmp_path / "gt.flo")
     assert code == 0, err
     np.testing.assert_array_equal(read_png(tmp_path / "pred_error.png"), error_map(pred, gt))
     expected = 3 * np.sqrt(2) * 18 / (H * W)
     assert f"mean EPE {expected:.4g} px" in out
+    assert f"mean EPE {float(epe(pred, gt).mean()):.4g} px" in out  # the metrics module's number
     code, _, err = run_cli(capsys, "viz", tmp_path / "pred.flo", tmp_path / "p2.png", "--gt", tmp_path / "gt.flo",
                            "--error-out", tmp_path / "e.png", "--error-scale", "2")
     assert code == 0, err
@@ -61,6 +97,7 @@ def test_force_checks_both_outputs_first(tmp_path, capsys):
     (["--max-radius", "x"], "invalid float value"),
     (["--error-out", "e.png"], "--error-out needs --gt"),
     (["--gt", "missing.flo"], "ground-truth flow not found"),
+    (["--gt", "f.flo", "--error-metric", "angular"], "invalid choice: 'angular'"),
 ])
 def test_bad_options(tmp_path, capsys, extra, fragment):
     write_flow(tmp_path / "f.flo", rotation_flow_field(H, W))
