@@ -31,10 +31,11 @@ OUTPUT_FILES: dict[str, str] = {
     "image1_orthogonal.png": "frame 1 in the PriOr orthogonal view (rotate_erp by R_ORTHO)",
     "flow.flo": "exact ground-truth flow, primitive view",
     "flow_orthogonal.flo": "exact ground-truth flow, orthogonal view",
-    "flow.png": "colour coding of the primitive-view flow",
+    "flow.png": "colour coding of the primitive-view flow, with its colour wheel and radius",
     "flow_orthogonal.png": "colour coding of the orthogonal-view flow (same scale)",
     "pred.flo": "a perturbed 'prediction' of the primitive-view flow",
-    "pred_error.png": "EPE map of the prediction (KITTI scale)",
+    "pred_error.png": "EPE map of the prediction (KITTI palette), with its colour bar in px",
+    "pred_error_sepe.png": "SEPE map of the prediction (same bins in equatorial px), colour bar in mrad",
     "error_vs_latitude.png": "mean EPE and angular error of the prediction per latitude band",
 }
 
@@ -72,10 +73,9 @@ def _to_uint8(image: np.ndarray) -> np.ndarray:
 
 
 def _epe_stats(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
-    from spherekit.flowfields import wrap_flow
+    from spherekit.metrics import epe
 
-    d = np.asarray(wrap_flow(np.asarray(a, np.float64) - np.asarray(b, np.float64)))
-    e = np.hypot(d[0], d[1])
+    e = epe(np.asarray(a, np.float64), np.asarray(b, np.float64), wrap=True)
     return {"mean": float(e.mean()), "p99": float(np.percentile(e, 99)), "max": float(e.max())}
 
 
@@ -99,7 +99,7 @@ def run_demo(out: Path, size: int = DEFAULT_SIZE, *, seed: int = 0, force: bool 
     from spherekit.data import render_pair
     from spherekit.flowfields import flow_to_orthogonal, flow_to_primitive
     from spherekit.io import write_flow
-    from spherekit.viz import error_map, flow_to_color
+    from spherekit.viz import add_title, error_map, flow_to_color, saturation_radius
 
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 8:
         raise CLIError(f"--size must be an integer >= 8, got {size!r}")
@@ -125,11 +125,12 @@ def run_demo(out: Path, size: int = DEFAULT_SIZE, *, seed: int = 0, force: bool 
     write_image(paths["image1_orthogonal.png"], sk.orthogonal_view(_to_uint8(pair["image1"])))
     write_flow(paths["flow.flo"], flow)
     write_flow(paths["flow_orthogonal.flo"], flow_o)
-    # colour scale, the same for both views: the 90th percentile magnitude (near a pole a small tilt moves
-    # pixels by up to W/2 and the largest magnitude would wash out everything else)
-    radius = float(np.percentile(np.concatenate([np.hypot(*flow).ravel(), np.hypot(*flow_o).ravel()]), 90))
-    write_image(paths["flow.png"], flow_to_color(flow, max_radius=radius))
-    write_image(paths["flow_orthogonal.png"], flow_to_color(flow_o, max_radius=radius))
+    # one colour scale for both views, by the library's default rule over both flows
+    radius = saturation_radius(np.stack([flow, flow_o]))
+    write_image(paths["flow.png"], add_title(flow_to_color(flow, max_radius=radius, legend=True),
+                                             "ground-truth flow, primitive view"))
+    write_image(paths["flow_orthogonal.png"], add_title(flow_to_color(flow_o, max_radius=radius, legend=True),
+                                                        "ground-truth flow, orthogonal view (same scale)"))
     seconds["views"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -141,9 +142,14 @@ def run_demo(out: Path, size: int = DEFAULT_SIZE, *, seed: int = 0, force: bool 
 
     t = time.perf_counter()
     rng = np.random.default_rng(seed)
-    pred = flow + rng.normal(0.0, _NOISE_PX, size=flow.shape)
+    # rounded to float32 as pred.flo stores it: the pictures and numbers are those of the file
+    pred = (flow + rng.normal(0.0, _NOISE_PX, size=flow.shape)).astype(np.float32).astype(np.float64)
     write_flow(paths["pred.flo"], pred)
-    write_image(paths["pred_error.png"], error_map(pred, flow, scale_px=0.5))
+    write_image(paths["pred_error.png"], add_title(error_map(pred, flow, valid=pair["valid"], legend=True),
+                                                   f"EPE of pred.flo ({_NOISE_PX} px noise per component)"))
+    write_image(paths["pred_error_sepe.png"],
+                add_title(error_map(pred, flow, valid=pair["valid"], metric="sepe", legend=True),
+                          "SEPE of pred.flo: smaller angles near the poles"))
     metrics = _region_metrics(pred, flow, pair["valid"])
     seconds["evaluate"] = time.perf_counter() - t
 
@@ -177,15 +183,21 @@ def _plot(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray, path: Path) -> bo
     ax.set_title(f"{_NOISE_PX} px noise in every pixel: equal EPE, smaller angle near the poles", fontsize=9)
     for a in ax.figure.axes:  # EPE axis and the twin angular axis
         a.set_ylim(bottom=0.0)
+    # both curves lie in the upper half once the axes start at 0: the legend goes below them
+    handles = [h for a in ax.figure.axes for h in a.get_legend_handles_labels()[0]]
+    ax.legend(handles=handles, loc="lower center", fontsize="small")
     ax.figure.savefig(path, dpi=120)
     return True
 
 
 def _report(result: dict[str, Any], out: Path, plotted: bool, echo: Any) -> None:
+    from spherekit.viz import SATURATION_PERCENTILE
+
     H, W = result["size"]
     echo(f"spherekit demo: synthetic room, {H} x {W} ERP, camera turned {_ROTATION_DEG[0]:g} deg / "
          f"{_ROTATION_DEG[1]:g} deg (yaw/pitch) and moved {np.linalg.norm(_TRANSLATION_M):.2f} m "
-         f"(flow colours saturate at {result['max_flow_px']:.1f} px, the 90th percentile)")
+         f"(flow colours saturate at {result['max_flow_px']:.3g} px, the {SATURATION_PERCENTILE:g}th percentile "
+         "by solid angle of both views)")
     echo(f"wrote {len(result['files'])} files to {out}/:")
     for p in result["files"]:
         echo(f"  {p.name:<24} {OUTPUT_FILES[p.name]}")

@@ -1,4 +1,4 @@
-"""``spherekit demo``: every file written, sensible numbers, --force, no torch needed."""
+"""``spherekit demo``: every file written, readable pictures, sensible numbers, --force, no torch needed."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import pytest
 import spherekit as sk
 from spherekit.cli.demo import OUTPUT_FILES, run_demo
 from spherekit.io import read_flow
+from spherekit.viz import error_map, flow_to_color, saturation_radius
 
 from .helpers import assert_user_error, read_png, run_cli
 
@@ -90,7 +91,39 @@ def test_demo_runs_without_torch(tmp_path, blocked):
     res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     if "matplotlib" in blocked:  # the plot is skipped, with a note; everything else is written
-        assert "wrote 9 files" in res.stdout and "matplotlib is not installed" in res.stdout
+        assert f"wrote {len(OUTPUT_FILES) - 1} files" in res.stdout and "matplotlib is not installed" in res.stdout
         assert not (tmp_path / "demo" / "error_vs_latitude.png").exists()
     else:
-        assert "wrote 10 files" in res.stdout
+        assert f"wrote {len(OUTPUT_FILES)} files" in res.stdout
+
+
+def _bottom_left(png: np.ndarray, image: np.ndarray) -> np.ndarray:
+    """The block of ``png`` where ``image`` sits under the title (bottom left)."""
+    return png[:, png.shape[1] - image.shape[1]:, :image.shape[2]]
+
+
+def test_demo_pictures_carry_their_legends(tmp_path, capsys):
+    """Titles, colour wheels and colour bars are in the pictures; the colours follow the library's rules."""
+    r = run_demo(tmp_path / "demo", 16, echo=lambda line: None)
+    out = tmp_path / "demo"
+    flow, flow_o = read_flow(out / "flow.flo"), read_flow(out / "flow_orthogonal.flo")
+    pred = read_flow(out / "pred.flo")
+    radius = saturation_radius(np.stack([flow, flow_o]))  # the default rule, over both views
+    assert r["max_flow_px"] == radius
+    for name, f in (("flow.png", flow), ("flow_orthogonal.png", flow_o)):
+        png, expected = read_png(out / name), flow_to_color(f, max_radius=radius, legend=True)
+        assert png.shape[1] > expected.shape[1]  # a title above
+        np.testing.assert_array_equal(_bottom_left(png, expected), expected)
+    for name, metric in (("pred_error.png", "epe"), ("pred_error_sepe.png", "sepe")):
+        png, expected = read_png(out / name), error_map(pred, flow, metric=metric, legend=True)
+        np.testing.assert_array_equal(_bottom_left(png, expected), expected)
+    # the same data through `spherekit viz --gt --legend` gives the same error map and colour bar
+    code, _, err = run_cli(capsys, "viz", out / "pred.flo", tmp_path / "p.png", "--gt", out / "flow.flo", "--legend")
+    assert code == 0, err
+    np.testing.assert_array_equal(_bottom_left(read_png(out / "pred_error.png"), read_png(tmp_path / "p_error.png")),
+                                  read_png(tmp_path / "p_error.png"))
+    code, _, err = run_cli(capsys, "viz", out / "flow.flo", tmp_path / "f.png", "--legend", "--max-radius",
+                           repr(radius))
+    assert code == 0, err
+    np.testing.assert_array_equal(_bottom_left(read_png(out / "flow.png"), read_png(tmp_path / "f.png")),
+                                  read_png(tmp_path / "f.png"))
