@@ -1,6 +1,6 @@
-"""Generate the figures of docs/conventions.md (run: python docs/make_figures.py).
+"""Generate the figures of docs/conventions.md and docs/flows.md (run: python docs/make_figures.py).
 
-Figures are written to docs/figures/. Only numpy, matplotlib and spherekit are needed.
+Figures are written to docs/figures/. Only numpy, matplotlib, pillow and spherekit are needed.
 """
 
 from __future__ import annotations
@@ -91,6 +91,38 @@ def figure_orthogonal_view(path: Path) -> None:
     plt.close(fig)
 
 
+def _stack(images: list[np.ndarray], gap: int = 8) -> np.ndarray:
+    """uint8 ``(3, h, w)`` pictures one under the other, left-aligned, on white."""
+    width = max(im.shape[2] for im in images)
+    out = np.full((3, sum(im.shape[1] for im in images) + gap * (len(images) - 1), width), 255, np.uint8)
+    y = 0
+    for im in images:
+        out[:, y:y + im.shape[1], :im.shape[2]] = im
+        y += im.shape[1] + gap
+    return out
+
+
+def figure_flow_pictures(path: Path) -> None:
+    """The pictures of spherekit.viz as they come out: flows with their colour wheel, error maps with colour bars."""
+    from spherekit.data import render_pair
+    from spherekit.viz import add_title, error_map, flow_to_color, save_png
+
+    H, W = 128, 256
+    Q = sk.euler_to_matrix(np.array([8.0, 4.0, 0.0]), "zyx", frame="intrinsic", degrees=True)
+    rot = np.asarray(sk.rotation_flow(Q, H, W))
+    pair = render_pair(H, W, rotation=np.asarray(sk.euler_to_matrix(np.array([6.0, 3.0, 0.0]), "zyx",
+                                                                      frame="intrinsic", degrees=True)),
+                       translation=np.array([0.12, 0.05, 0.0]), seed=0)
+    flow = pair["flow"].astype(np.float64)
+    pred = flow + np.random.default_rng(0).normal(0.0, 0.5, flow.shape)
+    save_png(path, _stack([
+        add_title(flow_to_color(rot, legend=True), "rotation_flow, yaw 8°, pitch 4°"),
+        add_title(flow_to_color(flow, legend=True), "render_pair: rotation and translation"),
+        add_title(error_map(pred, flow, legend=True), "error_map: 0.5 px noise, EPE"),
+        add_title(error_map(pred, flow, metric="sepe", legend=True), "metric='sepe': smaller angles at the poles"),
+    ]))
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, default=OUT)
@@ -98,7 +130,9 @@ def main(argv: list[str] | None = None) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     figure_pixel_grid(args.out / "pixel_grid.png")
     figure_orthogonal_view(args.out / "orthogonal_view.png")
-    print(f"wrote {args.out / 'pixel_grid.png'} and {args.out / 'orthogonal_view.png'}")
+    figure_flow_pictures(args.out / "flow_pictures.png")
+    print(f"wrote {args.out / 'pixel_grid.png'}, {args.out / 'orthogonal_view.png'} and "
+          f"{args.out / 'flow_pictures.png'}")
 
 
 if __name__ == "__main__":
