@@ -26,3 +26,4 @@ def test_figure_script_runs(tmp_path):
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "pixel_grid.png").stat().st_size > 10_000
     assert (tmp_path / "orthogonal_view.png").stat().st_size > 10_000
+    assert (tmp_path / "flow_pictures.png").stat().st_size > 10_000
