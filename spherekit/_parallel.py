@@ -1,40 +1,88 @@
-"""Which build of a compiled kernel to run: numba's parallel one, or its serial twin after a fork.
+"""Which build of a compiled kernel to run: numba's parallel one, or its serial twin in a worker process.
 
-GNU OpenMP (numba's ``omp`` threading layer) aborts in a process forked after
-its thread pool started ("fork() called from a process already using GNU
-OpenMP"), which is what torch DataLoader workers are. Every parallel kernel of
-spherekit therefore has a serial build of the same code, and this module
-decides: the first process that runs a parallel kernel owns the pool; any other
-process id (a forked child) runs the serial builds.
+GNU OpenMP (numba's `omp` threading layer) kills a process forked after its
+thread pool started ("fork() called from a process already using GNU OpenMP,
+this is unsafe") as soon as the child enters a parallel region, and torch
+DataLoader workers are such children. Whoever started the pool (a spherekit
+kernel, the user's own numba-parallel code, a renderer) does not matter, so
+the rule does not ask; every parallel kernel of spherekit has a serial build
+of the same code (`twin_kernels`), and `parallel_allowed` picks the parallel
+one only in the process that imported spherekit. The serial builds run
+
+* in any process forked after the import (detected by `os.register_at_fork`, and
+  by the process id recorded at import for forks that bypass Python);
+* in a multiprocessing child that imports spherekit while its numba thread pool
+  is already started (then it was inherited from the parent it was forked from);
+* in a torch DataLoader worker, however it was started (the workers share the cores).
+
+One worker per core is the better split of the machine anyway.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import types
 from typing import Any, Callable
 
 __all__ = ["parallel_allowed", "twin_kernels"]
 
-_OWNER: list[int] = []
+_IMPORT_PID = os.getpid()
+#: set in a child forked after this module was imported
+_FORKED = [False]
+#: (pid, decision) of the last `parallel_allowed` answer
+_DECISION: list[tuple[int, bool]] = []
+
+
+def _numba_pool_started() -> bool:
+    parallel = sys.modules.get("numba.np.ufunc.parallel")
+    return bool(getattr(parallel, "_is_initialized", False))
+
+
+def _inherited_pool() -> bool:
+    if not _numba_pool_started():
+        return False
+    import multiprocessing
+
+    return multiprocessing.parent_process() is not None
+
+
+_INHERITED = _inherited_pool()
+
+
+def _after_fork_in_child() -> None:
+    _FORKED[0] = True
+    _DECISION.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
+def _in_dataloader_worker() -> bool:
+    data = sys.modules.get("torch.utils.data")
+    info = getattr(data, "get_worker_info", None)
+    return info is not None and info() is not None
 
 
 def parallel_allowed() -> bool:
-    """True in the process that started (or may start) numba's thread pool; False in a child forked after it."""
+    """True in the process that imported spherekit; False in forked children and DataLoader workers (module docs)."""
     pid = os.getpid()
-    if not _OWNER:
-        _OWNER.append(pid)
-    return _OWNER[0] == pid
+    if _DECISION and _DECISION[0][0] == pid:
+        return _DECISION[0][1]
+    ok = not _FORKED[0] and pid == _IMPORT_PID and not _INHERITED and not _in_dataloader_worker()
+    _DECISION[:] = [(pid, ok)]
+    return ok
 
 
 def twin_kernels(body: Callable[..., Any], namespace: dict[str, Any], tag: str = "",
                  **njit_options: Any) -> Callable[..., Any]:
-    """Compile ``body`` (which uses ``prange``) twice and return a caller that picks the build per process.
+    """Compile `body` (which uses `prange`) twice and return a caller that picks the build per process.
 
-    ``namespace`` is the module globals the body sees (kernels can be specialised by
-    passing different compile-time constants, each with its own ``tag``). All builds
+    `namespace` is the module globals the body sees (kernels can be specialised by
+    passing different compile-time constants, each with its own `tag`). All builds
     are distinct Python functions, so numba's on-disk cache, keyed by qualified name,
-    keeps them apart.
+    keeps them apart. The caller's `builds` attribute holds `[parallel, serial]`.
     """
     from numba import njit
 

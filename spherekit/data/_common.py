@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-_IMPORT_PID = os.getpid()
 
 __all__ = ["LayoutError", "PairDataset", "make_sample", "read_image"]
 
@@ -74,16 +71,9 @@ def make_sample(
         from ..flowfields import flow_to_orthogonal
 
         H, W = flow.shape[-2:]
-        if os.getpid() != _IMPORT_PID:
-            # A forked process (a DataLoader worker) must not enter the multi-threaded numba
-            # sampler its parent may have used (GNU OpenMP aborts it): use the torch kernel
-            # (selected for tensors that require grad) and the numpy kernel instead.
-            fo = flow_to_orthogonal(torch.from_numpy(flow).requires_grad_(True)).detach().numpy()
-            kernel = "numpy"
-        else:
-            fo, kernel = flow_to_orthogonal(flow), "auto"
-        out["flow_orthogonal"] = torch.from_numpy(np.ascontiguousarray(fo, np.float32))
-        vo = SamplingGrid.from_rotation(R_ORTHO, H, W)(valid.astype(np.float32)[None], "nearest", kernel=kernel)[0]
+        # DataLoader workers run the serial builds of the compiled kernels (spherekit._parallel)
+        out["flow_orthogonal"] = torch.from_numpy(np.ascontiguousarray(flow_to_orthogonal(flow), np.float32))
+        vo = SamplingGrid.from_rotation(R_ORTHO, H, W)(valid.astype(np.float32)[None], "nearest")[0]
         out["valid_orthogonal"] = torch.from_numpy(np.ascontiguousarray(vo, np.float32))
     if extra:
         out.update(extra)

@@ -4,7 +4,8 @@ One pass per pixel: cast its ``ss × ss`` sub-rays, texture and shade the hits,
 average. It implements exactly the rules of the numpy path in
 :mod:`spherekit.data.render` / :mod:`~spherekit.data.scene` /
 :mod:`~spherekit.data.textures` (tests check that both agree), in float64
-scalar arithmetic.
+scalar arithmetic. Both kernels are row-parallel with a serial twin that
+forked processes (DataLoader workers) run: the fork rule of `spherekit._parallel`.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ import math
 
 import numpy as np
 from numba import njit, prange
+
+from .._parallel import twin_kernels
 
 
 @njit(cache=True, inline="always")
@@ -196,29 +199,16 @@ def _lon_tables(Ws):
     return cos_lon, sin_lon
 
 
-@njit(parallel=True, cache=True)
-def _render_parallel(H, W, ss, M, o, lo, hi, sc, sr, blo, bhi, data, offsets, size, nlev, texel, light, out):
+def _render_body(H, W, ss, M, o, lo, hi, sc, sr, blo, bhi, data, offsets, size, nlev, texel, light, out):
+    """Fill `out (H, W, 3)` float32 with the supersampled, clipped render (`M` = (C R)ᵀ), one row per task."""
     cos_lon, sin_lon = _lon_tables(W * ss)
     for n in prange(H):
         _render_row(n, H, W, ss, M, o, lo, hi, sc, sr, blo, bhi, data, offsets, size, nlev, texel, light,
                     cos_lon, sin_lon, out)
 
 
-@njit(cache=True)
-def _render_serial(H, W, ss, M, o, lo, hi, sc, sr, blo, bhi, data, offsets, size, nlev, texel, light, out):
-    cos_lon, sin_lon = _lon_tables(W * ss)
-    for n in range(H):
-        _render_row(n, H, W, ss, M, o, lo, hi, sc, sr, blo, bhi, data, offsets, size, nlev, texel, light,
-                    cos_lon, sin_lon, out)
-
-
-def render_kernel(*args, parallel=True):
-    """Fill ``out (H, W, 3)`` float32 with the supersampled, clipped render (``M`` = (C R)ᵀ).
-
-    ``parallel=False`` runs the single-threaded build (no OpenMP/TBB thread pool), which
-    is safe in forked processes such as torch ``DataLoader`` workers.
-    """
-    (_render_parallel if parallel else _render_serial)(*args)
+#: parallel, and a serial twin for forked processes and DataLoader workers (see spherekit._parallel)
+render_kernel = twin_kernels(_render_body, globals())
 
 
 @njit(cache=True)
@@ -259,20 +249,11 @@ def _flow_row(n, H, W, M1, o1, M2, o2, lo, hi, sc, sr, blo, bhi, flow, depth, va
         valid[n, m] = vis
 
 
-@njit(parallel=True, cache=True)
-def _flow_parallel(H, W, M1, o1, M2, o2, lo, hi, sc, sr, blo, bhi, flow, depth, valid):
+def _flow_body(H, W, M1, o1, M2, o2, lo, hi, sc, sr, blo, bhi, flow, depth, valid):
+    """Exact flow at pixel centres: `M1 = (C₁ R)ᵀ` casts, `M2 = C₂ R` maps `P − o₂` to the view."""
     objects = sr.shape[0] + blo.shape[0] > 0
     for n in prange(H):
         _flow_row(n, H, W, M1, o1, M2, o2, lo, hi, sc, sr, blo, bhi, flow, depth, valid, objects)
 
 
-@njit(cache=True)
-def _flow_serial(H, W, M1, o1, M2, o2, lo, hi, sc, sr, blo, bhi, flow, depth, valid):
-    objects = sr.shape[0] + blo.shape[0] > 0
-    for n in range(H):
-        _flow_row(n, H, W, M1, o1, M2, o2, lo, hi, sc, sr, blo, bhi, flow, depth, valid, objects)
-
-
-def flow_kernel(*args, parallel=True):
-    """Exact flow at pixel centres: ``M1 = (C₁ R)ᵀ`` casts, ``M2 = C₂ R`` maps ``P − o₂`` to the view."""
-    (_flow_parallel if parallel else _flow_serial)(*args)
+flow_kernel = twin_kernels(_flow_body, globals())

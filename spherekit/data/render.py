@@ -23,7 +23,6 @@ the endpoint as ``Rᵀ P'``: its ground truth is rendered, not converted.
 
 from __future__ import annotations
 
-import os
 from functools import lru_cache
 from typing import Any
 
@@ -40,19 +39,6 @@ except ImportError:  # pragma: no cover - exercised only without numba
     _render_numba = None
 
 __all__ = ["camera_flow", "render_pair", "render_view"]
-
-_IMPORT_PID = os.getpid()
-
-
-def _threads_ok() -> bool:
-    """Multi-threaded kernels only in the process that imported the module.
-
-    Thread pools (GNU OpenMP in particular) are not fork-safe: a forked child, e.g. a torch
-    ``DataLoader`` worker, that enters a parallel region its parent already used is killed.
-    Forked children therefore use the single-threaded compiled kernels (one worker per core
-    is the better split anyway).
-    """
-    return os.getpid() == _IMPORT_PID
 
 _CHUNK = 1 << 16
 
@@ -174,8 +160,7 @@ def render_view(
         _render_numba.render_kernel(
             H, W, ss, np.ascontiguousarray((C @ R).T), o, scene.room_lo, scene.room_hi,
             scene.sphere_center, scene.sphere_radius, scene.box_lo, scene.box_hi,
-            a.data, a.offsets, a.size, a.levels, a.texel.astype(np.float64), scene.light.astype(np.float64), img,
-            parallel=_threads_ok())
+            a.data, a.offsets, a.size, a.levels, a.texel.astype(np.float64), scene.light.astype(np.float64), img)
         return np.ascontiguousarray(img.transpose(2, 0, 1))
     rays = _rays(H * ss, W * ss, "float32")
     M = (C @ R).T.astype(np.float32)
@@ -243,7 +228,7 @@ def camera_flow(
         valid = np.empty((H, W), bool)
         _render_numba.flow_kernel(H, W, np.ascontiguousarray((C1 @ R).T), o1, np.ascontiguousarray(C2 @ R), o2,
                                   scene.room_lo, scene.room_hi, scene.sphere_center, scene.sphere_radius,
-                                  scene.box_lo, scene.box_hi, flow, depth, valid, parallel=_threads_ok())
+                                  scene.box_lo, scene.box_hi, flow, depth, valid)
         return {"flow": flow.astype(np.float32), "depth": depth.astype(np.float32), "valid": valid}
     d = _rays(H, W, "float64") @ (C1 @ R).T
     dist = cast_rays(scene, o1, d, normals=False).dist

@@ -149,16 +149,16 @@ def test_serial_and_parallel_kernels_agree():
         pytest.skip("numba not installed")
     s = make_scene(2, "objects", texture_size=32)
     outs = []
-    for par in (True, False):
+    for k in (0, 1):  # the parallel build, then its serial twin (what forked workers run)
         img = np.empty((8, 16, 3), np.float32)
         a = s.atlas
-        K.render_kernel(8, 16, 2, np.eye(3), np.zeros(3), s.room_lo, s.room_hi, s.sphere_center, s.sphere_radius,
-                        s.box_lo, s.box_hi, a.data, a.offsets, a.size, a.levels, a.texel.astype(np.float64),
-                        s.light, img, parallel=par)
+        K.render_kernel.builds[k](8, 16, 2, np.eye(3), np.zeros(3), s.room_lo, s.room_hi, s.sphere_center,
+                                  s.sphere_radius, s.box_lo, s.box_hi, a.data, a.offsets, a.size, a.levels,
+                                  a.texel.astype(np.float64), s.light, img)
         flow, depth, valid = np.empty((2, 8, 16)), np.empty((8, 16)), np.empty((8, 16), bool)
         M2 = sk.rotation_z(0.1)
-        K.flow_kernel(8, 16, np.eye(3), np.zeros(3), M2, np.array([0.1, 0, 0]), s.room_lo, s.room_hi,
-                      s.sphere_center, s.sphere_radius, s.box_lo, s.box_hi, flow, depth, valid, parallel=par)
+        K.flow_kernel.builds[k](8, 16, np.eye(3), np.zeros(3), M2, np.array([0.1, 0, 0]), s.room_lo, s.room_hi,
+                                s.sphere_center, s.sphere_radius, s.box_lo, s.box_hi, flow, depth, valid)
         outs.append((img, flow, depth, valid))
     for a, b in zip(*outs):
         np.testing.assert_array_equal(a, b)
