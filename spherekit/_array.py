@@ -1,34 +1,61 @@
-"""Array-backend helpers shared by every module (numpy and torch through the array API).
+"""Array-backend helpers and the one validation layer of spherekit's public functions.
 
 spherekit writes its math once against the array API standard (via
-``array-api-compat``); only the sampling kernels differ per backend. This
-module holds the small amount of glue: namespace lookup, dtype rules and the
-argument checks that produce spherekit's error messages.
+`array-api-compat`); only the sampling kernels differ per backend. This module
+holds that glue (namespace lookup, dtype rules) and the argument checks behind
+every error message, so that every public function applies the same rules
+(docs/conventions.md, "Input arrays" and "Non-finite values"):
+
+* arrays are numpy arrays or torch tensors (nested lists only where a docstring says so);
+* their values are real: complex → `TypeError` (never silently truncated to the real
+  part), object / string / bytes / datetime dtypes → `TypeError`; boolean only where
+  a docstring says so (masks);
+* numpy arrays of non-native byte order (what `np.load` of a big-endian file gives)
+  are accepted and converted at the kernel boundaries: results are in native order;
+* float16 / bfloat16 tensors are computed in float32 and images come back in their dtype;
+* an empty batch or empty positions give an empty result of the documented shape;
+  an image plane with no pixel (`H` or `W` = 0) is a `ValueError`;
+* messages name the argument, what was expected and what was received.
 """
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any
 
 import numpy as np
 from array_api_compat import array_namespace, is_torch_array
 
 __all__ = [
+    "REAL",
+    "REAL_OR_BOOL",
     "array_namespace",
     "is_torch",
+    "dtype_kind",
     "float_dtype",
     "as_float",
     "asarray_like",
+    "native",
+    "to_numpy",
     "check_array",
+    "check_choice",
+    "check_dtype",
+    "check_flag",
     "check_image",
+    "check_number",
     "check_size",
     "check_positions",
     "round_to_dtype",
 ]
 
+#: dtype kinds (numpy's letters) of real numeric data, with and without booleans
+REAL = "iuf"
+REAL_OR_BOOL = "biuf"
+
 
 def is_torch(x: Any) -> bool:
-    """True when ``x`` is a ``torch.Tensor`` (torch need not be installed)."""
+    """True when `x` is a `torch.Tensor` (torch need not be installed)."""
     return is_torch_array(x)
 
 
@@ -37,29 +64,83 @@ def _check_type(x: Any, name: str) -> None:
         raise TypeError(f"{name} must be a numpy array or a torch tensor, got {type(x).__name__}")
 
 
+def dtype_kind(x: Any) -> str:
+    """numpy's kind letter of the dtype of `x` (numpy or torch): `b`, `i`, `u`, `f`, `c`, or `O` for the rest.
+
+    Torch dtypes without a numpy kind (quantized types) report `O`.
+    """
+    if is_torch(x):
+        import torch
+
+        dt = x.dtype
+        if dt == torch.bool:
+            return "b"
+        if dt.is_complex:
+            return "c"
+        if dt.is_floating_point:
+            return "f"
+        if dt == torch.uint8 or dt in _torch_uints(torch):
+            return "u"
+        if dt in (torch.int8, torch.int16, torch.int32, torch.int64):
+            return "i"
+        return "O"
+    return np.dtype(x.dtype).kind
+
+
+def _torch_uints(torch: Any) -> tuple[Any, ...]:
+    return tuple(getattr(torch, n) for n in ("uint16", "uint32", "uint64") if hasattr(torch, n))
+
+
+def _kinds_words(kinds: str) -> str:
+    words = [w for ks, w in (("f", "floating"), ("iu", "integer"), ("b", "boolean")) if any(k in kinds for k in ks)]
+    text = words[0] if len(words) == 1 else ", ".join(words[:-1]) + " or " + words[-1]
+    return text if len(words) == 1 else "real " + text
+
+
+def check_dtype(x: Any, name: str, kinds: str = REAL_OR_BOOL) -> None:
+    """Raise `TypeError` unless the dtype kind of `x` (see `dtype_kind`) is one of `kinds`."""
+    kind = dtype_kind(x)
+    if kind in kinds:
+        return
+    what = "tensor" if is_torch(x) else "array"
+    hint = ""
+    if kind == "c":
+        hint = " (complex values are not accepted: pass the real part explicitly if that is what you mean)"
+    elif kind == "b":
+        hint = " (booleans are not numbers here: convert with .astype(np.uint8) or a float dtype)"
+    raise TypeError(f"{name} must be a {_kinds_words(kinds)} {what}, got dtype {x.dtype}{hint}")
+
+
 def float_dtype(x: Any) -> Any:
-    """The floating dtype results derived from ``x`` get.
+    """The floating dtype results derived from `x` get.
 
     Floating inputs keep their dtype (float16/bfloat16 become float32 for the
-    geometry, which needs the precision); integer and boolean inputs give
-    float64 for numpy and float32 for torch (torch's default on accelerators).
+    geometry, which needs the precision; numpy's non-native byte orders become
+    native); integer and boolean inputs give float64 for numpy and float32 for
+    torch (torch's default on accelerators).
+
+    Raises:
+        TypeError: complex or non-numeric `x`.
     """
-    xp = array_namespace(x)
+    kind = dtype_kind(x)
+    if kind not in REAL_OR_BOOL:
+        raise TypeError(f"expected a real (floating, integer or boolean) array, got dtype {x.dtype}")
     if is_torch(x):
         import torch
 
         if x.dtype in (torch.float32, torch.float64):
             return x.dtype
         return torch.float32
-    if x.dtype in (np.float32, np.float64):
-        return x.dtype
-    if x.dtype == np.float16:
+    dt = np.dtype(x.dtype)
+    if kind == "f" and dt.itemsize in (4, 8):
+        return np.dtype(dt.char)  # native byte order
+    if dt == np.float16:
         return np.dtype(np.float32)
-    return xp.float64
+    return np.dtype(np.float64)
 
 
 def as_float(x: Any, dtype: Any = None) -> Any:
-    """``x`` cast to ``dtype`` (default :func:`float_dtype`), without a copy when possible."""
+    """`x` cast to `dtype` (default `float_dtype(x)`, native byte order), without a copy when possible."""
     xp = array_namespace(x)
     dtype = float_dtype(x) if dtype is None else dtype
     if x.dtype == dtype:
@@ -67,29 +148,61 @@ def as_float(x: Any, dtype: Any = None) -> Any:
     return xp.astype(x, dtype)
 
 
+def native(x: Any) -> Any:
+    """A numpy array in native byte order (converted only when it is not); anything else unchanged.
+
+    The compiled kernels cannot read byte-swapped data; every kernel boundary passes
+    its arrays through this, so non-native input gives native-order results.
+    """
+    if isinstance(x, np.ndarray) and not x.dtype.isnative:
+        return x.astype(x.dtype.newbyteorder("="))
+    return x
+
+
+def to_numpy(x: Any) -> np.ndarray:
+    """`x` as a numpy array in native byte order; tensors are detached and copied to the host.
+
+    Torch floating dtypes that numpy lacks (bfloat16, float8) become float32.
+    """
+    if is_torch(x):
+        import torch
+
+        t = x.detach()
+        if t.dtype.is_floating_point and t.dtype not in (torch.float16, torch.float32, torch.float64):
+            t = t.float()
+        return t.cpu().numpy()
+    return native(np.asarray(x))
+
+
 def asarray_like(value: Any, like: Any, dtype: Any = None) -> Any:
-    """``value`` (array-like, numpy or torch) as an array of ``like``'s type and device."""
+    """`value` (array-like, numpy or torch) as an array of `like`'s type and device."""
     if is_torch(like):
         import torch
 
         if is_torch(value):
             return value.to(device=like.device, dtype=dtype if dtype is not None else value.dtype)
-        return torch.as_tensor(np.asarray(value), device=like.device, dtype=dtype)
+        return torch.as_tensor(to_numpy(value), device=like.device, dtype=dtype)
     if is_torch(value):
-        value = value.detach().cpu().numpy()
+        value = to_numpy(value)
     return np.asarray(value, dtype=dtype)
 
 
-def check_array(x: Any, name: str, *, min_ndim: int = 0, last_dims: tuple[int | None, ...] = ()) -> None:
-    """Raise ``TypeError``/``ValueError`` unless ``x`` is an array of the expected shape.
+def check_array(x: Any, name: str, *, min_ndim: int = 0, last_dims: tuple[int | None, ...] = (),
+                kinds: str = REAL_OR_BOOL, finite: bool = False) -> None:
+    """Raise `TypeError`/`ValueError` unless `x` is an array of the expected kind and shape.
 
     Args:
         x: the value to check.
         name: argument name used in the message.
         min_ndim: minimum number of dimensions.
-        last_dims: required trailing dimensions (``None`` = any size).
+        last_dims: required trailing dimensions (`None` = any size).
+        kinds: accepted dtype kinds (numpy's letters, see `dtype_kind`); default real
+            numbers and booleans, never complex, object, string or datetime.
+        finite: also require every value to be finite (one pass over the data: for
+            small arguments such as rotation matrices and angles).
     """
     _check_type(x, name)
+    check_dtype(x, name, kinds)
     shape = tuple(x.shape)
     need = max(min_ndim, len(last_dims))
     if len(shape) < need:
@@ -102,6 +215,10 @@ def check_array(x: Any, name: str, *, min_ndim: int = 0, last_dims: tuple[int | 
         tail = shape[len(shape) - len(last_dims):]
         if any(d is not None and d != t for d, t in zip(last_dims, tail)):
             raise ValueError(f"{name} must have shape (..., {_fmt(last_dims)[1:-1]}), got shape {shape}")
+    if finite and dtype_kind(x) == "f":
+        xp = array_namespace(x)
+        if not bool(xp.all(xp.isfinite(x))):
+            raise ValueError(f"{name} must be finite, got NaN or infinite entries")
 
 
 def _fmt(dims: tuple[int | None, ...]) -> str:
@@ -109,17 +226,23 @@ def _fmt(dims: tuple[int | None, ...]) -> str:
 
 
 def check_positions(x: Any, y: Any, *, min_ndim: int = 0) -> None:
-    """Check a pair of position arrays ``x``, ``y``: same shape, both numpy or both torch."""
-    check_array(x, "x", min_ndim=min_ndim)
-    check_array(y, "y", min_ndim=min_ndim)
+    """Check a pair of position arrays `x`, `y`: real, same shape, both numpy or both torch (same device).
+
+    Non-finite positions are allowed (they sample NaN, see docs/conventions.md).
+    """
+    check_array(x, "x", min_ndim=min_ndim, kinds=REAL)
+    check_array(y, "y", min_ndim=min_ndim, kinds=REAL)
     if tuple(x.shape) != tuple(y.shape):
         raise ValueError(f"x and y must have the same shape, got {tuple(x.shape)} and {tuple(y.shape)}")
     if is_torch(x) != is_torch(y):
-        raise TypeError("x and y must both be numpy arrays or both torch tensors")
+        raise TypeError("x and y must both be numpy arrays or both torch tensors, "
+                        f"got {type(x).__name__} and {type(y).__name__}")
+    if is_torch(x) and x.device != y.device:
+        raise ValueError(f"x and y must be on the same device, got {x.device} and {y.device}")
 
 
 def round_to_dtype(values: Any, like: Any) -> Any:
-    """Float ``values`` rounded half up and clipped into the integer dtype of ``like`` (numpy or torch)."""
+    """Float `values` rounded half up and clipped into the integer dtype of `like` (numpy or torch)."""
     xp = array_namespace(values)
     if is_torch(like):
         import torch
@@ -131,27 +254,67 @@ def round_to_dtype(values: Any, like: Any) -> Any:
 
 
 def check_image(image: Any, name: str = "image", *, channels: int | None = None) -> None:
-    """Check an image-like array ``(..., C, H, W)`` with numeric (not bool/complex) dtype."""
-    check_array(image, name, min_ndim=3)
+    """Check an image-like array `(..., C, H, W)`: real floating or integer dtype, `H, W >= 1`.
+
+    Booleans, complex and non-numeric dtypes raise `TypeError`; a zero-length batch
+    (or `C = 0`) is accepted and gives empty results.
+    """
+    check_array(image, name, min_ndim=3, kinds=REAL)
     if channels is not None and image.shape[-3] != channels:
         raise ValueError(f"{name} must have {channels} channels in dimension -3, shape (..., {channels}, H, W), "
                          f"got shape {tuple(image.shape)}")
-    if is_torch(image):
-        if image.dtype.is_complex or str(image.dtype) == "torch.bool":
-            raise TypeError(f"{name} must be a real floating or integer tensor, got dtype {image.dtype}")
-    elif image.dtype.kind not in "fiu":
-        raise TypeError(f"{name} must be a real floating or integer array, got dtype {image.dtype}")
     if image.shape[-1] < 1 or image.shape[-2] < 1:
         raise ValueError(f"{name} must have non-empty H and W, got shape {tuple(image.shape)}")
 
 
+def check_choice(value: Any, name: str, choices: Any) -> str:
+    """`value` if it is one of the strings `choices`: `TypeError` for a non-string, `ValueError` for another string."""
+    if not isinstance(value, str):
+        raise TypeError(f"{name} must be one of {sorted(choices)}, got {type(value).__name__} {value!r}")
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {sorted(choices)}, got {value!r}")
+    return value
+
+
+def check_flag(value: Any, name: str) -> bool:
+    """`value` as a Python bool; anything but `True`/`False` (also numpy's) raises `TypeError`."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be True or False, got {type(value).__name__} {value!r}")
+    return bool(value)
+
+
+def check_number(value: Any, name: str, *, integer: bool = False, minimum: float | None = None,
+                 positive: bool = False, finite: bool = True) -> Any:
+    """A real scalar (Python or numpy number, or a 0-d array) checked and returned as a Python int or float.
+
+    Args:
+        value: the value to check.
+        name: argument name used in the message.
+        integer: require an integer (floats such as `3.0` are refused too).
+        minimum: smallest accepted value (inclusive).
+        positive: require a value `> 0`.
+        finite: refuse NaN and infinities.
+
+    Raises:
+        TypeError: not a real number (strings, booleans, complex, arrays with elements).
+        ValueError: NaN/infinite (with `finite`) or out of range.
+    """
+    v = value
+    if (isinstance(v, np.ndarray) or is_torch(v)) and tuple(v.shape) == () and dtype_kind(v) in REAL:
+        v = v.item()
+    kind = "an int" if integer else "a real number"
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral if integer else numbers.Real):
+        raise TypeError(f"{name} must be {kind}, got {type(value).__name__} {value!r}")
+    v = int(v) if integer else float(v)
+    if finite and not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v}")
+    if positive and not v > 0:
+        raise ValueError(f"{name} must be > 0, got {v}")
+    if minimum is not None and not v >= minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {v}")
+    return v
+
+
 def check_size(H: Any, W: Any, names: tuple[str, str] = ("H", "W")) -> tuple[int, int]:
-    """Validate an image size and return it as Python ints."""
-    out = []
-    for v, n in zip((H, W), names):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-            raise TypeError(f"{n} must be an int, got {type(v).__name__}")
-        if v < 1:
-            raise ValueError(f"{n} must be >= 1, got {v}")
-        out.append(int(v))
-    return out[0], out[1]
+    """Validate an image size and return it as Python ints (each an int `>= 1`)."""
+    return check_number(H, names[0], integer=True, minimum=1), check_number(W, names[1], integer=True, minimum=1)

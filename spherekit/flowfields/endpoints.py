@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, is_torch
+from .._array import array_namespace, check_image, dtype_kind, is_torch
 from .._blocks import run_row_blocks
 from ..sampling import sample_erp
 from ._common import (
@@ -177,7 +177,9 @@ def warp_erp(image2: Any, flow: Any, *, mode: str = "bilinear") -> Any:
 
     Returns:
         ``(*broadcast(batch, fbatch), C, H, W)`` of ``image2``'s type and dtype;
-        differentiable in torch with respect to the image and the flow.
+        differentiable in torch with respect to the image and the flow. Pixels whose
+        flow is NaN or infinite (the way to mark invalid flow) are NaN; an integer
+        ``image2`` with such a flow raises ``ValueError`` (it cannot hold NaN).
 
     Examples:
         >>> import numpy as np
@@ -186,6 +188,7 @@ def warp_erp(image2: Any, flow: Any, *, mode: str = "bilinear") -> Any:
         >>> warp_erp(img, flow)[0, 0].tolist()                    # the last column reads column 0
         [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 0.0]
     """
+    check_image(image2, "image2")
     same_type(image2, flow, ("image2", "flow"))
     flow = check_flow(flow)
     if tuple(image2.shape[-2:]) != tuple(flow.shape[-2:]):
@@ -197,6 +200,10 @@ def warp_erp(image2: Any, flow: Any, *, mode: str = "bilinear") -> Any:
     except ValueError:
         raise ValueError(f"image2 batch shape {tuple(image2.shape[:-3])} does not broadcast with flow batch "
                          f"shape {tuple(flow.shape[:-3])}") from None
+    xp = array_namespace(flow)
+    if dtype_kind(image2) in "iu" and not bool(xp.all(xp.isfinite(flow))):
+        raise ValueError(f"flow has NaN or infinite values, which warp to NaN, but image2 has the integer dtype "
+                         f"{image2.dtype}, which cannot hold NaN: warp a floating image or replace those flows")
     x = flow[..., 0, :, :] + axis(W, flow)
     y = flow[..., 1, :, :] + axis(H, flow)[:, None]
     return sample_erp(image2, x, y, mode)

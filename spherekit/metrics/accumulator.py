@@ -195,6 +195,9 @@ class FlowMetricAccumulator:
                 for b in range(n)]
         if rows:
             self._rows.append(xp.stack(rows, axis=0))
+        else:  # an empty batch: no image, but the size is known (compute() gives NaN and zero counts)
+            kw = {"device": pred.device} if is_torch(pred) else {}
+            self._rows.append(xp.zeros((0, len(self.protocol.regions), len(METRICS) + 2), dtype=xp.float64, **kw))
 
     def batch_rows(self, pred: Any, gt: Any, valid: Any = None) -> Any:
         """Per-image sums ``(n, R, K + 2)`` (float64, inputs' device) of a batch, without accumulating them.
@@ -251,11 +254,21 @@ class FlowMetricAccumulator:
             pred = xp.where(ok, pred, 0.0)
         else:
             ok = None
+        # a valid pixel with a NaN or infinite prediction makes every metric of its regions NaN (never a
+        # success); it is zeroed here so that the region sums of the other regions stay finite
+        bad = _nonfinite(xp, pred)
+        if bad is not None:
+            pred = xp.where(bad, 0.0, pred)
         if p.sepe_kind == "mpf":
             s = mpf_rad(pred, gt) * (2.0 * math.pi / gt.shape[-1])
         else:
             s = sepe(pred, gt, endpoint=p.endpoint)
-        return _region_sums(xp, pred, gt, s, ok, p.epe_wrap, st)
+        row = _region_sums(xp, pred, gt, s, ok, p.epe_wrap, st)
+        if bad is None:
+            return row
+        K, R = len(METRICS), row.shape[0]
+        hit = xp.reshape(xp.any(st.masks & bad, axis=(-2, -1)), (R, 1))
+        return xp.concat([xp.where(hit, xp.full_like(row[:, :K], math.nan), row[:, :K]), row[:, K:]], axis=1)
 
     def compute(self) -> FlowMetrics:
         """Summarise everything accumulated since the last :meth:`reset` (does not reset)."""
@@ -343,6 +356,16 @@ def _region_sums(xp: Any, pred: Any, gt: Any, s: Any, ok: Any, wrap: bool, st: _
     else:
         den, cnt = total[K, :R], total[K, n_w - R:]
     return xp.concat([num, xp.reshape(den, (R, 1)), xp.reshape(cnt, (R, 1))], axis=1)
+
+
+def _nonfinite(xp: Any, flow: Any) -> Any:
+    """``(H, W)`` bool: pixels of ``flow (2, H, W)`` with a NaN or infinite component; numpy: ``None`` if none."""
+    if not is_torch(flow):
+        with np.errstate(over="ignore", invalid="ignore"):
+            if np.isfinite(flow.sum()):  # one reduction for the usual case (an overflowing sum looks closer)
+                return None
+    bad = ~(xp.isfinite(flow[0]) & xp.isfinite(flow[1]))
+    return bad if is_torch(flow) or bool(bad.any()) else None
 
 
 def _to_numpy(x: Any) -> np.ndarray:

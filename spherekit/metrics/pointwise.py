@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, as_float, check_array, float_dtype, is_torch
+from .._array import (REAL, array_namespace, as_float, check_array, check_choice, check_flag, check_number, float_dtype,
+                      is_torch)
 from .._blocks import run_row_blocks
 
 __all__ = [
@@ -45,14 +46,9 @@ ENDPOINTS = ("sphere", "official", "torus")
 
 
 def _check_flow(flow: Any, name: str) -> None:
-    check_array(flow, name, min_ndim=3)
+    check_array(flow, name, min_ndim=3, kinds="f")
     if flow.shape[-3] != 2:
         raise ValueError(f"{name} must have shape (..., 2, H, W) (channel 0 = du, 1 = dv), got shape {tuple(flow.shape)}")
-    if is_torch(flow):
-        if not flow.dtype.is_floating_point:
-            raise TypeError(f"{name} must be a floating tensor, got dtype {flow.dtype}")
-    elif flow.dtype.kind != "f":
-        raise TypeError(f"{name} must be a floating array, got dtype {flow.dtype}")
     if flow.shape[-1] < 1 or flow.shape[-2] < 1:
         raise ValueError(f"{name} must have non-empty H and W, got shape {tuple(flow.shape)}")
 
@@ -72,8 +68,7 @@ def _pair(pred: Any, gt: Any) -> tuple[Any, Any, Any]:
 
 
 def _check_endpoint(endpoint: str) -> None:
-    if endpoint not in ENDPOINTS:
-        raise ValueError(f"endpoint must be one of {ENDPOINTS}, got {endpoint!r}")
+    check_choice(endpoint, "endpoint", ENDPOINTS)
 
 
 def wrap_flow_u(flow: Any) -> Any:
@@ -109,12 +104,21 @@ def epe(pred: Any, gt: Any, *, wrap: bool = False) -> Any:
         [5.0, 5.0, 5.0, 5.0]
     """
     xp, pred, gt = _pair(pred, gt)
+    return _epe(xp, pred, gt, check_flag(wrap, "wrap"))
+
+
+def _epe(xp: Any, pred: Any, gt: Any, wrap: bool) -> Any:
+    """:func:`epe` of checked flows; torch gets a zero (not NaN) gradient where ``pred == gt``."""
     du = pred[..., 0, :, :] - gt[..., 0, :, :]
     dv = pred[..., 1, :, :] - gt[..., 1, :, :]
     if wrap:
         W = pred.shape[-1]
         du = xp.remainder(du + W / 2, float(W)) - W / 2
-    return xp.sqrt(du * du + dv * dv)
+    s = du * du + dv * dv
+    if is_torch(s) and s.requires_grad:
+        pos = s > 0
+        return xp.where(pos, xp.sqrt(xp.where(pos, s, xp.ones_like(s))), xp.zeros_like(s))
+    return xp.sqrt(s)
 
 
 def angle_between(a: Any, b: Any) -> Any:
@@ -125,8 +129,8 @@ def angle_between(a: Any, b: Any) -> Any:
         >>> round(float(angle_between(np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))), 12)
         1.570796326795
     """
-    check_array(a, "a", last_dims=(3,))
-    check_array(b, "b", last_dims=(3,))
+    check_array(a, "a", last_dims=(3,), kinds=REAL)
+    check_array(b, "b", last_dims=(3,), kinds=REAL)
     xp = array_namespace(a)
     a, b = as_float(a), as_float(b)
     cx = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
@@ -181,6 +185,7 @@ def sepe(pred: Any, gt: Any, *, endpoint: str = "sphere") -> Any:
     Returns:
         ``(..., H, W)`` angles in ``[0, π]``. Multiply by ``W/(2π)`` for
         equatorial-pixel equivalents, by 1000 for the PriOr-Flow tables' figures.
+        NaN where either flow is NaN or infinite (an infinite flow has no endpoint ray).
 
     Examples:
         >>> import numpy as np
@@ -197,12 +202,15 @@ def sepe(pred: Any, gt: Any, *, endpoint: str = "sphere") -> Any:
     # numpy: the same formula over cache-sized row blocks, on a few threads
     pred, gt = np.broadcast_arrays(pred, gt)
     out = np.empty(pred.shape[:-3] + (H, W), dtype=pred.dtype)
+    if out.size == 0:
+        return out
 
     def block(r0: int, r1: int) -> None:
         p, g, o = pred[..., r0:r1, :], gt[..., r0:r1, :], out[..., r0:r1, :]
-        if endpoint == "sphere" and _sepe_rows_inside(p, g, y[r0:r1], H, W, o):
-            return
-        o[...] = _sepe_rows(xp, p, g, y[r0:r1], H, W, endpoint)
+        with np.errstate(invalid="ignore"):  # infinite flows: NaN, silently
+            if endpoint == "sphere" and _sepe_rows_inside(p, g, y[r0:r1], H, W, o):
+                return
+            o[...] = _sepe_rows(xp, p, g, y[r0:r1], H, W, endpoint)
 
     run_row_blocks(block, H, W * max(1, out.size // (H * W)))
     return out
@@ -357,15 +365,16 @@ def mpf_rad(pred: Any, gt: Any) -> Any:
 
 
 def px_within(epe_map: Any, threshold: float) -> Any:
-    """Boolean map ``epe < threshold`` (the px1/px3/px5 accuracies of RAFT and ptlflow)."""
-    check_array(epe_map, "epe_map")
-    return epe_map < threshold
+    """Boolean map ``epe < threshold`` (the px1/px3/px5 accuracies of RAFT and ptlflow); NaN is never within."""
+    check_array(epe_map, "epe_map", kinds=REAL)
+    return epe_map < check_number(threshold, "threshold", finite=False)
 
 
 def fl_outliers(pred: Any, gt: Any, *, abs_px: float = 3.0, rel: float = 0.05, wrap: bool = False) -> Any:
     """KITTI Fl outliers: ``EPE > abs_px`` **and** ``EPE > rel · |gt|``, boolean ``(..., H, W)``.
 
     Fl-all is the fraction (KITTI prints a percentage) of valid pixels that are outliers.
+    A pixel whose EPE is NaN (a NaN flow) is an outlier: a NaN is never counted as a success.
 
     Examples:
         >>> import numpy as np
@@ -374,10 +383,12 @@ def fl_outliers(pred: Any, gt: Any, *, abs_px: float = 3.0, rel: float = 0.05, w
         [True, False, True]
     """
     xp, pred, gt = _pair(pred, gt)
-    return _outliers(xp, epe(pred, gt, wrap=wrap), gt, abs_px, rel)
+    abs_px = check_number(abs_px, "abs_px", minimum=0.0)
+    rel = check_number(rel, "rel", minimum=0.0)
+    return _outliers(xp, _epe(xp, pred, gt, check_flag(wrap, "wrap")), gt, abs_px, rel)
 
 
 def _outliers(xp: Any, e: Any, gt: Any, abs_px: float = 3.0, rel: float = 0.05) -> Any:
-    """The Fl-outlier test of :func:`fl_outliers` from an already computed EPE map ``e``."""
+    """The Fl-outlier test of :func:`fl_outliers` from an already computed EPE map ``e`` (NaN: an outlier)."""
     mag = xp.sqrt(gt[..., 0, :, :] ** 2 + gt[..., 1, :, :] ** 2)
-    return (e > abs_px) & (e > rel * mag)
+    return ~((e <= abs_px) | (e <= rel * mag))

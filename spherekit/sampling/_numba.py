@@ -64,7 +64,12 @@ def _store(out, c, p, v, is_int, lo, hi):
 
 @njit(cache=True)
 def _general(src, c, x, y, mode, boundary, H, W, a):
-    """Value of plane ``c`` at ``(x, y)`` with full boundary handling (the slow path)."""
+    """Value of plane ``c`` at ``(x, y)`` with full boundary handling (the slow path).
+
+    NaN positions (the grid's mark for non-finite and out-of-range ones) give NaN.
+    """
+    if not (x == x and y == y):
+        return math.nan
     if boundary == 1 and not (-0.5 <= x <= W - 0.5 and -0.5 <= y <= H - 0.5):
         return 0.0
     if mode == 0:
@@ -191,10 +196,12 @@ _kernel = twin_kernels(_kernel_body, globals(), boundscheck=False)
 
 
 def plan(xs: np.ndarray, ys: np.ndarray, mode: int, H: int, W: int) -> tuple[np.ndarray, ...]:
-    """Fast-path plan for positions ``(Ho, Wo)``: ``(base int32, fx, fy, slow int64, fast bool)``.
+    """Fast-path plan for positions ``(Ho, Wo)``: ``(base, fx, fy, slow int64, fast bool)``.
 
     ``base`` is the flat index (``row * W + col``) of the top-left neighbour
-    (nearest: of the pixel itself); ``fx, fy`` are the fractional offsets.
+    (nearest: of the pixel itself), int32 while a plane has fewer than 2**31
+    pixels and int64 beyond; ``fx, fy`` are the fractional offsets. NaN positions
+    are slow.
     ``slow`` lists the flat output indices whose neighbourhood leaves the image
     (seam, poles, borders): their ``base`` is a safe in-image index, and the
     kernel recomputes them with full boundary handling. ``fast`` is False when
@@ -217,9 +224,14 @@ def plan(xs: np.ndarray, ys: np.ndarray, mode: int, H: int, W: int) -> tuple[np.
     ok = (r >= lo_r) & (r <= hi_r) & (q >= lo_q) & (q <= hi_q)
     fast = lo_r <= hi_r and lo_q <= hi_q
     safe = lo_r * W + lo_q if fast else 0
-    base = np.where(ok, r * W + q, safe).astype(np.int32)
+    base = np.where(ok, r * W + q, safe).astype(index_dtype(H, W))
     slow = np.flatnonzero(~ok)
     return base, fx, fy, slow, np.array(fast)
+
+
+def index_dtype(H: int, W: int) -> type:
+    """int32 for the flat pixel indices of an ``H × W`` plane while they fit, else int64."""
+    return np.int32 if H * W <= np.iinfo(np.int32).max else np.int64
 
 
 def sample(src: np.ndarray, xs: np.ndarray, ys: np.ndarray, mode: int, boundary: int, out: np.ndarray,

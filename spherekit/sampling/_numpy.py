@@ -33,12 +33,21 @@ def _flat_index(r: np.ndarray, q: np.ndarray, H: int, W: int, boundary: int) -> 
     return r * W + q
 
 
-def sample(src: np.ndarray, xs: np.ndarray, ys: np.ndarray, mode: int, boundary: int, out: np.ndarray) -> np.ndarray:
-    """Sample planes ``src (N, H, W)`` at ``(xs, ys) (Ho, Wo)`` into ``out (N, Ho, Wo)``."""
+def sample(src: np.ndarray, xs: np.ndarray, ys: np.ndarray, mode: int, boundary: int, out: np.ndarray,
+           check_nan: bool = True) -> np.ndarray:
+    """Sample planes ``src (N, H, W)`` at ``(xs, ys) (Ho, Wo)`` into ``out (N, Ho, Wo)``.
+
+    NaN positions give NaN (``check_nan=False`` skips looking for them, when there are none).
+    """
     N, H, W = src.shape
     flat = src.reshape(N, H * W)
     x = xs.ravel()
     y = ys.ravel()
+    bad = (np.isnan(x) | np.isnan(y)) if check_nan else None
+    if bad is not None and bad.any():
+        x, y = np.where(bad, 0.0, x).astype(x.dtype), np.where(bad, 0.0, y).astype(y.dtype)
+    else:
+        bad = None
     ftype = xs.dtype
     if mode == 0:
         idx = _flat_index(np.floor(y + 0.5).astype(np.int64), np.floor(x + 0.5).astype(np.int64), H, W, boundary)
@@ -65,6 +74,8 @@ def sample(src: np.ndarray, xs: np.ndarray, ys: np.ndarray, mode: int, boundary:
     if boundary == 1:
         inside = (x >= -0.5) & (x <= W - 0.5) & (y >= -0.5) & (y <= H - 0.5)
         val = np.where(inside, val, 0.0)
+    if bad is not None:
+        val = np.where(bad, np.nan, val)
     val = val.reshape(out.shape)
     if out.dtype.kind in "iu":
         info = np.iinfo(out.dtype)

@@ -19,19 +19,20 @@ results agree to float rounding:
 
 from __future__ import annotations
 
+from .._array import check_choice
+
 MODES = {"nearest": 0, "bilinear": 1, "bicubic": 2}
 BOUNDARIES = {"sphere": 0, "planar": 1}
 CUBIC_A = -0.5
+#: positions beyond ±2**24 px (where float32 no longer resolves whole pixels) sample NaN
+MAX_POSITION = float(2**24)
 
 
 def check_mode(mode: str) -> int:
     """Mode name → kernel code, with a clear error for anything else."""
-    if mode not in MODES:
-        raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
-    return MODES[mode]
+    return MODES[check_choice(mode, "mode", MODES)]
 
 
 def check_boundary(boundary: str) -> int:
-    if boundary not in BOUNDARIES:
-        raise ValueError(f"boundary must be one of {sorted(BOUNDARIES)}, got {boundary!r}")
-    return BOUNDARIES[boundary]
+    """Boundary name → kernel code, with a clear error for anything else."""
+    return BOUNDARIES[check_choice(boundary, "boundary", BOUNDARIES)]

@@ -34,10 +34,12 @@ def pad_sphere(img: torch.Tensor, pad: int = _PAD) -> torch.Tensor:
     return torch.cat([top, mid, bottom], dim=-2)
 
 
-def sample(img: torch.Tensor, xs: torch.Tensor, ys: torch.Tensor, mode: int, boundary: int) -> torch.Tensor:
+def sample(img: torch.Tensor, xs: torch.Tensor, ys: torch.Tensor, mode: int, boundary: int,
+           check_nan: bool = True) -> torch.Tensor:
     """Sample ``img (N, C, H, W)`` at positions ``xs, ys (N or 1, Ho, Wo)`` → ``(N, C, Ho, Wo)``.
 
     ``img`` must be floating; positions are canonical (see :class:`SamplingGrid`).
+    NaN positions give NaN (``check_nan=False`` skips looking for them, when there are none).
     """
     N, C, H, W = img.shape
     if xs.shape[0] != N:
@@ -45,6 +47,11 @@ def sample(img: torch.Tensor, xs: torch.Tensor, ys: torch.Tensor, mode: int, bou
         ys = ys.expand(N, *ys.shape[1:])
     xs = xs.to(img.dtype)
     ys = ys.to(img.dtype)
+    bad = None
+    if check_nan:  # read at position 0 there, then NaN: no host synchronisation, zero gradient
+        bad = torch.isnan(xs) | torch.isnan(ys)
+        zero = torch.zeros((), dtype=xs.dtype, device=xs.device)
+        xs, ys = torch.where(bad, zero, xs), torch.where(bad, zero, ys)
     if boundary == 0:
         src = pad_sphere(img)
         Hp, Wp = H + 2 * _PAD, W + 2 * _PAD
@@ -70,9 +77,11 @@ def sample(img: torch.Tensor, xs: torch.Tensor, ys: torch.Tensor, mode: int, bou
             gy = (torch.floor(ys + 0.5) + off) * (2.0 / max(Hd - 1, 1)) - 1.0
         grid = torch.stack([gx, gy], dim=-1)
         out = F.grid_sample(src, grid, mode=_MODES[mode], padding_mode="border", align_corners=True)
-    if boundary == 1:
+    if boundary == 1:  # zero outside the image, whatever the (clamped) edge pixels hold
         inside = (xs >= -0.5) & (xs <= W - 0.5) & (ys >= -0.5) & (ys <= H - 0.5)
-        out = out * inside[:, None].to(out.dtype)
+        out = torch.where(inside[:, None], out, torch.zeros((), dtype=out.dtype, device=out.device))
+    if bad is not None:
+        out = torch.where(bad[:, None], torch.full((), float("nan"), dtype=out.dtype, device=out.device), out)
     return out
 
 

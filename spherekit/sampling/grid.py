@@ -17,7 +17,10 @@ Kernels (``kernel=`` argument; ``"auto"`` picks the fastest correct one):
   respect to the image and the positions, any device.
 
 All three implement the same rules (see :mod:`spherekit.sampling._rules`) and
-agree to float rounding.
+agree to float rounding, non-finite values included: a position that is NaN,
+infinite or beyond ``±MAX_POSITION`` px samples NaN (the grid marks it once, at
+construction; integer images raise ``ValueError`` there), and NaN pixel values
+propagate to every output that reads them.
 """
 
 from __future__ import annotations
@@ -26,9 +29,10 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, as_float, check_image, check_positions, check_size, is_torch
+from .._array import (array_namespace, as_float, check_choice, check_image, check_positions, check_size, dtype_kind,
+                      is_torch, native)
 from . import _numpy
-from ._rules import check_boundary, check_mode
+from ._rules import MAX_POSITION, check_boundary, check_mode
 
 try:  # the optional compiled kernel
     from . import _numba
@@ -57,7 +61,13 @@ class SamplingGrid:
 
     Applying a grid to an image ``(*batch, C, H, W)`` gives
     ``(*broadcast(batch, gbatch), C, Ho, Wo)`` of the image's array type, device
-    and dtype (integer images are rounded, not truncated).
+    and dtype (integer images are rounded, not truncated; non-native numpy byte
+    order gives native order; float16/bfloat16 are computed in float32).
+
+    Positions that are NaN, infinite or beyond ``±MAX_POSITION`` (2**24) px in
+    either coordinate are stored as NaN and sample NaN in every mode and kernel;
+    an integer image cannot hold NaN, so sampling one with such a grid raises
+    ``ValueError``. Empty positions (``Ho`` or ``Wo`` = 0) give empty results.
 
     Examples:
         >>> import numpy as np, spherekit as sk
@@ -67,20 +77,27 @@ class SamplingGrid:
         (5, 3, 32, 64)
     """
 
+    #: whether some positions are NaN (they sample NaN): False, True, or None (not looked at yet)
+    _invalid: bool | None = None
+
     def __init__(
         self, x: Any, y: Any, src_size: tuple[int, int], *, boundary: str = "sphere", _canonical: bool = False
     ) -> None:
         check_positions(x, y, min_ndim=2)
         if not (isinstance(src_size, (tuple, list)) and len(src_size) == 2):
             raise TypeError(f"src_size must be a pair (H, W), got {src_size!r}")
-        H, W = check_size(*src_size)
+        H, W = check_size(*src_size, names=("src_size[0]", "src_size[1]"))
         self._boundary = check_boundary(boundary)
         self.boundary = boundary
         self.src_size = (H, W)
         x = as_float(x)
         y = as_float(y, x.dtype)
-        if self._boundary == 0 and not _canonical:
-            x, y = _canonical_sphere(x, y, H, W)
+        if _canonical:  # built from a rotation: finite and canonical by construction
+            self._invalid = False
+        else:
+            x, y, self._invalid = _mark_invalid(x, y)
+            if self._boundary == 0:
+                x, y = _canonical_sphere(x, y, H, W)
         if not is_torch(x):
             x, y = np.ascontiguousarray(x), np.ascontiguousarray(y)
         self.x, self.y = x, y
@@ -159,9 +176,17 @@ class SamplingGrid:
         Returns the grid itself, so ``grid = SamplingGrid.from_rotation(R, H, W).prepare()`` works.
         """
         code = check_mode(mode)
-        if _numba is not None:
+        n = self.x.numel() if is_torch(self.x) else self.x.size
+        if _numba is not None and n:
             self._plan(code)
         return self
+
+    def _has_invalid(self) -> bool:
+        """True when some positions are NaN (sample NaN); looked at once (a host sync for device tensors)."""
+        if self._invalid is None:
+            xp = array_namespace(self.x)
+            self._invalid = bool(xp.any(xp.isnan(self.x)))
+        return self._invalid
 
     def __call__(self, image: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None) -> Any:
         """Sample ``image (*batch, C, H, W)`` → ``(*batch', C, Ho, Wo)``.
@@ -194,8 +219,19 @@ class SamplingGrid:
             raise ValueError(f"image batch shape {batch} does not broadcast with the grid's batch shape "
                              f"{self.batch_shape}") from None
         kernel = self._pick_kernel(image, kernel)
+        shape = bshape + tuple(image.shape[-3:-2]) + self.out_size
         if out is not None:
-            self._check_out(out, image, bshape + tuple(image.shape[-3:-2]) + self.out_size)
+            self._check_out(out, image, shape)
+        if dtype_kind(image) in "iu" and self._invalid is not False and self._has_invalid():
+            raise ValueError(f"image has the integer dtype {image.dtype}, which cannot hold the NaN that this grid's "
+                             f"non-finite or out-of-range positions (|x| or |y| > {MAX_POSITION:.0f} px) sample: "
+                             "sample a floating image, or replace those positions")
+        if 0 in shape:
+            return out if out is not None else _empty(image, shape)
+        if kernel != "torch" and is_torch(image) and image.dtype.itemsize < 4:
+            # float16 / bfloat16 tensors: computed in float32, returned in their dtype
+            res = self(image.float(), mode, kernel=kernel).to(image.dtype)
+            return res if out is None else out.copy_(res)
         if kernel == "torch":
             res = self._apply_torch(image, code, bshape)
             if out is None:
@@ -210,8 +246,11 @@ class SamplingGrid:
                             f"got {type(out).__name__}")
         if tuple(out.shape) != shape:
             raise ValueError(f"out must have shape {shape}, got {tuple(out.shape)}")
-        if out.dtype != image.dtype:
-            raise TypeError(f"out must have the image's dtype {image.dtype}, got {out.dtype}")
+        dtype = image.dtype if is_torch(image) else image.dtype.newbyteorder("=")
+        if out.dtype != dtype:
+            raise TypeError(f"out must have the image's dtype {dtype}, got {out.dtype}")
+        if not is_torch(out) and not out.flags.writeable:
+            raise ValueError("out must be writable, got a read-only array")
         if is_torch(out):
             if out.device != image.device:
                 raise ValueError(f"out must be on the image's device {image.device}, got {out.device}")
@@ -219,8 +258,7 @@ class SamplingGrid:
                 raise ValueError("out= is not supported with autograd (image, positions or out require grad)")
 
     def _pick_kernel(self, image: Any, kernel: str) -> str:
-        if kernel not in KERNELS:
-            raise ValueError(f"kernel must be one of {KERNELS}, got {kernel!r}")
+        check_choice(kernel, "kernel", KERNELS)
         torch_img = is_torch(image)
         if kernel == "numba" and _numba is None:
             raise ImportError("kernel='numba' needs numba: pip install 'spherekit[fast]'")
@@ -275,10 +313,12 @@ class SamplingGrid:
             def fn(src, xs, ys, code, boundary, out, gidx=()):
                 return _numba.sample(src, xs, ys, code, boundary, out, plans[flat_index[gidx]])
         else:
+            check_nan = self._invalid is not False and self._has_invalid()
+
             def fn(src, xs, ys, code, boundary, out, gidx=()):
-                return _numpy.sample(src, xs, ys, code, boundary, out)
+                return _numpy.sample(src, xs, ys, code, boundary, out, check_nan)
         torch_img = is_torch(image)
-        img = image.detach().numpy() if torch_img else image
+        img = image.detach().numpy() if torch_img else native(image)
         out_dtype = img.dtype
         work = img
         if img.dtype.kind == "f" and img.dtype.itemsize < 4:
@@ -336,9 +376,10 @@ class SamplingGrid:
         if work.dtype != xs.dtype:
             xs, ys = xs.to(work.dtype), ys.to(work.dtype)
         gb = self.batch_shape
+        check_nan = self._invalid is not False
         if all(g == 1 for g in gb):
             img = work.reshape(1, -1, H, W)
-            out = _torch.sample(img, xs.reshape(1, Ho, Wo), ys.reshape(1, Ho, Wo), code, self._boundary)
+            out = _torch.sample(img, xs.reshape(1, Ho, Wo), ys.reshape(1, Ho, Wo), code, self._boundary, check_nan)
             out = out.reshape(*image.shape[:-3], C, Ho, Wo)
             if tuple(out.shape[:-3]) != bshape:
                 out = out.expand(*bshape, C, Ho, Wo)
@@ -346,7 +387,7 @@ class SamplingGrid:
             img = work.expand(*bshape, C, H, W).reshape(-1, C, H, W)
             xs_b = xs.expand(*bshape, Ho, Wo).reshape(-1, Ho, Wo)
             ys_b = ys.expand(*bshape, Ho, Wo).reshape(-1, Ho, Wo)
-            out = _torch.sample(img, xs_b, ys_b, code, self._boundary).reshape(*bshape, C, Ho, Wo)
+            out = _torch.sample(img, xs_b, ys_b, code, self._boundary, check_nan).reshape(*bshape, C, Ho, Wo)
         if in_dtype.is_floating_point:
             return out.to(in_dtype)
         if in_dtype == torch.bool:
@@ -363,6 +404,34 @@ def _pair(v: Any, name: str) -> tuple[Any, Any]:
     if not (isinstance(v, (tuple, list)) and len(v) == 2):
         raise TypeError(f"{name} must be a pair (H, W), got {v!r}")
     return v[0], v[1]
+
+
+def _empty(image: Any, shape: tuple[int, ...]) -> Any:
+    """The empty result of sampling ``image``: ``shape`` (one dimension 0), its array type, dtype and device."""
+    if is_torch(image):
+        import torch
+
+        return torch.empty(shape, dtype=image.dtype, device=image.device)
+    return np.empty(shape, dtype=image.dtype.newbyteorder("="))
+
+
+def _mark_invalid(x: Any, y: Any) -> tuple[Any, Any, bool | None]:
+    """``(x, y, invalid)``: NaN in both where either coordinate is non-finite or beyond ``±MAX_POSITION``.
+
+    numpy: four reductions find out whether there is anything to mark (``invalid`` is
+    then exact); torch: marked elementwise without a host synchronisation (``invalid`` None).
+    """
+    lim = MAX_POSITION
+    if is_torch(x):
+        import torch
+
+        bad = ~((x.abs() <= lim) & (y.abs() <= lim))
+        nan = torch.full((), float("nan"), dtype=x.dtype, device=x.device)
+        return torch.where(bad, nan, x), torch.where(bad, nan, y), None
+    if x.size == 0 or (x.max() <= lim and x.min() >= -lim and y.max() <= lim and y.min() >= -lim):
+        return x, y, False  # (a NaN makes max/min NaN: the comparison fails)
+    bad = ~((np.abs(x) <= lim) & (np.abs(y) <= lim))
+    return np.where(bad, np.nan, x).astype(x.dtype), np.where(bad, np.nan, y).astype(x.dtype), True
 
 
 def _canonical_sphere(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
