@@ -40,22 +40,32 @@ from ._array import check_size, float_dtype, is_torch
 __all__ = ["pixel_area", "pixel_weights", "quadrature_weights", "row_areas"]
 
 
-def _output(rows: np.ndarray, W: int, like: Any, dtype: Any) -> Any:
-    """Broadcast per-row float64 values to a fresh ``(H, W)`` array of the requested kind."""
-    full = np.repeat(rows[:, None], W, axis=1)
+def _output(rows: Any, H: int, W: int, like: Any, dtype: Any) -> Any:
+    """A fresh ``(H, W)`` array of the requested kind holding ``rows()`` (float64 ``(H,)``) in every column.
+
+    The result is allocated before ``rows`` is computed, so a size that does not fit in
+    memory fails at once (``MemoryError``), not after the work.
+    """
     if like is not None and is_torch(like):
         import torch
 
         dt = float_dtype(like) if dtype is None else dtype
         if not (isinstance(dt, torch.dtype) and dt.is_floating_point):
             raise TypeError(f"dtype must be a floating torch dtype for a torch result, got {dt}")
-        return torch.as_tensor(full, device=like.device).to(dt)
+        out = torch.empty((H, W), dtype=dt, device=like.device)
+        out[...] = torch.as_tensor(rows()[:, None], device=like.device).to(dt)
+        return out
     if like is not None and not isinstance(like, (np.ndarray, np.generic)):
         raise TypeError(f"like must be a numpy array, a torch tensor or None, got {type(like).__name__}")
-    dt = np.float64 if dtype is None else np.dtype(dtype)
-    if np.dtype(dt).kind != "f":
-        raise TypeError(f"dtype must be a floating dtype, got {np.dtype(dt)}")
-    return full.astype(dt, copy=False)
+    try:
+        dt = np.dtype(np.float64 if dtype is None else dtype)
+    except TypeError:
+        raise TypeError(f"dtype must be a floating dtype, got {dtype!r}") from None
+    if dt.kind != "f":
+        raise TypeError(f"dtype must be a floating dtype, got {dt}")
+    out = np.empty((H, W), dtype=dt)
+    out[...] = rows()[:, None]
+    return out
 
 
 def row_areas(H: int, W: int) -> np.ndarray:
@@ -86,7 +96,8 @@ def pixel_area(H: int, W: int, *, like: Any = None, dtype: Any = None) -> Any:
         >>> a.shape, bool(abs(a.sum() - 4 * np.pi) < 1e-12)
         ((4, 8), True)
     """
-    return _output(row_areas(H, W), W, like, dtype)
+    H, W = check_size(H, W)
+    return _output(lambda: row_areas(H, W), H, W, like, dtype)
 
 
 def pixel_weights(H: int, W: int, *, like: Any = None, dtype: Any = None) -> Any:
@@ -100,8 +111,8 @@ def pixel_weights(H: int, W: int, *, like: Any = None, dtype: Any = None) -> Any
         >>> round(float(w.sum()), 12), bool(w[0, 0] < w[1, 0])
         (1.0, True)
     """
-    rows = row_areas(H, W) / (4.0 * math.pi)
-    return _output(rows, W, like, dtype)
+    H, W = check_size(H, W)
+    return _output(lambda: row_areas(H, W) / (4.0 * math.pi), H, W, like, dtype)
 
 
 def _fejer1_nodes_weights(H: int) -> tuple[np.ndarray, np.ndarray]:
@@ -142,5 +153,4 @@ def quadrature_weights(H: int, W: int, *, like: Any = None, dtype: Any = None) -
         True
     """
     H, W = check_size(H, W)
-    _, w = _fejer1_nodes_weights(H)
-    return _output(w * (2.0 * math.pi / W), W, like, dtype)
+    return _output(lambda: _fejer1_nodes_weights(H)[1] * (2.0 * math.pi / W), H, W, like, dtype)

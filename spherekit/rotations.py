@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ._array import array_namespace, as_float, check_array, float_dtype, is_torch
+from ._array import REAL, array_namespace, as_float, check_array, check_number, float_dtype, is_torch
 
 __all__ = [
     "R_ORTHO",
@@ -42,9 +42,9 @@ R_ORTHO.setflags(write=False)
 
 
 def _angles(angle: Any) -> tuple[Any, Any]:
-    if isinstance(angle, (int, float, np.integer, np.floating)):
+    if isinstance(angle, (int, float, np.integer, np.floating)) and not isinstance(angle, (bool, np.bool_)):
         angle = np.asarray(angle, dtype=np.float64)
-    check_array(angle, "angle")
+    check_array(angle, "angle", kinds=REAL)
     angle = as_float(angle)
     return array_namespace(angle), angle
 
@@ -106,7 +106,7 @@ def axis_angle_to_matrix(rotvec: Any) -> Any:
         >>> np.round(axis_angle_to_matrix(np.array([0.0, 0.0, np.pi / 2])), 12).tolist()
         [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
     """
-    check_array(rotvec, "rotvec", last_dims=(3,))
+    check_array(rotvec, "rotvec", last_dims=(3,), kinds=REAL)
     xp = array_namespace(rotvec)
     v = as_float(rotvec)
     t2 = xp.sum(v * v, axis=-1)[..., None, None]
@@ -161,8 +161,8 @@ def euler_to_matrix(angles: Any, axes: str, *, frame: str, degrees: bool = False
     if frame not in ("extrinsic", "intrinsic"):
         raise ValueError(f"frame must be 'extrinsic' or 'intrinsic', got {frame!r}")
     if isinstance(angles, (list, tuple)):
-        angles = np.asarray(angles, dtype=np.float64)
-    check_array(angles, "angles", last_dims=(3,))
+        angles = np.asarray(angles)
+    check_array(angles, "angles", last_dims=(3,), kinds=REAL)
     angles = as_float(angles)
     if degrees:
         angles = angles * (math.pi / 180.0)
@@ -179,7 +179,7 @@ def quaternion_to_matrix(q: Any, *, scalar_first: bool = True) -> Any:
         q: quaternions, ``(w, x, y, z)`` if ``scalar_first`` else ``(x, y, z, w)``
             (scipy's order). Normalised internally; zero quaternions raise.
     """
-    check_array(q, "q", last_dims=(4,))
+    check_array(q, "q", last_dims=(4,), kinds=REAL)
     xp = array_namespace(q)
     q = as_float(q)
     if not scalar_first:
@@ -202,7 +202,7 @@ def matrix_to_quaternion(R: Any, *, scalar_first: bool = True) -> Any:
 
     Uses the numerically stable branch (largest diagonal term) for every element.
     """
-    check_array(R, "R", last_dims=(3, 3))
+    check_array(R, "R", last_dims=(3, 3), kinds=REAL)
     xp = array_namespace(R)
     R = as_float(R)
     m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
@@ -266,22 +266,24 @@ def random_rotation(
         max_angle: if given (radians), a uniformly random axis and an angle uniform in ``[0, max_angle]``.
         seed: seed or ``numpy.random.Generator``.
     """
+    k = 1 if n is None else check_number(n, "n", integer=True, minimum=0)
+    if max_angle is not None:
+        max_angle = check_number(max_angle, "max_angle", minimum=0.0)
     rng = np.random.default_rng(seed)
-    k = 1 if n is None else int(n)
     if max_angle is None:
         q = rng.normal(size=(k, 4))
         R = quaternion_to_matrix(q)
     else:
         axis = rng.normal(size=(k, 3))
         axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
-        ang = rng.uniform(0.0, float(max_angle), size=(k, 1))
+        ang = rng.uniform(0.0, max_angle, size=(k, 1))
         R = axis_angle_to_matrix(axis * ang)
     return R[0] if n is None else R
 
 
 def rotation_angle(R: Any) -> Any:
     """Rotation angle in radians (``[0, π]``) of ``(..., 3, 3)`` matrices, accurate for tiny angles."""
-    check_array(R, "R", last_dims=(3, 3))
+    check_array(R, "R", last_dims=(3, 3), kinds=REAL)
     xp = array_namespace(R)
     q = matrix_to_quaternion(R)
     n = xp.sqrt(xp.sum(q[..., 1:] * q[..., 1:], axis=-1))
@@ -292,41 +294,49 @@ def check_rotation(R: Any, name: str = "R", *, batch: bool = True, atol: float |
     """Validate rotation matrices and return them as a floating array.
 
     Args:
-        R: ``(3, 3)`` or ``(B, 3, 3)`` (``(..., 3, 3)`` if ``batch``), numpy/torch/nested lists.
+        R: ``(3, 3)`` or ``(B, 3, 3)`` (``(..., 3, 3)`` if ``batch``), numpy/torch/nested lists;
+            an empty batch ``(0, 3, 3)`` is returned as is.
         name: argument name for messages.
         batch: allow leading batch dimensions.
-        atol: tolerance on ``‖RᵀR − I‖_max`` and ``|det R − 1|`` (default 1e-4 for
-            float32 and 1e-8 for float64).
+        atol: tolerance (a finite number ``>= 0``) on ``‖RᵀR − I‖_max`` and ``|det R − 1|``.
+            Default: 1e-4 for float32 entries and 1e-8 for float64 ones; a float64 matrix whose
+            entries are all float32 values (a float32 rotation cast up) gets the float32 tolerance.
 
     Raises:
         TypeError: not an array / not real.
         ValueError: wrong shape, NaN/inf entries, not orthonormal, or a reflection (det = −1).
     """
     if isinstance(R, (list, tuple)):
-        R = np.asarray(R, dtype=np.float64)
-    check_array(R, name, last_dims=(3, 3))
+        R = np.asarray(R)
+    check_array(R, name, last_dims=(3, 3), kinds=REAL)
     if not batch and R.ndim != 2:
         raise ValueError(f"{name} must have shape (3, 3), got shape {tuple(R.shape)}")
-    if is_torch(R):
-        if R.dtype.is_complex or str(R.dtype) == "torch.bool":
-            raise TypeError(f"{name} must be a real floating tensor, got dtype {R.dtype}")
-    elif R.dtype.kind not in "fiu":
-        raise TypeError(f"{name} must be a real floating array, got dtype {R.dtype}")
+    if atol is not None:
+        atol = check_number(atol, "atol", minimum=0.0)
     xp = array_namespace(R)
     R = as_float(R)
-    if not bool(xp.all(xp.isfinite(R))):
-        raise ValueError(f"{name} contains NaN or infinite entries")
-    if atol is None:
-        atol = 1e-8 if float_dtype(R) == xp.float64 else 1e-4
     # checks run without autograd so that a differentiable R stays cheap
     Rd = R.detach() if is_torch(R) else R
-    err = xp.max(xp.abs(xp.matrix_transpose(Rd) @ Rd - _eye_like(xp, Rd)))
-    if float(err) > atol:
-        raise ValueError(f"{name} is not orthonormal: max |R^T R - I| = {float(err):.3g} > {atol:g}")
+    if (Rd.numel() if is_torch(Rd) else Rd.size) == 0:
+        return R
+    if not bool(xp.all(xp.isfinite(Rd))):
+        raise ValueError(f"{name} contains NaN or infinite entries")
+    err = float(xp.max(xp.abs(xp.matrix_transpose(Rd) @ Rd - _eye_like(xp, Rd))))
+    if atol is None:
+        atol = 1e-8 if float_dtype(R) == xp.float64 else 1e-4
+        if atol < err <= 1e-4 and _float32_entries(xp, Rd):
+            atol = 1e-4
+    if err > atol:
+        raise ValueError(f"{name} is not orthonormal: max |R^T R - I| = {err:.3g} > {atol:g}")
     det = _det3(Rd)
     if bool(xp.any(det < 0)):
         raise ValueError(f"{name} has determinant -1 (a reflection), not a rotation")
     return R
+
+
+def _float32_entries(xp: Any, R: Any) -> bool:
+    """True when every entry of the float64 matrices ``R`` is a float32 value (a float32 matrix cast up)."""
+    return bool(xp.all(xp.astype(xp.astype(R, xp.float32), R.dtype) == R))
 
 
 def _det3(R: Any) -> Any:

@@ -13,7 +13,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from spherekit._array import check_image, is_torch
+from spherekit._array import check_array, check_choice, check_image, check_number, is_torch, to_numpy
 
 __all__ = [
     "make_colorwheel",
@@ -61,10 +61,6 @@ def make_colorwheel() -> np.ndarray:
 _WHEEL = make_colorwheel()
 
 
-def _to_numpy(x: Any) -> np.ndarray:
-    return x.detach().cpu().numpy() if is_torch(x) else x
-
-
 def _like(out: np.ndarray, ref: Any) -> Any:
     if is_torch(ref):
         import torch
@@ -108,9 +104,9 @@ def flow_to_color(flow: Any, max_radius: float | None = None) -> Any:
         [255, 0, 0]
     """
     check_image(flow, "flow", channels=2)
-    if max_radius is not None and not (np.isfinite(max_radius) and max_radius > 0):
-        raise ValueError(f"max_radius must be a finite number > 0 (px) or None, got {max_radius}")
-    f = np.asarray(_to_numpy(flow), dtype=np.float64)
+    if max_radius is not None:
+        max_radius = check_number(max_radius, "max_radius", positive=True)
+    f = np.asarray(to_numpy(flow), dtype=np.float64)
     u, v = f[..., 0, :, :], f[..., 1, :, :]
     finite = np.isfinite(u) & np.isfinite(v)
     with np.errstate(over="ignore"):
@@ -141,14 +137,18 @@ def _check_pair(pred: Any, gt: Any) -> tuple[np.ndarray, np.ndarray]:
     if tuple(pred.shape) != tuple(gt.shape):
         raise ValueError(f"pred and gt must have the same shape (..., 2, H, W), got {tuple(pred.shape)} "
                          f"and {tuple(gt.shape)}")
-    return (np.asarray(_to_numpy(pred), dtype=np.float64), np.asarray(_to_numpy(gt), dtype=np.float64))
+    if is_torch(pred) != is_torch(gt):
+        raise TypeError(f"pred and gt must both be numpy arrays or both torch tensors, got {type(pred).__name__} "
+                        f"and {type(gt).__name__}")
+    return (np.asarray(to_numpy(pred), dtype=np.float64), np.asarray(to_numpy(gt), dtype=np.float64))
 
 
 def _valid_mask(valid: Any, shape: tuple[int, ...]) -> np.ndarray:
     """``valid`` broadcast to ``shape`` = ``(..., H, W)`` as bool (None = all valid)."""
     if valid is None:
         return np.ones(shape, bool)
-    m = np.asarray(_to_numpy(valid))
+    check_array(valid, "valid")
+    m = to_numpy(valid)
     if m.dtype != bool:
         raise TypeError(f"valid must be a boolean mask, got dtype {m.dtype}")
     try:
@@ -203,8 +203,7 @@ def error_map(pred: Any, gt: Any, *, valid: Any = None, scale_px: float = 1.0) -
         >>> error_map(pred, gt)[:, 0, :2].T.tolist()
         [[165, 0, 38], [49, 54, 149]]
     """
-    if not (np.isfinite(scale_px) and scale_px > 0):
-        raise ValueError(f"scale_px must be a finite number > 0, got {scale_px}")
+    scale_px = check_number(scale_px, "scale_px", positive=True)
     p, g = _check_pair(pred, gt)
     err = _epe(p, g)
     ok = _valid_mask(valid, err.shape) & np.isfinite(err)
@@ -243,10 +242,8 @@ def error_by_latitude(pred: Any, gt: Any, *, bins: int = 18, metric: Literal["ep
         >>> np.round(values, 12).tolist()
         [5.0, 5.0, 5.0, 5.0]
     """
-    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or bins < 1:
-        raise ValueError(f"bins must be a positive int, got {bins!r}")
-    if metric not in ("epe", "angular"):
-        raise ValueError(f"metric must be 'epe' or 'angular', got {metric!r}")
+    bins = check_number(bins, "bins", integer=True, minimum=1)
+    check_choice(metric, "metric", ("epe", "angular"))
     p, g = _check_pair(pred, gt)
     err = _epe(p, g) if metric == "epe" else np.degrees(_endpoint_angle(p, g))
     height, width = err.shape[-2:]
@@ -297,8 +294,7 @@ def plot_error_vs_latitude(pred: Any, gt: Any, path: str | os.PathLike[str] | No
         >>> ax.get_xlabel()
         'latitude (deg)'
     """
-    if metric not in ("epe", "angular", "both"):
-        raise ValueError(f"metric must be 'epe', 'angular' or 'both', got {metric!r}")
+    check_choice(metric, "metric", ("epe", "angular", "both"))
     try:
         from matplotlib.figure import Figure
     except ImportError as exc:
@@ -347,9 +343,8 @@ def save_png(path: str | os.PathLike[str], image: Any) -> None:
         >>> os.path.getsize(p) > 0
         True
     """
-    arr = _to_numpy(image)
-    if not isinstance(arr, np.ndarray):
-        raise TypeError(f"image must be a numpy array or a torch tensor, got {type(image).__name__}")
+    check_array(image, "image")
+    arr = to_numpy(image)
     if arr.dtype != np.uint8:
         raise TypeError(f"image must have dtype uint8, got {arr.dtype} (use flow_to_color / error_map output "
                         "or convert with rounding)")

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, as_float, check_image, is_torch
+from .._array import array_namespace, as_float, check_choice, check_image, is_torch
 from ._common import TWO_PI, check_flow, wrap_centered
 
 __all__ = ["angular_velocity_to_flow", "flow_to_angular_velocity"]
@@ -68,8 +68,7 @@ def flow_to_angular_velocity(flow: Any, *, representation: str = "tangent") -> A
         >>> np.sign(v[1, :, 0]).tolist()                          # the great circle bends towards the pole
         [1.0, 1.0, -1.0, -1.0]
     """
-    if representation not in _REPRESENTATIONS:
-        raise ValueError(f"representation must be one of {_REPRESENTATIONS}, got {representation!r}")
+    check_choice(representation, "representation", _REPRESENTATIONS)
     flow = check_flow(flow)
     xp = array_namespace(flow)
     H, W = flow.shape[-2:]

@@ -7,11 +7,11 @@ from typing import Any, BinaryIO, Union
 
 import numpy as np
 
-from spherekit._array import is_torch
+from spherekit._array import check_array, to_numpy
 
 PathLike = Union[str, "os.PathLike[str]"]
 
-__all__ = ["FlowFileError", "PathLike", "as_flow_array", "as_mask_array", "read_exact", "file_size"]
+__all__ = ["FlowFileError", "PathLike", "as_flow_array", "as_mask_array", "check_path", "read_exact", "file_size"]
 
 
 class FlowFileError(ValueError):
@@ -41,12 +41,19 @@ def read_exact(f: BinaryIO, n: int, path: Any, what: str) -> bytes:
     return data
 
 
+def check_path(path: Any, name: str = "path") -> Any:
+    """``path`` if it is a ``str``, ``bytes`` or ``os.PathLike`` file name, else ``TypeError``.
+
+    (``open`` would take an int as a file descriptor: never what a flow reader is given on purpose.)
+    """
+    if isinstance(path, (bool, int)) or not isinstance(path, (str, bytes, os.PathLike)):
+        raise TypeError(f"{name} must be a file name (str, bytes or os.PathLike), got {type(path).__name__} {path!r}")
+    return path
+
+
 def _to_numpy(x: Any, name: str) -> np.ndarray:
-    if is_torch(x):
-        return x.detach().cpu().numpy()
-    if isinstance(x, np.ndarray):
-        return x
-    raise TypeError(f"{name} must be a numpy array or a torch tensor, got {type(x).__name__}")
+    check_array(x, name)
+    return to_numpy(x)
 
 
 def as_flow_array(flow: Any, name: str = "flow") -> np.ndarray:

@@ -7,7 +7,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from spherekit.io._common import PathLike
+from spherekit.io._common import PathLike, check_path
 from spherekit.io.flo import read_flo, write_flo
 from spherekit.io.kitti import read_kitti_flow, write_kitti_flow
 from spherekit.io.npy import read_npy, read_npz, write_npy, write_npz
@@ -33,9 +33,10 @@ FLOW_EXTENSIONS = tuple(_READERS)
 
 
 def _extension(path: PathLike) -> str:
-    ext = os.path.splitext(os.fspath(path))[1].lower()
+    name = os.fsdecode(check_path(path))
+    ext = os.path.splitext(name)[1].lower()
     if ext not in _READERS:
-        raise ValueError(f"unknown flow file extension {ext!r} in {os.fspath(path)!r}; "
+        raise ValueError(f"unknown flow file extension {ext!r} in {name!r}; "
                          f"supported: {', '.join(FLOW_EXTENSIONS)}")
     return ext
 

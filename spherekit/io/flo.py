@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from spherekit.io._common import FlowFileError, PathLike, as_flow_array, file_size, read_exact
+from spherekit.io._common import FlowFileError, PathLike, as_flow_array, check_path, file_size, read_exact
 
 __all__ = ["read_flo", "write_flo", "FLO_MAGIC"]
 
@@ -46,6 +46,7 @@ def read_flo(path: PathLike) -> np.ndarray:
         >>> read_flo(p).shape
         (2, 3, 4)
     """
+    check_path(path)
     with open(path, "rb") as f:
         size = file_size(f)
         header = read_exact(f, _HEADER_BYTES, path, "the .flo header")
@@ -83,6 +84,7 @@ def write_flo(path: PathLike, flow: Any) -> None:
         >>> os.path.getsize(p)
         44
     """
+    check_path(path)
     arr = as_flow_array(flow)
     _, height, width = arr.shape
     if height > 2**31 - 1 or width > 2**31 - 1:

@@ -11,7 +11,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from spherekit.io._common import FlowFileError, PathLike, as_flow_array, as_mask_array
+from spherekit._array import check_choice
+from spherekit.io._common import FlowFileError, PathLike, as_flow_array, as_mask_array, check_path
 from spherekit.io.png import read_png, write_png
 
 __all__ = ["read_kitti_flow", "write_kitti_flow", "KITTI_SCALE", "KITTI_OFFSET"]
@@ -42,6 +43,7 @@ def read_kitti_flow(path: PathLike) -> tuple[np.ndarray, np.ndarray]:
         >>> float(flow[0, 0, 0]), bool(valid.all())
         (1.5, True)
     """
+    check_path(path)
     img = read_png(path)
     if img.shape[0] != 3 or img.dtype != np.uint16:
         bits = 16 if img.dtype == np.uint16 else 8
@@ -81,6 +83,7 @@ def write_kitti_flow(path: PathLike, flow: Any, valid: Any = None,
         >>> int(read_kitti_flow(p)[1].sum())
         5
     """
+    check_path(path)
     arr = as_flow_array(flow)
     finite = np.isfinite(arr).all(axis=0)
     if valid is None:
@@ -89,8 +92,7 @@ def write_kitti_flow(path: PathLike, flow: Any, valid: Any = None,
         mask = as_mask_array(valid, arr.shape[1:]).copy()
         if np.any(mask & ~finite):
             raise ValueError(f"valid marks {int(np.sum(mask & ~finite))} pixel(s) with non-finite flow as valid")
-    if out_of_range not in ("raise", "clip", "invalid"):
-        raise ValueError(f"out_of_range must be 'raise', 'clip' or 'invalid', got {out_of_range!r}")
+    check_choice(out_of_range, "out_of_range", ("raise", "clip", "invalid"))
     q = np.zeros(arr.shape, np.float64)
     q[:, mask] = np.round(arr[:, mask].astype(np.float64) * KITTI_SCALE) + KITTI_OFFSET
     bad = mask & ((q < 0) | (q > 65535)).any(axis=0)

@@ -14,7 +14,7 @@ from typing import Any, BinaryIO
 import numpy as np
 from numpy.lib import format as npformat
 
-from spherekit.io._common import FlowFileError, PathLike, as_flow_array, file_size
+from spherekit.io._common import FlowFileError, PathLike, as_flow_array, check_path, file_size
 
 __all__ = ["read_npy", "write_npy", "read_npz", "write_npz", "NPZ_FLOW_KEY"]
 
@@ -76,6 +76,7 @@ def read_npy(path: PathLike) -> np.ndarray:
         >>> read_npy(p).dtype
         dtype('float32')
     """
+    check_path(path)
     with open(path, "rb") as f:
         size = file_size(f)
         arr = _read_array(f, size, path, "array")
@@ -96,6 +97,7 @@ def write_npy(path: PathLike, flow: Any) -> None:
         >>> np.load(p).shape
         (2, 1, 1)
     """
+    check_path(path)
     arr = as_flow_array(flow)
     with open(path, "wb") as f:
         np.save(f, arr, allow_pickle=False)
@@ -122,6 +124,7 @@ def read_npz(path: PathLike, key: str | None = None) -> np.ndarray:
         >>> read_npz(p).shape
         (2, 3, 4)
     """
+    check_path(path)
     try:
         with zipfile.ZipFile(path) as zf:
             members = {n[:-4] if n.endswith(".npy") else n: n for n in zf.namelist()}
@@ -162,6 +165,7 @@ def write_npz(path: PathLike, flow: Any, key: str = NPZ_FLOW_KEY) -> None:
         >>> sorted(np.load(p).files)
         ['flow']
     """
+    check_path(path)
     arr = as_flow_array(flow)
     with open(path, "wb") as f:
         np.savez_compressed(f, **{key: arr})

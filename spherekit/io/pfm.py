@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from spherekit.io._common import FlowFileError, PathLike, as_flow_array, file_size, read_exact
+from spherekit.io._common import FlowFileError, PathLike, as_flow_array, check_path, file_size, read_exact
 
 __all__ = ["read_pfm", "write_pfm"]
 
@@ -47,6 +47,7 @@ def read_pfm(path: PathLike) -> np.ndarray:
         >>> read_pfm(p).shape
         (2, 3, 4)
     """
+    check_path(path)
     with open(path, "rb") as f:
         size = file_size(f)
         head = f.read(min(size, _MAX_HEADER))
@@ -97,6 +98,7 @@ def write_pfm(path: PathLike, flow: Any) -> None:
         >>> open(p, "rb").read(12)
         b'PF\\n1 1\\n-1.0\\n'
     """
+    check_path(path)
     arr = as_flow_array(flow)
     _, height, width = arr.shape
     pix = np.zeros((height, width, 3), "<f4")

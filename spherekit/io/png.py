@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from spherekit._array import is_torch
-from spherekit.io._common import FlowFileError, PathLike
+from spherekit._array import check_array, check_number, to_numpy
+from spherekit.io._common import FlowFileError, PathLike, check_path
 
 __all__ = ["read_png", "write_png"]
 
@@ -49,6 +49,7 @@ def read_png(path: PathLike) -> np.ndarray:
         >>> read_png(p)[2, 1]
         array([20, 21, 22, 23], dtype=uint16)
     """
+    check_path(path)
     with open(path, "rb") as f:
         data = f.read()
     if data[:8] != _SIGNATURE:
@@ -96,14 +97,14 @@ def write_png(path: PathLike, image: Any, compress_level: int = 6) -> None:
         >>> int(read_png(p).max())
         65535
     """
-    arr = image.detach().cpu().numpy() if is_torch(image) else image
-    if not isinstance(arr, np.ndarray):
-        raise TypeError(f"image must be a numpy array or a torch tensor, got {type(image).__name__}")
+    check_path(path)
+    check_array(image, "image")
+    arr = to_numpy(image)
     if arr.dtype not in (np.uint8, np.uint16):
         raise TypeError(f"image must have dtype uint8 or uint16, got {arr.dtype}")
     if arr.ndim != 3 or arr.shape[0] not in _COLOR_TYPE or arr.shape[1] < 1 or arr.shape[2] < 1:
         raise ValueError(f"image must have shape (C, H, W) with C in (1, 2, 3, 4), got shape {tuple(arr.shape)}")
-    if not 0 <= int(compress_level) <= 9:
+    if not 0 <= check_number(compress_level, "compress_level", integer=True) <= 9:
         raise ValueError(f"compress_level must be in 0..9, got {compress_level}")
     channels, height, width = arr.shape
     if height > 2**31 - 1 or width > 2**31 - 1:
