@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from ._array import array_namespace, as_float, check_array, check_size, float_dtype, is_torch
+from ._array import REAL, array_namespace, as_float, check_array, check_size, float_dtype, is_torch
 
 __all__ = [
     "pixel_to_lonlat",
@@ -39,8 +39,8 @@ _TWO_PI = 2.0 * math.pi
 
 
 def _pair(a: Any, b: Any, names: tuple[str, str]) -> tuple[Any, Any, Any]:
-    check_array(a, names[0])
-    check_array(b, names[1])
+    check_array(a, names[0], kinds=REAL)
+    check_array(b, names[1], kinds=REAL)
     if is_torch(a) != is_torch(b):
         raise TypeError(f"{names[0]} and {names[1]} must be the same array type, "
                         f"got {type(a).__name__} and {type(b).__name__}")
@@ -90,7 +90,8 @@ def lonlat_to_pixel(lon: Any, lat: Any, H: int, W: int) -> tuple[Any, Any]:
 
 def wrap_x(x: Any, W: int) -> Any:
     """Wrap column coordinates into the canonical range ``[−0.5, W − 0.5)`` (period ``W``)."""
-    check_array(x, "x")
+    check_array(x, "x", kinds=REAL)
+    _, W = check_size(1, W)
     xp = array_namespace(x)
     x = as_float(x)
     r = xp.remainder(x + 0.5, float(W)) - 0.5
@@ -111,7 +112,7 @@ def ray_to_lonlat(ray: Any) -> tuple[Any, Any]:
     ``lon = atan2(y, x) ∈ [−π, π]`` and ``lat = atan2(z, hypot(x, y))``, which is
     accurate at the poles (``asin`` loses half the digits there).
     """
-    check_array(ray, "ray", last_dims=(3,))
+    check_array(ray, "ray", last_dims=(3,), kinds=REAL)
     xp = array_namespace(ray)
     ray = as_float(ray)
     x, y, z = ray[..., 0], ray[..., 1], ray[..., 2]

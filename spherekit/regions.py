@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from ._array import check_size, is_torch
+from ._array import REAL, REAL_OR_BOOL, check_array, check_number, check_size, is_torch, to_numpy
 
 __all__ = ["REGIONS", "band_means", "latitude_bands", "official_equator_rows", "region_masks"]
 
@@ -49,9 +49,7 @@ def _as_like(mask: np.ndarray, like: Any) -> Any:
 
 
 def _check_polar(polar_lat_deg: Any) -> float:
-    if isinstance(polar_lat_deg, bool) or not isinstance(polar_lat_deg, (int, float, np.integer, np.floating)):
-        raise TypeError(f"polar_lat_deg must be a number of degrees, got {type(polar_lat_deg).__name__}")
-    p = float(polar_lat_deg)
+    p = check_number(polar_lat_deg, "polar_lat_deg")
     if not 0.0 < p < 90.0:
         raise ValueError(f"polar_lat_deg must be in (0, 90) degrees, got {polar_lat_deg}")
     return p
@@ -189,16 +187,20 @@ def band_means(error: Any, masks: Any, *, weights: Any = None) -> np.ndarray:
         >>> band_means(err, masks).tolist()
         [2.5, 0.5]
     """
-    from ._array import check_array
-
-    check_array(error, "error", min_ndim=2)
-    check_array(masks, "masks", min_ndim=3)
-    e = _to_numpy(error).astype(np.float64)
-    m = _to_numpy(masks).astype(bool)
+    check_array(error, "error", min_ndim=2, kinds=REAL)
+    check_array(masks, "masks", min_ndim=3, kinds=REAL_OR_BOOL)
+    if weights is not None:
+        check_array(weights, "weights", min_ndim=2, kinds=REAL)
+    e = to_numpy(error).astype(np.float64)
+    m = to_numpy(masks).astype(bool)
     if m.shape[-2:] != e.shape[-2:]:
         raise ValueError(f"masks must be (n, H, W) with (H, W) = {e.shape[-2:]}, got shape {m.shape}")
     e = e.reshape(-1, *e.shape[-2:])
-    w = np.ones_like(e) if weights is None else np.broadcast_to(_to_numpy(weights).astype(np.float64), e.shape)
+    try:
+        w = np.ones_like(e) if weights is None else np.broadcast_to(to_numpy(weights).astype(np.float64), e.shape)
+    except ValueError:
+        raise ValueError(f"weights of shape {tuple(weights.shape)} do not broadcast to the errors' "
+                         f"{tuple(e.shape)}") from None
     out = np.full(m.shape[0], np.nan)
     for i in range(m.shape[0]):
         wi = w * m[i]
@@ -206,9 +208,3 @@ def band_means(error: Any, masks: Any, *, weights: Any = None) -> np.ndarray:
         if s > 0:
             out[i] = float((wi * e).sum() / s)
     return out
-
-
-def _to_numpy(x: Any) -> np.ndarray:
-    if is_torch(x):
-        return x.detach().cpu().numpy()
-    return np.asarray(x)

@@ -220,6 +220,21 @@ def test_flow_metrics_with_a_nonfinite_prediction(bad_value):
     assert math.isnan(float(m.compute()["all/fl_all"]))
 
 
+def test_flow_metrics_with_a_huge_finite_prediction():
+    """An EPE that overflows float32 is inf in its regions; 0 · inf must not make the other regions NaN."""
+    torch = pytest.importorskip("torch")
+    g = np.zeros((1, 2, 16, 32), np.float32)
+    p = g.copy()
+    p[0, 0, 0, 0] = 1e20
+    for pred, gt in ((p, g), (torch.from_numpy(p), torch.from_numpy(g))):
+        assert sk.flow_metrics(pred, gt)["all"]["fl_all"] == 1 / 512
+        for kw in ({}, {"area_weighted": True, "aggregation": "images"}):
+            r = sk.flow_metrics(pred, gt, **kw)
+            assert r["all"]["epe"] == math.inf and r["poles"]["epe"] == math.inf
+            assert 0 < r["all"]["fl_all"] < 0.01 and r["all"]["px1"] < 1
+            assert all(math.isfinite(v) for v in r["equator"].values()) and r["equator"]["epe"] == 0.0
+
+
 def test_epe_gradient_is_zero_not_nan_where_prediction_equals_ground_truth():
     """Regression: sk.epe had NaN gradients at the static pixels of a zero-initialised flow."""
     torch = pytest.importorskip("torch")

@@ -108,7 +108,7 @@ def test_region_errors():
         region_masks(8, 16, 90)
     with pytest.raises(ValueError, match="polar_lat_deg must be in"):
         region_masks(8, 16, 0)
-    with pytest.raises(TypeError, match="polar_lat_deg must be a number"):
+    with pytest.raises(TypeError, match="polar_lat_deg must be a real number"):
         region_masks(8, 16, "45")
     with pytest.raises(ValueError, match="rounding must be"):
         region_masks(8, 16, rounding="nearest")

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, check_image, dtype_kind, is_torch
+from .._array import array_namespace, check_flag, check_image, dtype_kind, is_torch
 from .._blocks import run_row_blocks
 from ..sampling import sample_erp
 from ._common import (
@@ -154,7 +154,7 @@ def wrap_flow(flow: Any, *, across_poles: bool = False) -> Any:
     H, W = flow.shape[-2:]
     xp = array_namespace(flow)
     du, dv = flow[..., 0, :, :], flow[..., 1, :, :]
-    if across_poles:
+    if check_flag(across_poles, "across_poles"):
         gx, gy = axis(W, flow), axis(H, flow)[:, None]
         x, y = _fold_poles(du + gx, dv + gy, H, W)
         du, dv = x - gx, y - gy

@@ -325,7 +325,7 @@ def _region_sums(xp: Any, pred: Any, gt: Any, s: Any, ok: Any, wrap: bool, st: _
     n_w = R * (2 if ok is not None and st.rows is not None else 1)
     kind = "numpy" if not is_torch(gt) else "cpu" if gt.device.type == "cpu" else "device"
     step = max(1, _BLOCK_PIXELS[kind] // W)  # fixed per size and device: an image's sums never depend on its batch
-    total = None
+    total = overflow = None
     for r0 in range(0, H, step):
         r1 = min(H, r0 + step)
         h = r1 - r0
@@ -348,9 +348,18 @@ def _region_sums(xp: Any, pred: Any, gt: Any, s: Any, ok: Any, wrap: bool, st: _
             w[:R] *= st.rows[r0:r1]
             if n_w > R:
                 w[R:] = m
-        part = xp.reshape(maps, (n_maps, h * W)) @ xp.reshape(w, (n_w, h * W)).T
+        flat_w = xp.reshape(w, (n_w, h * W)).T
+        over = xp.isinf(maps[0])  # an EPE that overflowed (a huge finite flow): 0 · inf must not reach other regions
+        if is_torch(gt) or bool(over.any()):
+            maps[0] = xp.where(over, xp.zeros_like(maps[0]), maps[0])
+            o = xp.reshape(xp.astype(over, xp.float64), (1, h * W)) @ flat_w[:, :R]
+            overflow = o if overflow is None else overflow + o
+        part = xp.reshape(maps, (n_maps, h * W)) @ flat_w
         total = part if total is None else total + part
     num = total[:K, :R].T
+    if overflow is not None:  # the EPE sum of a region with an overflowed pixel is inf
+        col = xp.reshape(xp.arange(K, **kw), (1, K)) == 0
+        num = xp.where(col & xp.reshape(overflow[0] > 0, (R, 1)), xp.full_like(num, math.inf), num)
     if ok is None:
         den, cnt = st.den, st.cnt
     else:

@@ -114,11 +114,14 @@ def _epe(xp: Any, pred: Any, gt: Any, wrap: bool) -> Any:
     if wrap:
         W = pred.shape[-1]
         du = xp.remainder(du + W / 2, float(W)) - W / 2
-    s = du * du + dv * dv
-    if is_torch(s) and s.requires_grad:
-        pos = s > 0
-        return xp.where(pos, xp.sqrt(xp.where(pos, s, xp.ones_like(s))), xp.zeros_like(s))
-    return xp.sqrt(s)
+    if is_torch(du):
+        s = du * du + dv * dv
+        if s.requires_grad:
+            pos = s > 0
+            return xp.where(pos, xp.sqrt(xp.where(pos, s, xp.ones_like(s))), xp.zeros_like(s))
+        return xp.sqrt(s)
+    with np.errstate(over="ignore"):  # a huge flow's EPE overflows to inf, silently like NaN
+        return np.sqrt(du * du + dv * dv)
 
 
 def angle_between(a: Any, b: Any) -> Any:
@@ -390,5 +393,6 @@ def fl_outliers(pred: Any, gt: Any, *, abs_px: float = 3.0, rel: float = 0.05, w
 
 def _outliers(xp: Any, e: Any, gt: Any, abs_px: float = 3.0, rel: float = 0.05) -> Any:
     """The Fl-outlier test of :func:`fl_outliers` from an already computed EPE map ``e`` (NaN: an outlier)."""
-    mag = xp.sqrt(gt[..., 0, :, :] ** 2 + gt[..., 1, :, :] ** 2)
+    with np.errstate(over="ignore"):  # (numpy) a huge flow's magnitude is inf
+        mag = xp.sqrt(gt[..., 0, :, :] ** 2 + gt[..., 1, :, :] ** 2)
     return ~((e <= abs_px) | (e <= rel * mag))

@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from .._array import (array_namespace, as_float, check_choice, check_image, check_positions, check_size, dtype_kind,
-                      is_torch, native)
+from .._array import (REAL, array_namespace, as_float, check_array, check_choice, check_image, check_positions,
+                      check_size, dtype_kind, is_torch, native)
 from . import _numpy
 from ._rules import MAX_POSITION, check_boundary, check_mode
 
@@ -241,6 +241,7 @@ class SamplingGrid:
         return self._apply_planes(image, code, bshape, kernel, out)
 
     def _check_out(self, out: Any, image: Any, shape: tuple[int, ...]) -> None:
+        check_array(out, "out", kinds=REAL)
         if is_torch(out) != is_torch(image):
             raise TypeError(f"out must be a {'torch tensor' if is_torch(image) else 'numpy array'} like the image, "
                             f"got {type(out).__name__}")
