@@ -1,0 +1,686 @@
+"""Audit of spherekit's public API under bad input and faults: `python tests/fuzz/audit.py [-v]`.
+
+A catalogue of cases, each with its documented outcome: an error (the types a
+spherekit check raises) or a result (checked by a rule: shape, dtype, values
+equal to the plain-input result, NaN where the policy of docs/conventions.md
+says). Every case is run and classified:
+
+* clean error: the documented error, raised by spherekit's own checks, with a message;
+* correct: a result that passes its rule (and left the inputs unchanged);
+* silently wrong: a result where an error is documented, a result that fails its
+  rule, or inputs modified in place;
+* crash: any other exception (another type, one raised deep inside numpy, numba or
+  torch, or an error where a result is documented), a killed or hung process.
+
+Prints per category the counts tried / clean error / correct / silently wrong /
+crash, and the cases that are wrong or crash (all cases with `-v`). Exit status 1
+when any case is silently wrong or crashes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import traceback
+import warnings
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import spherekit as sk  # noqa: E402
+from spherekit import flowfields, io, regions, viz  # noqa: E402
+from spherekit.sampling import MODES  # noqa: E402
+
+try:
+    import torch
+except ImportError:  # pragma: no cover - the torch cases are skipped
+    torch = None
+
+PACKAGE = str(Path(sk.__file__).resolve().parent)
+ERR = (ValueError, TypeError)
+H, W = 8, 16
+OUTCOMES = ("clean error", "correct", "silently wrong", "crash")
+
+
+@dataclass
+class Case:
+    """One call and its documented outcome: `expect` is a tuple of error types, or a rule on the result."""
+
+    category: str
+    name: str
+    fn: Callable[[], Any]
+    expect: Any
+    inputs: tuple = ()
+
+
+def _snapshot(inputs: tuple) -> list:
+    return [np.array(_np(a), copy=True) if _is_array(a) else None for a in inputs]
+
+
+def _is_array(a: Any) -> bool:
+    return isinstance(a, np.ndarray) or (torch is not None and isinstance(a, torch.Tensor))
+
+
+def _np(a: Any) -> np.ndarray:
+    if torch is not None and isinstance(a, torch.Tensor):
+        t = a.detach()
+        return (t.float() if t.dtype == torch.bfloat16 else t).cpu().numpy()
+    return np.asarray(a)
+
+
+def _raised_by_spherekit(exc: BaseException) -> bool:
+    frames = traceback.extract_tb(exc.__traceback__)
+    return bool(frames) and str(Path(frames[-1].filename).resolve()).startswith(PACKAGE)
+
+
+def run(case: Case) -> tuple[str, str]:
+    """`(outcome, detail)` of one case."""
+    before = _snapshot(case.inputs)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = case.fn()
+    except BaseException as exc:  # noqa: BLE001 - classified below
+        if isinstance(exc, KeyboardInterrupt):
+            raise
+        detail = f"{type(exc).__name__}: {str(exc)[:160]}"
+        if isinstance(case.expect, tuple) and isinstance(exc, case.expect) and str(exc) and (
+                _raised_by_spherekit(exc) or isinstance(exc, MemoryError)):
+            return "clean error", detail
+        return "crash", detail
+    if isinstance(case.expect, tuple):
+        return "silently wrong", f"returned {type(result).__name__} where {case.expect} is documented"
+    for b, a in zip(before, case.inputs):
+        if b is not None and not np.array_equal(b, _np(a), equal_nan=True):
+            return "silently wrong", "an input was modified in place"
+    try:
+        ok = case.expect(result)
+    except Exception as exc:  # noqa: BLE001 - a rule that cannot even be evaluated is a wrong result
+        return "silently wrong", f"rule failed: {type(exc).__name__}: {exc}"
+    return ("correct", "") if ok else ("silently wrong", "the result breaks its rule")
+
+
+# ------------------------------------------------------------------ rules
+def same_as(ref: Any, rtol: float = 0.0, atol: float = 0.0, dtype: Any = None) -> Callable[[Any], bool]:
+    """The result equals `ref` (NaN where `ref` is NaN), with its shape (and `dtype` when given).
+
+    `ref` may be a function computing the reference when the rule is first needed.
+    """
+    def rule(out: Any) -> bool:
+        r = _np(ref() if callable(ref) else ref).astype(np.float64)
+        o = _np(out).astype(np.float64)
+        if dtype is not None and str(out.dtype) != str(dtype):
+            return False
+        return o.shape == r.shape and np.allclose(o, r, rtol=rtol, atol=atol, equal_nan=True)
+    return rule
+
+
+def shaped(shape: tuple, dtype: Any = None) -> Callable[[Any], bool]:
+    def rule(out: Any) -> bool:
+        return tuple(out.shape) == tuple(shape) and (dtype is None or str(out.dtype) == str(dtype))
+    return rule
+
+
+def nan_exactly(mask: np.ndarray) -> Callable[[Any], bool]:
+    """NaN at `mask` (broadcast over leading dims), finite elsewhere."""
+    def rule(out: Any) -> bool:
+        o = _np(out).astype(np.float64)
+        m = np.broadcast_to(mask, o.shape)
+        return bool(np.isnan(o[m]).all() and np.isfinite(o[~m]).all())
+    return rule
+
+
+# ------------------------------------------------------------------ the catalogue
+def _img(dtype: Any = np.float32, shape: tuple = (3, H, W)) -> np.ndarray:
+    return np.random.default_rng(0).random(shape).astype(dtype)
+
+
+def _flow(dtype: Any = np.float32, shape: tuple = (2, H, W)) -> np.ndarray:
+    return np.random.default_rng(1).uniform(-2, 2, shape).astype(dtype)
+
+
+def _pos() -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(2)
+    return rng.uniform(-2, W + 2, (4, 6)), rng.uniform(-2, H + 2, (4, 6))
+
+
+def _big_endian(a: np.ndarray) -> np.ndarray:
+    return a.astype(a.dtype.newbyteorder(">"))
+
+
+#: image-taking functions: name → (callable of the image, positional extras)
+def _image_functions() -> dict[str, Callable[[Any], Any]]:
+    x, y = _pos()
+    flow = _flow()
+    return {
+        "rotate_erp": lambda a: sk.rotate_erp(a, sk.R_ORTHO),
+        "orthogonal_view": lambda a: sk.orthogonal_view(a),
+        "primitive_view": lambda a: sk.primitive_view(a),
+        "sample_erp": lambda a: sk.sample_erp(a, x, y),
+        "SamplingGrid": lambda a: sk.SamplingGrid(x, y, (H, W))(a, "bicubic"),
+        "warp_erp": lambda a: sk.warp_erp(a, flow if not (torch and isinstance(a, torch.Tensor))
+                                          else torch.from_numpy(flow)),
+        "erp_to_cubemap": lambda a: sk.erp_to_cubemap(a, 4),
+        "erp_to_perspective": lambda a: sk.erp_to_perspective(a, fov_deg=90, size=4),
+    }
+
+
+#: flow-taking functions (one flow argument; the metrics compare it with a fixed ground truth)
+def _flow_functions() -> dict[str, Callable[[Any], Any]]:
+    g = _flow() * 0.5
+
+    def like(f: Any) -> Any:  # (tensors: bfloat16 values, so that a bfloat16 call and its float32 twin agree)
+        if torch is not None and isinstance(f, torch.Tensor):
+            return torch.from_numpy(g).to(torch.bfloat16).to(f.dtype)
+        return g.astype(f.dtype) if isinstance(f, np.ndarray) and f.dtype.kind == "f" else g
+    return {
+        "convert_flow": lambda f: sk.convert_flow(f, sk.R_ORTHO),
+        "flow_to_orthogonal": lambda f: sk.flow_to_orthogonal(f),
+        "flow_endpoints": lambda f: flowfields.flow_endpoints(f),
+        "endpoint_rays": lambda f: flowfields.endpoint_rays(f),
+        "wrap_flow": lambda f: flowfields.wrap_flow(f),
+        "flow_to_angular_velocity": lambda f: flowfields.flow_to_angular_velocity(f),
+        "epe": lambda f: sk.epe(f, like(f)),
+        "sepe": lambda f: sk.sepe(f, like(f)),
+        "fl_outliers": lambda f: sk.fl_outliers(f, like(f)),
+        "mpf_rad": lambda f: sk.metrics.mpf_rad(f, like(f)),
+        "flow_to_color": lambda f: sk.flow_to_color(f),
+        "error_map": lambda f: viz.error_map(f, like(f)),
+    }
+
+
+def _float_only(name: str) -> bool:
+    return name in ("epe", "sepe", "fl_outliers", "mpf_rad")
+
+
+def dtype_cases() -> Iterator[Case]:
+    img, flow = _img(), _flow()
+    for name, fn in _image_functions().items():
+        ref = fn(img)
+        for label, bad in (("complex", img.astype(np.complex64)), ("object", img.astype(object)),
+                           ("str", img.astype(str)), ("bool", img > 0.5), ("datetime", img.astype("M8[s]"))):
+            yield Case("dtypes", f"{name}({label} image)", lambda fn=fn, bad=bad: fn(bad), ERR)
+        big = _big_endian(img)
+        yield Case("dtypes", f"{name}(big-endian image)", lambda fn=fn, big=big: fn(big),
+                   same_as(ref, dtype=np.dtype(np.float32)), (big,))
+        f16 = img.astype(np.float16)
+        yield Case("dtypes", f"{name}(float16 image)", lambda fn=fn, f16=f16: fn(f16),
+                   same_as(lambda fn=fn, f16=f16: fn(f16.astype(np.float32)), atol=2e-3, dtype=np.dtype(np.float16)),
+                   (f16,))
+        u8 = (img * 255).astype(np.uint8)
+        yield Case("dtypes", f"{name}(uint8 image)", lambda fn=fn, u8=u8: fn(u8),
+                   same_as(lambda fn=fn, u8=u8: np.clip(np.floor(_np(fn(u8.astype(np.float64))) + 0.5), 0, 255),
+                           atol=1.0, dtype=np.dtype(np.uint8)), (u8,))
+        strided = np.ascontiguousarray(np.moveaxis(img, 0, -1))
+        view = np.moveaxis(strided, -1, 0)
+        yield Case("dtypes", f"{name}(channels-last view)", lambda fn=fn, view=view: fn(view), same_as(ref), (view,))
+        if torch is not None:
+            for tdt in (torch.bfloat16, torch.float16, torch.float64):
+                t = torch.from_numpy(img).to(tdt)
+                yield Case("dtypes", f"{name}(torch {tdt} image)", lambda fn=fn, t=t: fn(t),
+                           same_as(lambda fn=fn, t=t: fn(t.float()), atol=2e-2 if tdt != torch.float64 else 1e-5,
+                                   dtype=tdt), (t,))
+            for tdt in (torch.complex64, torch.bool):
+                t = torch.from_numpy(img).to(tdt)
+                yield Case("dtypes", f"{name}(torch {tdt} image)", lambda fn=fn, t=t: fn(t), ERR)
+    for name, fn in _flow_functions().items():
+        ref = fn(flow)
+        for label, bad in (("complex", flow.astype(np.complex128)), ("object", flow.astype(object)),
+                           ("str", flow.astype(str)), ("bool", flow > 0)):
+            yield Case("dtypes", f"{name}({label} flow)", lambda fn=fn, bad=bad: fn(bad), ERR)
+        big = _big_endian(flow)
+        yield Case("dtypes", f"{name}(big-endian flow)", lambda fn=fn, big=big: fn(big), same_as(ref, atol=1e-6),
+                   (big,))
+        if _float_only(name):
+            yield Case("dtypes", f"{name}(int16 flow)", lambda fn=fn: fn(flow.astype(np.int16)), ERR)
+        if torch is not None:
+            t = torch.from_numpy(flow).to(torch.bfloat16)
+            yield Case("dtypes", f"{name}(torch bfloat16 flow)", lambda fn=fn, t=t: fn(t),
+                       same_as(lambda fn=fn, t=t: fn(t.float()), rtol=2e-2, atol=2e-2), (t,))
+    x, y = _pos()
+    for label, conv in (("complex", lambda a: a + 0j), ("str", lambda a: a.astype(str)), ("bool", lambda a: a > 1),
+                        ("object", lambda a: a.astype(object))):
+        for fn_name, fn in (("sample_erp", lambda a: sk.sample_erp(img, a, y)),
+                            ("SamplingGrid", lambda a: sk.SamplingGrid(a, y, (H, W))),
+                            ("pixel_to_ray", lambda a: sk.pixel_to_ray(a, y, H, W)),
+                            ("rotation_z", lambda a: sk.rotation_z(a)),
+                            ("axis_angle_to_matrix", lambda a: sk.axis_angle_to_matrix(a[0, :3])),
+                            ("euler_to_matrix", lambda a: sk.euler_to_matrix(a[0, :3], "zyx", frame="intrinsic")),
+                            ("quaternion_to_matrix", lambda a: sk.quaternion_to_matrix(a[0, :4])),
+                            ("check_rotation", lambda a: sk.check_rotation(a[:3, :3]))):
+            yield Case("dtypes", f"{fn_name}({label} values)", lambda fn=fn, conv=conv: fn(conv(x)), ERR)
+    bx = _big_endian(x)
+    yield Case("dtypes", "SamplingGrid(big-endian positions)", lambda: sk.SamplingGrid(bx, _big_endian(y), (H, W))(img),
+               same_as(sk.sample_erp(img, x, y)), (bx,))
+
+
+def shape_cases() -> Iterator[Case]:
+    img, flow = _img(), _flow()
+    for name, fn in _image_functions().items():
+        for label, bad in (("2-D", img[0]), ("1-D", img[0, 0]), ("0-D", np.float32(1.0)), ("H = 0", img[:, :0]),
+                           ("W = 0", img[:, :, :0]), ("list", img.tolist()), ("None", None), ("a scalar", 3.0)):
+            yield Case("shapes", f"{name}({label} image)", lambda fn=fn, bad=bad: fn(bad), ERR)
+    for name, fn in _flow_functions().items():
+        for label, bad in (("3 channels", np.zeros((3, H, W), np.float32)), ("1 channel", np.zeros((1, H, W))),
+                           ("2-D", flow[0]), ("H = 0", flow[:, :0]), ("list", flow.tolist()), ("None", None)):
+            yield Case("shapes", f"{name}({label} flow)", lambda fn=fn, bad=bad: fn(bad), ERR)
+    x, y = _pos()
+    pairs = [
+        ("warp_erp(image and flow of different sizes)", lambda: sk.warp_erp(img, _flow(shape=(2, H, W + 1)))),
+        ("warp_erp(batches that do not broadcast)", lambda: sk.warp_erp(_img(shape=(2, 3, H, W)),
+                                                                        _flow(shape=(3, 2, H, W)))),
+        ("warp_erp(numpy image, torch flow)", lambda: sk.warp_erp(img, torch.from_numpy(flow))),
+        ("sample_erp(x and y of different shapes)", lambda: sk.sample_erp(img, x, y[:, :3])),
+        ("sample_erp(1-D positions)", lambda: sk.sample_erp(img, x[0], y[0])),
+        ("sample_erp(numpy x, torch y)", lambda: sk.sample_erp(img, x, torch.from_numpy(y))),
+        ("SamplingGrid(image of another size)", lambda: sk.SamplingGrid(x, y, (H, W))(_img(shape=(3, H, W + 2)))),
+        ("SamplingGrid(src_size (H,))", lambda: sk.SamplingGrid(x, y, (H,))),
+        ("SamplingGrid(src_size (0, W))", lambda: sk.SamplingGrid(x, y, (0, W))),
+        ("rotate_erp(R batch that does not broadcast)", lambda: sk.rotate_erp(_img(shape=(2, 3, H, W)),
+                                                                              sk.random_rotation(3, seed=0))),
+        ("rotate_erp(R of shape (3, 4))", lambda: sk.rotate_erp(img, np.eye(3, 4))),
+        ("rotate_erp(out_size (4,))", lambda: sk.rotate_erp(img, sk.R_ORTHO, out_size=(4,))),
+        ("rotate_erp(out_size (0, 4))", lambda: sk.rotate_erp(img, sk.R_ORTHO, out_size=(0, 4))),
+        ("rotate_erp(out_size (-1, 4))", lambda: sk.rotate_erp(img, sk.R_ORTHO, out_size=(-1, 4))),
+        ("rotate_erp(out= of another shape)", lambda: sk.rotate_erp(img, sk.R_ORTHO, out=np.empty((3, H, W + 1),
+                                                                                                  np.float32))),
+        ("rotate_erp(out= of another dtype)", lambda: sk.rotate_erp(img, sk.R_ORTHO,
+                                                                    out=np.empty_like(img, np.float64))),
+        ("rotate_erp(out= a list)", lambda: sk.rotate_erp(img, sk.R_ORTHO, out=[0.0])),
+        ("epe(pred and gt of different shapes)", lambda: sk.epe(flow, flow[:, :, :4])),
+        ("epe(numpy pred, torch gt)", lambda: sk.epe(flow, torch.from_numpy(flow))),
+        ("flow_metrics(valid of another size)", lambda: sk.flow_metrics(flow, flow, valid=np.ones((H, W + 1), bool))),
+        ("flow_metrics(valid complex)", lambda: sk.flow_metrics(flow, flow, valid=np.ones((H, W), complex))),
+        ("write_flow(3-channel flow)", lambda: io.write_flow(os.path.join(tempfile.mkdtemp(), "a.flo"),
+                                                             np.zeros((3, H, W)))),
+        ("angle_between(vectors of length 2)", lambda: sk.metrics.angle_between(np.zeros(2), np.zeros(2))),
+        ("band_means(masks of another size)", lambda: regions.band_means(np.zeros((H, W)), np.ones((2, H, 3), bool))),
+    ]
+    for name, fn in pairs:
+        if torch is None and "torch" in name:
+            continue
+        yield Case("shapes", name, fn, ERR)
+
+
+def empty_cases() -> Iterator[Case]:
+    def e(*s):
+        return np.zeros(s, np.float32)
+
+    cases = [
+        ("rotate_erp(batch 0)", lambda: sk.rotate_erp(e(0, 3, H, W), sk.R_ORTHO), (0, 3, H, W)),
+        ("rotate_erp(C = 0)", lambda: sk.rotate_erp(e(0, H, W), sk.R_ORTHO), (0, H, W)),
+        ("rotate_erp(R batch 0)", lambda: sk.rotate_erp(e(3, H, W), np.zeros((0, 3, 3))), (0, 3, H, W)),
+        ("orthogonal_view(batch 0)", lambda: sk.orthogonal_view(e(0, 3, H, W)), (0, 3, H, W)),
+        ("sample_erp(0 positions)", lambda: sk.sample_erp(e(3, H, W), e(0, 5), e(0, 5)), (3, 0, 5)),
+        ("sample_erp(0 positions, bicubic uint8)", lambda: sk.sample_erp(np.zeros((3, H, W), np.uint8), e(2, 0),
+                                                                         e(2, 0), "bicubic"), (3, 2, 0)),
+        ("SamplingGrid(0 positions).prepare", lambda: sk.SamplingGrid(e(0, 3), e(0, 3), (H, W)).prepare().out_size,
+         None),
+        ("warp_erp(batch 0)", lambda: sk.warp_erp(e(0, 3, H, W), e(2, H, W)), (0, 3, H, W)),
+        ("convert_flow(batch 0)", lambda: sk.convert_flow(e(0, 2, H, W), sk.R_ORTHO), (0, 2, H, W)),
+        ("convert_flow(R batch 0)", lambda: sk.convert_flow(e(2, H, W), np.zeros((0, 3, 3))), (0, 2, H, W)),
+        ("rotation_flow(Q batch 0)", lambda: sk.rotation_flow(np.zeros((0, 3, 3)), H, W), (0, 2, H, W)),
+        ("flow_endpoints(batch 0)", lambda: flowfields.flow_endpoints(e(0, 2, H, W)), (0, 2, H, W)),
+        ("endpoint_rays(batch 0)", lambda: flowfields.endpoint_rays(e(0, 2, H, W)), (0, 3, H, W)),
+        ("epe(batch 0)", lambda: sk.epe(e(0, 2, H, W), e(0, 2, H, W)), (0, H, W)),
+        ("sepe(batch 0)", lambda: sk.sepe(e(0, 2, H, W), e(0, 2, H, W)), (0, H, W)),
+        ("fl_outliers(batch 0)", lambda: sk.fl_outliers(e(0, 2, H, W), e(0, 2, H, W)), (0, H, W)),
+        ("flow_to_color(batch 0)", lambda: sk.flow_to_color(e(0, 2, H, W)), (0, 3, H, W)),
+        ("check_rotation(0 matrices)", lambda: sk.check_rotation(np.zeros((0, 3, 3))), (0, 3, 3)),
+        ("axis_angle_to_matrix(0 vectors)", lambda: sk.axis_angle_to_matrix(np.zeros((0, 3))), (0, 3, 3)),
+        ("matrix_to_quaternion(0 matrices)", lambda: sk.matrix_to_quaternion(np.zeros((0, 3, 3))), (0, 4)),
+        ("rotation_angle(0 matrices)", lambda: sk.rotation_angle(np.zeros((0, 3, 3))), (0,)),
+        ("random_rotation(0)", lambda: sk.random_rotation(0), (0, 3, 3)),
+        ("pixel_to_ray(0 positions)", lambda: sk.pixel_to_ray(e(0), e(0), H, W), (0, 3)),
+        ("ray_to_pixel(0 rays)", lambda: sk.ray_to_pixel(e(0, 3), H, W)[0], (0,)),
+    ]
+    for name, fn, shape in cases:
+        rule = (lambda out: tuple(out) == (0, 3)) if shape is None else shaped(shape)
+        yield Case("empty inputs", name, fn, rule)
+
+    def metrics_empty(out: Any) -> bool:
+        return out.counts["all"] == {"images": 0, "pixels": 0} and all(math.isnan(v) for v in out.as_dict().values())
+
+    yield Case("empty inputs", "flow_metrics(batch 0)", lambda: sk.flow_metrics(e(0, 2, H, W), e(0, 2, H, W)),
+               metrics_empty)
+    if torch is not None:
+        t = torch.zeros
+        yield Case("empty inputs", "rotate_erp(torch batch 0)", lambda: sk.rotate_erp(t(0, 3, H, W), sk.R_ORTHO),
+                   shaped((0, 3, H, W)))
+        yield Case("empty inputs", "sample_erp(torch, 0 positions)",
+                   lambda: sk.sample_erp(t(3, H, W), t(0, 2), t(0, 2)), shaped((3, 0, 2)))
+        yield Case("empty inputs", "convert_flow(torch batch 0)",
+                   lambda: sk.convert_flow(t(0, 2, H, W), sk.R_ORTHO), shaped((0, 2, H, W)))
+
+
+def nonfinite_cases() -> Iterator[Case]:
+    img = _img(np.float64, (2, H, W))
+    x, y = _pos()
+    bad = np.zeros(x.shape, bool)
+    specials = [(np.nan, 1.0), (1.0, np.inf), (-np.inf, 2.0), (1e20, 2.0), (2.0, -3e9), (2.0**24 + 2, 0.0)]
+    xb, yb = x.copy(), y.copy()
+    for k, (a, b) in enumerate(specials):
+        xb.flat[k], yb.flat[k] = a, b
+        bad.flat[k] = True
+    kernels = ["numpy", "numba"] if sk.has_numba() else ["numpy"]
+    for kernel in kernels + (["torch"] if torch is not None else []):
+        for mode in MODES:
+            for boundary in ("sphere", "planar"):
+                src = torch.from_numpy(img) if kernel == "torch" else img
+                yield Case("non-finite", f"SamplingGrid({kernel}, {mode}, {boundary}; bad positions)",
+                           lambda src=src, mode=mode, boundary=boundary, kernel=kernel: sk.SamplingGrid(
+                               xb, yb, (H, W), boundary=boundary)(src, mode, kernel=kernel), nan_exactly(bad), (xb, yb))
+                yield Case("non-finite", f"SamplingGrid({kernel}, {mode}, {boundary}; uint8 image, bad positions)",
+                           lambda src=src, mode=mode, boundary=boundary, kernel=kernel: sk.SamplingGrid(
+                               xb, yb, (H, W), boundary=boundary)((src * 255).to(torch.uint8) if kernel == "torch"
+                                                                  else (src * 255).astype(np.uint8), mode,
+                                                                  kernel=kernel), ERR)
+    flow = _flow(np.float64)
+    fb = flow.copy()
+    fb[0, 1, 2], fb[1, 3, 4], fb[0, 5, 6] = np.nan, np.inf, 1e30
+    fbad = np.zeros((H, W), bool)
+    fbad[1, 2] = fbad[3, 4] = fbad[5, 6] = True
+    for mode in MODES:
+        yield Case("non-finite", f"warp_erp({mode}; NaN/inf/huge flow)",
+                   lambda mode=mode: sk.warp_erp(img, fb, mode=mode),
+                   nan_exactly(fbad), (fb,))
+        yield Case("non-finite", f"warp_erp({mode}; uint8 image, NaN flow)",
+                   lambda mode=mode: sk.warp_erp((img * 255).astype(np.uint8), fb, mode=mode), ERR)
+    imgn = img.copy()
+    imgn[0, 2, 3] = np.nan
+    for mode in MODES:
+        ref = sk.rotate_erp(imgn, sk.R_ORTHO, mode=mode)
+        yield Case("non-finite", f"rotate_erp({mode}; NaN pixel) kernels agree",
+                   lambda mode=mode: sk.SamplingGrid.from_rotation(sk.R_ORTHO, H, W, dtype=np.float64)(
+                       imgn, mode, kernel="numpy"), same_as(ref, atol=1e-9), (imgn,))
+    g = _flow(np.float64, (2, 2, H, W))
+    for label, value in (("NaN", np.nan), ("inf", np.inf)):
+        p = g + 0.3
+        p[1, 0, 0, 3] = value
+
+        def all_nan_poles(out: Any) -> bool:
+            return all(math.isnan(v) for v in out["all"].values()) and all(
+                math.isnan(v) for v in out["poles"].values()) and all(math.isfinite(v) for v in out["equator"].values())
+        yield Case("non-finite", f"flow_metrics({label} prediction)", lambda p=p: sk.flow_metrics(p, g),
+                   all_nan_poles, (p,))
+        acc = sk.FlowMetricAccumulator()
+        yield Case("non-finite", f"FlowMetricAccumulator({label} prediction)",
+                   lambda p=p, acc=acc: (acc.update(p, g), acc.compute())[1], all_nan_poles, (p,))
+        yield Case("non-finite", f"fl_outliers({label} prediction)", lambda p=p: sk.fl_outliers(p, g)[1, 0, 3],
+                   lambda out: bool(out))
+        yield Case("non-finite", f"sepe({label} prediction)", lambda p=p: sk.sepe(p, g),
+                   nan_exactly(np.isin(np.arange(2 * H * W).reshape(2, H, W), [H * W + 3])))
+        valid = np.ones((2, H, W), bool)
+        valid[1, 0, 3] = False
+        yield Case("non-finite", f"flow_metrics({label} prediction, masked out)",
+                   lambda p=p, valid=valid: sk.flow_metrics(p, g, valid=valid),
+                   lambda out: all(math.isfinite(v) for v in out.as_dict().values()), (p,))
+    huge = g.astype(np.float32)
+    huge[0, 0, 0, 0] = 1e20
+    yield Case("non-finite", "flow_metrics(huge finite float32 prediction)", lambda: sk.flow_metrics(huge, g.astype(
+        np.float32)), lambda out: out["all"]["epe"] == math.inf and math.isfinite(out["equator"]["epe"]), (huge,))
+    if torch is not None:
+        p = torch.zeros(1, 2, 4, 8, dtype=torch.float64, requires_grad=True)
+
+        def grad_of_epe() -> Any:
+            sk.epe(p, torch.zeros(1, 2, 4, 8, dtype=torch.float64)).sum().backward()
+            return p.grad
+        yield Case("non-finite", "epe gradient at pred == gt", grad_of_epe, lambda gr: bool(torch.isfinite(gr).all()))
+    yield Case("non-finite", "flow_to_color(NaN flow) is black there",
+               lambda: sk.flow_to_color(fb)[:, 1, 2], lambda c: np.array_equal(_np(c), [0, 0, 0]), (fb,))
+    yield Case("non-finite", "write/read .flo keeps NaN", lambda: _roundtrip(".flo", fb),
+               same_as(fb.astype(np.float32)), (fb,))
+    yield Case("non-finite", "check_rotation(NaN)", lambda: sk.check_rotation(np.full((3, 3), np.nan)), ERR)
+    yield Case("non-finite", "quaternion_to_matrix(inf)",
+               lambda: sk.quaternion_to_matrix(np.array([np.inf, 0, 0, 1.0])), ERR)
+
+
+def _roundtrip(ext: str, flow: np.ndarray) -> np.ndarray:
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "f" + ext)
+        io.write_flow(path, flow)
+        return io.read_flow(path)
+
+
+def option_cases() -> Iterator[Case]:
+    img, flow = _img(), _flow()
+    x, y = _pos()
+    bad_strings = ["linear", "", None, 1, ["bilinear"]]
+    for v in bad_strings:
+        yield Case("options", f"rotate_erp(mode={v!r})", lambda v=v: sk.rotate_erp(img, sk.R_ORTHO, mode=v), ERR)
+        yield Case("options", f"sample_erp(kernel={v!r})", lambda v=v: sk.sample_erp(img, x, y, kernel=v), ERR)
+        yield Case("options", f"SamplingGrid(boundary={v!r})", lambda v=v: sk.SamplingGrid(x, y, (H, W), boundary=v),
+                   ERR)
+        yield Case("options", f"sepe(endpoint={v!r})", lambda v=v: sk.sepe(flow, flow, endpoint=v), ERR)
+        yield Case("options", f"euler_to_matrix(frame={v!r})",
+                   lambda v=v: sk.euler_to_matrix(np.zeros(3), "zyx", frame=v), ERR)
+        if v is not None:  # (None: the default protocol)
+            yield Case("options", f"flow_metrics(protocol={v!r})", lambda v=v: sk.flow_metrics(flow, flow, protocol=v),
+                       ERR)
+        yield Case("options", f"flow_to_angular_velocity(representation={v!r})",
+                   lambda v=v: flowfields.flow_to_angular_velocity(flow, representation=v), ERR)
+    for v in ("yes", 1, np.array([True]), None):
+        yield Case("options", f"epe(wrap={v!r})", lambda v=v: sk.epe(flow, flow, wrap=v), ERR)
+        yield Case("options", f"fl_outliers(wrap={v!r})", lambda v=v: sk.fl_outliers(flow, flow, wrap=v), ERR)
+        yield Case("options", f"wrap_flow(across_poles={v!r})",
+                   lambda v=v: flowfields.wrap_flow(flow, across_poles=v), ERR)
+        if v is not None:  # (None: the protocol's choice)
+            yield Case("options", f"flow_metrics(area_weighted={v!r})",
+                       lambda v=v: sk.flow_metrics(flow, flow, area_weighted=v), ERR)
+    for v in (np.nan, -1.0, "1e-3", np.inf, 1j):
+        yield Case("options", f"check_rotation(atol={v!r})", lambda v=v: sk.check_rotation(np.eye(3), atol=v), ERR)
+        yield Case("options", f"random_rotation(max_angle={v!r})", lambda v=v: sk.random_rotation(max_angle=v), ERR)
+        yield Case("options", f"flow_to_color(max_radius={v!r})", lambda v=v: sk.flow_to_color(flow, max_radius=v),
+                   ERR)
+        yield Case("options", f"error_map(scale_px={v!r})", lambda v=v: viz.error_map(flow, flow, scale_px=v), ERR)
+        yield Case("options", f"fl_outliers(abs_px={v!r})", lambda v=v: sk.fl_outliers(flow, flow, abs_px=v), ERR)
+        yield Case("options", f"flow_metrics(polar_lat_deg={v!r})",
+                   lambda v=v: sk.flow_metrics(flow, flow, polar_lat_deg=v), ERR)
+    for v in (0, -1, 2.5, "8", True, None, np.nan, 1j):
+        for name, fn in (("pixel_area", lambda v: sk.pixel_area(v, W)), ("quadrature_weights",
+                                                                          lambda v: sk.quadrature_weights(H, v)),
+                         ("region_masks", lambda v: regions.region_masks(v, W)),
+                         ("rotation_flow", lambda v: sk.rotation_flow(sk.R_ORTHO, v, W)),
+                         ("wrap_x", lambda v: sk.wrap_x(x, v)), ("pixel_to_ray", lambda v: sk.pixel_to_ray(x, y, v, W)),
+                         ("rotate_erp out_size", lambda v: sk.rotate_erp(img, sk.R_ORTHO, out_size=(v, 4))),
+                         ("random_rotation n", lambda v: sk.random_rotation(v if v not in (0, None) else -2)),
+                         ("error_by_latitude bins", lambda v: viz.error_by_latitude(flow, flow, bins=v)),
+                         ("latitude_bands", lambda v: regions.latitude_bands(H, W, v))):
+            yield Case("options", f"{name}({v!r})", lambda fn=fn, v=v: fn(v), ERR)
+    for name, fn in (("read_flow(3)", lambda: io.read_flow(3)), ("read_flow(None)", lambda: io.read_flow(None)),
+                     ("write_flow(1.5, flow)", lambda: io.write_flow(1.5, flow)),
+                     ("read_flow('x.bmp')", lambda: io.read_flow("x.bmp")),
+                     ("write_kitti_flow(out_of_range='wrap')",
+                      lambda: io.write_kitti_flow(os.path.join(tempfile.mkdtemp(), "a.png"), flow,
+                                                  out_of_range="wrap")),
+                     ("write_png(compress_level=11)",
+                      lambda: io.write_png(os.path.join(tempfile.mkdtemp(), "a.png"), np.zeros((3, 2, 2), np.uint8),
+                                           compress_level=11)),
+                     ("write_png(compress_level='1')",
+                      lambda: io.write_png(os.path.join(tempfile.mkdtemp(), "a.png"), np.zeros((3, 2, 2), np.uint8),
+                                           compress_level="1"))):
+        yield Case("options", name, fn, ERR)
+    p = os.path.join(tempfile.mkdtemp(), "b.flo")
+    yield Case("options", "write_flow / read_flow with a bytes path",
+               lambda: (io.write_flow(os.fsencode(p), flow), io.read_flow(os.fsencode(p)))[1], same_as(flow))
+
+
+def rotation_cases() -> Iterator[Case]:
+    flow64 = sk.rotation_flow(sk.rotation_z(0.2), H, W)
+    img64 = _img(np.float64)
+    for seed in range(10):
+        R32 = sk.random_rotation(seed=seed).astype(np.float32)
+        yield Case("rotations", f"convert_flow(float64 flow, float32 R #{seed})",
+                   lambda R=R32: sk.convert_flow(flow64, R),
+                   same_as(lambda R=R32: sk.convert_flow(flow64, R.astype(np.float64))))
+        yield Case("rotations", f"rotate_erp(float64 image, float32 R #{seed})", lambda R=R32: sk.rotate_erp(img64, R),
+                   same_as(lambda R=R32: sk.rotate_erp(img64, R.astype(np.float64)), atol=1e-12))
+        yield Case("rotations", f"check_rotation(float32 R cast to float64 #{seed})",
+                   lambda R=R32: sk.check_rotation(R.astype(np.float64)), same_as(R32.astype(np.float64)))
+    bad = {"scaled": 1.01 * np.eye(3), "reflection": np.diag([1.0, 1.0, -1.0]), "zeros": np.zeros((3, 3)),
+           "NaN": np.full((3, 3), np.nan), "shear": np.array([[1, 1e-3, 0], [0, 1, 0], [0, 0, 1.0]]),
+           "(3, 4)": np.eye(3, 4), "(3,)": np.ones(3), "string": "identity", "None": None}
+    for label, R in bad.items():
+        for name, fn in (("rotate_erp", lambda R: sk.rotate_erp(img64, R)), ("convert_flow",
+                                                                            lambda R: sk.convert_flow(flow64, R)),
+                         ("rotation_flow", lambda R: sk.rotation_flow(R, H, W)),
+                         ("SamplingGrid.from_rotation", lambda R: sk.SamplingGrid.from_rotation(R, H, W)),
+                         ("to_scipy", lambda R: sk.to_scipy(R)), ("check_rotation", lambda R: sk.check_rotation(R))):
+            yield Case("rotations", f"{name}({label} R)", lambda fn=fn, R=R: fn(R), ERR)
+    yield Case("rotations", "check_rotation(list of lists)", lambda: sk.check_rotation(np.eye(3).tolist()),
+               same_as(np.eye(3)))
+    yield Case("rotations", "axis_angle_to_matrix(0j axis)", lambda: sk.axis_angle_to_matrix(np.array([0, 0, 1j])), ERR)
+    yield Case("rotations", "quaternion_to_matrix(zero)", lambda: sk.quaternion_to_matrix(np.zeros(4)), ERR)
+    if torch is not None:
+        Rt = torch.tensor(sk.random_rotation(seed=3), requires_grad=True)
+        yield Case("rotations", "rotate_erp(torch R with grad)", lambda: sk.rotate_erp(torch.from_numpy(img64), Rt),
+                   same_as(sk.rotate_erp(img64, sk.random_rotation(seed=3)), atol=1e-9))
+
+
+def file_cases() -> Iterator[Case]:
+    d = Path(tempfile.mkdtemp())
+    flow = _flow()
+    good = {}
+    for ext in io.FLOW_EXTENSIONS:
+        p = d / f"good{ext}"
+        io.write_flow(p, flow)
+        good[ext] = p.read_bytes()
+    for ext, data in good.items():
+        variants = {"empty": b"", "truncated": data[: len(data) // 2], "header only": data[:12],
+                    "one byte short": data[:-1], "one byte more": data + b"\0", "flipped magic": bytes([data[0] ^ 0xFF])
+                    + data[1:], "random": np.random.default_rng(0).bytes(len(data)), "text": b"not a flow file\n" * 4}
+        for label, blob in variants.items():
+            p = d / f"{label.replace(' ', '_')}{ext}"
+            p.write_bytes(blob)
+            # a zip archive is read from its end: a byte appended after it leaves the array intact
+            expect = same_as(flow) if (ext, label) == (".npz", "one byte more") else (io.FlowFileError,)
+            yield Case("files", f"read_flow({ext}, {label})", lambda p=p: io.read_flow(p), expect)
+        p = d / f"good{ext}"
+        yield Case("files", f"read_flow({ext}, intact)", lambda p=p: io.read_flow(p),
+                   same_as(flow, atol=1 / 128 if ext == ".png" else 0.0))
+    for ext in (".flo", ".pfm"):
+        data = bytearray(good[ext])
+        if ext == ".flo":
+            data[4:8] = np.int32(1 << 30).tobytes()  # width 2**30: a header that would allocate 8 GB
+        else:
+            data = bytearray(b"PF\n1073741824 1073741824\n-1.0\n") + data[data.index(b"-1") + 5:]
+        p = d / f"huge_header{ext}"
+        p.write_bytes(bytes(data))
+        yield Case("files", f"read_flow({ext}, header declaring 2**30 columns)", lambda p=p: io.read_flow(p),
+                   (io.FlowFileError,))
+    yield Case("files", "read_flow(a directory)", lambda: io.read_flow(d / "sub.flo") if (d / "sub.flo").mkdir() is None
+               else None, (IsADirectoryError, io.FlowFileError, PermissionError))
+    yield Case("files", "read_flow(missing file)", lambda: io.read_flow(d / "missing.flo"), (FileNotFoundError,))
+
+
+def fault_cases() -> Iterator[Case]:
+    img = _img()
+    ro = np.empty_like(img)
+    ro.setflags(write=False)
+    yield Case("faults", "rotate_erp(read-only out=)", lambda: sk.rotate_erp(img, sk.R_ORTHO, out=ro), ERR)
+    buf = np.empty_like(img)
+    yield Case("faults", "rotate_erp(out= the input itself)", lambda: sk.rotate_erp(buf.__setitem__(..., img) or buf,
+                                                                                     sk.R_ORTHO, out=buf),
+               same_as(sk.rotate_erp(img, sk.R_ORTHO)))
+    for name, fn in (("quadrature_weights(100000, 200000)", lambda: sk.quadrature_weights(100_000, 200_000)),
+                     ("pixel_area(10**6, 10**7)", lambda: sk.pixel_area(10**6, 10**7)),
+                     ("region_masks(10**6, 10**7)", lambda: regions.region_masks(10**6, 10**7)),
+                     ("rotation_grid(R, 10**6, 10**7)", lambda: sk.rotation_grid(sk.R_ORTHO, 10**6, 10**7))):
+        yield Case("faults", f"{name} (too large: fails at once)", fn, (MemoryError, ValueError))
+    R = sk.random_rotation(seed=4)
+    img4 = _img(shape=(4, 3, 32, 64))
+    flow = _flow(shape=(2, 32, 64))
+    for name, fn, n in (("rotate_erp", lambda: sk.rotate_erp(img4, R), 8), ("convert_flow",
+                                                                          lambda: sk.convert_flow(flow, R), 6)):
+        ref = fn()
+        yield Case("faults", f"{name} in {n} threads at once", lambda fn=fn, n=n: _in_threads(fn, n),
+                   lambda outs, ref=ref: all(np.array_equal(o, ref) for o in outs), (img4, flow))
+    yield Case("faults", "sampling a plane of 40000 × 65536 pixels (sparse file)", _huge_plane, lambda ok: ok is True)
+    if hasattr(os, "fork") and sk.has_numba():
+        probe = ROOT / "tests" / "fork_probe.py"
+        for starter in ("rendering", "user-numba", "user-numba-first", "spherekit"):
+            for child in ("pool",) + (("dataloader",) if torch is not None and starter == "rendering" else ()):
+                yield Case("faults", f"forked {child} after {starter} started the thread pool",
+                           lambda s=starter, c=child: _subprocess([str(probe), s, c]), lambda out: out == "ok")
+
+
+def _in_threads(fn: Callable[[], Any], n: int) -> list:
+    """The results of `n` threads calling `fn` at the same time."""
+    outs: list = [None] * n
+    ts = [threading.Thread(target=lambda i=i: outs.__setitem__(i, fn())) for i in range(n)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    return outs
+
+
+def _huge_plane() -> bool:
+    Hh, Wh = 40_000, 65_536
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "big.f32")
+        with open(path, "wb") as f:
+            f.truncate(Hh * Wh * 4)
+        img = np.memmap(path, dtype=np.float32, mode="r+", shape=(1, Hh, Wh))
+        img[0, 35_000, 60_000:60_002] = [5.0, 7.0]
+        out = sk.sample_erp(img, np.array([[60_000.0, 60_000.5]]), np.array([[35_000.0, 35_000.0]]))
+        ok = np.array_equal(out[0, 0], [5.0, 6.0])
+        del img
+    return ok
+
+
+def _subprocess(args: list[str]) -> str:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), *sys.path]))
+    try:
+        res = subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=300, env=env)
+    except subprocess.TimeoutExpired as exc:
+        raise RuntimeError("the forked children hung (killed by GNU OpenMP?)") from exc
+    if res.returncode:
+        raise RuntimeError(f"exit status {res.returncode}: {res.stderr.strip().splitlines()[-1:]}")
+    return res.stdout.strip()
+
+
+CATEGORIES = {
+    "dtypes": dtype_cases, "shapes": shape_cases, "empty inputs": empty_cases, "non-finite": nonfinite_cases,
+    "options": option_cases, "rotations": rotation_cases, "files": file_cases, "faults": fault_cases,
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("-v", "--verbose", action="store_true", help="list every case and its outcome")
+    p.add_argument("--category", choices=list(CATEGORIES), action="append", help="run only these categories")
+    args = p.parse_args(argv)
+    rows, problems = [], []
+    for category in args.category or list(CATEGORIES):
+        counts = dict.fromkeys(OUTCOMES, 0)
+        for case in CATEGORIES[category]():
+            outcome, detail = run(case)
+            counts[outcome] += 1
+            if args.verbose or outcome in ("silently wrong", "crash"):
+                problems.append(f"  [{outcome}] {category}: {case.name}" + (f" — {detail}" if detail else ""))
+        rows.append((category, sum(counts.values()), *counts.values()))
+    head = ("category", "tried", *OUTCOMES)
+    widths = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head))]
+    total = ("total", *(sum(r[i] for r in rows) for i in range(1, len(head))))
+    for r in [head, *rows, total]:
+        print("  ".join(str(v).ljust(w) if i == 0 else str(v).rjust(w) for i, (v, w) in enumerate(zip(r, widths))))
+    if problems:
+        print("\n" + "\n".join(problems))
+    return 1 if total[4] or total[5] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
