@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .._array import check_size
+from .._array import REAL, check_array, check_flag, check_number, check_size, to_numpy
 from ..coords import erp_rays, pixel_grid, ray_to_pixel
 from ..rotations import R_ORTHO, check_rotation
 from .scene import SCENE_KINDS, Scene, cast_rays, make_scene
@@ -51,18 +51,29 @@ def _rays(H: int, W: int, dtype: str) -> np.ndarray:
 
 
 def _pose(rotation: Any, position: Any, names: tuple[str, str]) -> tuple[np.ndarray, np.ndarray]:
-    C = np.eye(3) if rotation is None else np.asarray(check_rotation(
-        np.asarray(rotation, np.float64) if not hasattr(rotation, "detach") else rotation.detach().cpu().numpy(),
-        names[0], batch=False, atol=1e-6), np.float64)
-    if position is None:
-        o = np.zeros(3)
-    else:
-        o = np.asarray(position.detach().cpu().numpy() if hasattr(position, "detach") else position, np.float64)
-        if o.shape != (3,):
-            raise ValueError(f"{names[1]} must be a 3-vector, got shape {o.shape}")
-        if not np.all(np.isfinite(o)):
-            raise ValueError(f"{names[1]} must be finite, got {o.tolist()}")
-    return C, o
+    return _rotation(rotation, names[0]), _position(position, names[1])
+
+
+def _rotation(R: Any, name: str) -> np.ndarray:
+    """A validated ``(3, 3)`` rotation (numpy, torch or nested lists; default identity) as float64 numpy."""
+    if R is None:
+        return np.eye(3)
+    return np.asarray(to_numpy(check_rotation(R, name, batch=False, atol=1e-6)), np.float64)
+
+
+def _position(o: Any, name: str) -> np.ndarray:
+    """A validated finite 3-vector (numpy, torch or a sequence; default the origin) as float64 numpy."""
+    if o is None:
+        return np.zeros(3)
+    if isinstance(o, (list, tuple)):
+        o = np.asarray(o)
+    check_array(o, name, kinds=REAL)
+    v = np.asarray(to_numpy(o), np.float64)
+    if v.shape != (3,):
+        raise ValueError(f"{name} must be a 3-vector, got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be finite, got {v.tolist()}")
+    return v
 
 
 def _check_inside(scene: Scene, o: np.ndarray, name: str) -> None:
@@ -149,8 +160,7 @@ def render_view(
     if isinstance(supersample, bool) or not isinstance(supersample, (int, np.integer)) or supersample < 1:
         raise ValueError(f"supersample must be a positive int, got {supersample!r}")
     C, o = _pose(rotation, position, ("rotation", "position"))
-    R = np.eye(3) if view is None else np.asarray(check_rotation(np.asarray(view, np.float64), "view",
-                                                                  batch=False, atol=1e-6), np.float64)
+    R = _rotation(view, "view")
     _check_inside(scene, o, "position")
     _check_kernel(kernel)
     ss = int(supersample)
@@ -217,8 +227,7 @@ def camera_flow(
     H, W = check_size(H, W)
     C1, o1 = _pose(rotation1, position1, ("rotation1", "position1"))
     C2, o2 = _pose(rotation2, position2, ("rotation2", "position2"))
-    R = np.eye(3) if view is None else np.asarray(check_rotation(np.asarray(view, np.float64), "view",
-                                                                  batch=False, atol=1e-6), np.float64)
+    R = _rotation(view, "view")
     _check_inside(scene, o1, "position1")
     _check_inside(scene, o2, "position2")
     _check_kernel(kernel)
@@ -305,6 +314,9 @@ def render_pair(
     """
     H, W = check_size(H, W)
     Q, t = _pose(rotation, translation, ("rotation", "translation"))
+    seed = check_number(seed, "seed", integer=True, minimum=0)
+    texture_size = check_number(texture_size, "texture_size", integer=True, minimum=1)
+    orthogonal_images = check_flag(orthogonal_images, "orthogonal_images")
     if isinstance(scene, Scene):
         sc = scene
     elif isinstance(scene, str):

@@ -512,6 +512,23 @@ def option_cases() -> Iterator[Case]:
                       lambda: io.write_png(os.path.join(tempfile.mkdtemp(), "a.png"), np.zeros((3, 2, 2), np.uint8),
                                            compress_level="1"))):
         yield Case("options", name, fn, ERR)
+    from spherekit.data import make_scene, render_pair, render_view
+
+    scene = make_scene(0, texture_size=16)
+    for name, fn in (("render_pair(seed='a')", lambda: render_pair(4, 8, seed="a", texture_size=16)),
+                     ("render_pair(seed=-1)", lambda: render_pair(4, 8, seed=-1, texture_size=16)),
+                     ("render_pair(texture_size=2.5)", lambda: render_pair(4, 8, texture_size=2.5)),
+                     ("render_pair(orthogonal_images='yes')",
+                      lambda: render_pair(4, 8, texture_size=16, orthogonal_images="yes")),
+                     ("render_pair(translation of 2 values)", lambda: render_pair(4, 8, translation=[0.1, 0.0],
+                                                                                  texture_size=16)),
+                     ("render_view(complex rotation)", lambda: render_view(scene, 4, 8, rotation=np.eye(3) + 0j)),
+                     ("render_view(complex position)", lambda: render_view(scene, 4, 8, position=np.array([1j, 0, 0]))),
+                     ("render_view(position 'origin')", lambda: render_view(scene, 4, 8, position="origin")),
+                     ("render_view(NaN position)", lambda: render_view(scene, 4, 8, position=[np.nan, 0, 0])),
+                     ("render_view(supersample=0)", lambda: render_view(scene, 4, 8, supersample=0)),
+                     ("render_view(kernel=None)", lambda: render_view(scene, 4, 8, kernel=None))):
+        yield Case("options", name, fn, ERR)
     p = os.path.join(tempfile.mkdtemp(), "b.flo")
     yield Case("options", "write_flow / read_flow with a bytes path",
                lambda: (io.write_flow(os.fsencode(p), flow), io.read_flow(os.fsencode(p)))[1], same_as(flow))
