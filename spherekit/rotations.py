@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ._array import REAL, array_namespace, as_float, check_array, check_number, float_dtype, is_torch
+from ._array import REAL, array_namespace, as_float, check_array, check_flag, check_number, float_dtype, is_torch
 
 __all__ = [
     "R_ORTHO",
@@ -164,7 +164,7 @@ def euler_to_matrix(angles: Any, axes: str, *, frame: str, degrees: bool = False
         angles = np.asarray(angles)
     check_array(angles, "angles", last_dims=(3,), kinds=REAL)
     angles = as_float(angles)
-    if degrees:
+    if check_flag(degrees, "degrees"):
         angles = angles * (math.pi / 180.0)
     mats = [_AXIS_FUNCS[a](angles[..., i]) for i, a in enumerate(axes)]
     if frame == "extrinsic":
@@ -182,7 +182,7 @@ def quaternion_to_matrix(q: Any, *, scalar_first: bool = True) -> Any:
     check_array(q, "q", last_dims=(4,), kinds=REAL)
     xp = array_namespace(q)
     q = as_float(q)
-    if not scalar_first:
+    if not check_flag(scalar_first, "scalar_first"):
         q = xp.concat([q[..., 3:], q[..., :3]], axis=-1)
     n = xp.sqrt(xp.sum(q * q, axis=-1, keepdims=True))
     if bool(xp.any(n == 0)) or not bool(xp.all(xp.isfinite(n))):
@@ -223,7 +223,7 @@ def matrix_to_quaternion(R: Any, *, scalar_first: bool = True) -> Any:
     q = xp.sum(cands * onehot[..., None], axis=-2)
     q = q / xp.sqrt(xp.sum(q * q, axis=-1, keepdims=True))
     q = xp.where(q[..., :1] < 0, -q, q)
-    if not scalar_first:
+    if not check_flag(scalar_first, "scalar_first"):
         q = xp.concat([q[..., 1:], q[..., :1]], axis=-1)
     return q
 
@@ -309,7 +309,7 @@ def check_rotation(R: Any, name: str = "R", *, batch: bool = True, atol: float |
     if isinstance(R, (list, tuple)):
         R = np.asarray(R)
     check_array(R, name, last_dims=(3, 3), kinds=REAL)
-    if not batch and R.ndim != 2:
+    if not check_flag(batch, "batch") and R.ndim != 2:
         raise ValueError(f"{name} must have shape (3, 3), got shape {tuple(R.shape)}")
     if atol is not None:
         atol = check_number(atol, "atol", minimum=0.0)

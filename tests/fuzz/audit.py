@@ -476,6 +476,11 @@ def option_cases() -> Iterator[Case]:
         yield Case("options", f"fl_outliers(wrap={v!r})", lambda v=v: sk.fl_outliers(flow, flow, wrap=v), ERR)
         yield Case("options", f"wrap_flow(across_poles={v!r})",
                    lambda v=v: flowfields.wrap_flow(flow, across_poles=v), ERR)
+        yield Case("options", f"euler_to_matrix(degrees={v!r})",
+                   lambda v=v: sk.euler_to_matrix(np.zeros(3), "zyx", frame="intrinsic", degrees=v), ERR)
+        yield Case("options", f"quaternion_to_matrix(scalar_first={v!r})",
+                   lambda v=v: sk.quaternion_to_matrix(np.array([1.0, 0, 0, 0]), scalar_first=v), ERR)
+        yield Case("options", f"check_rotation(batch={v!r})", lambda v=v: sk.check_rotation(np.eye(3), batch=v), ERR)
         if v is not None:  # (None: the protocol's choice)
             yield Case("options", f"flow_metrics(area_weighted={v!r})",
                        lambda v=v: sk.flow_metrics(flow, flow, area_weighted=v), ERR)
