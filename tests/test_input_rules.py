@@ -93,6 +93,16 @@ def test_low_precision_tensors_are_computed_in_float32(dtype_name, tmp_path):
     np.testing.assert_array_equal(read_flow(path), flow.to(dt).float().numpy())
 
 
+def test_integer_tensors_are_rounded_like_integer_arrays():
+    torch = pytest.importorskip("torch")
+    img = (_img() * 255).astype(np.uint8)
+    for mode in MODES:
+        ref = sk.rotate_erp(img, sk.R_ORTHO, mode=mode)
+        out = sk.rotate_erp(torch.from_numpy(img), sk.R_ORTHO, mode=mode)
+        assert out.dtype == torch.uint8
+        np.testing.assert_array_equal(out.numpy(), ref)
+
+
 # ----------------------------------------------------------------- complex and other dtypes (item 11)
 def test_complex_positions_and_angles_are_type_errors():
     """Regression: complex input was truncated to its real part with only a ComplexWarning."""

@@ -228,7 +228,7 @@ class SamplingGrid:
                              "sample a floating image, or replace those positions")
         if 0 in shape:
             return out if out is not None else _empty(image, shape)
-        if kernel != "torch" and is_torch(image) and image.dtype.itemsize < 4:
+        if kernel != "torch" and is_torch(image) and image.dtype.is_floating_point and image.dtype.itemsize < 4:
             # float16 / bfloat16 tensors: computed in float32, returned in their dtype
             res = self(image.float(), mode, kernel=kernel).to(image.dtype)
             return res if out is None else out.copy_(res)

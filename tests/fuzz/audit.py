@@ -232,6 +232,10 @@ def dtype_cases() -> Iterator[Case]:
                 yield Case("dtypes", f"{name}(torch {tdt} image)", lambda fn=fn, t=t: fn(t),
                            same_as(lambda fn=fn, t=t: fn(t.float()), atol=2e-2 if tdt != torch.float64 else 1e-5,
                                    dtype=tdt), (t,))
+            for tdt in (torch.uint8, torch.int16):  # rounded like the numpy integer images
+                t = torch.from_numpy(img * 255).to(tdt)
+                yield Case("dtypes", f"{name}(torch {tdt} image)", lambda fn=fn, t=t: fn(t),
+                           same_as(lambda fn=fn, t=t: fn(t.numpy()), dtype=tdt), (t,))
             for tdt in (torch.complex64, torch.bool):
                 t = torch.from_numpy(img).to(tdt)
                 yield Case("dtypes", f"{name}(torch {tdt} image)", lambda fn=fn, t=t: fn(t), ERR)

@@ -67,6 +67,11 @@ def test_rotate_erp(image, R, mode, out_size):
     batch = tuple(np.broadcast_shapes(shape(image)[:-3], shape(R)[:-2]))
     assert shape(res) == batch + (shape(image)[-3], Ho, Wo)
     assert same_library(res, image) and res.dtype == _out_dtype(image)
+    if hasattr(image, "numpy") and str(image.dtype) in ("torch.float32", "torch.float64", "torch.uint8",
+                                                          "torch.int64"):  # a CPU tensor: the numpy array's result
+        ref = sk.rotate_erp(image.numpy(), R, mode=mode, out_size=out_size)  # (grids built by torch: float rounding)
+        np.testing.assert_allclose(res.numpy().astype(np.float64), ref.astype(np.float64), rtol=1e-4,
+                                   atol=1.0 if kind(image) != "f" else 1e-4)
     if kind(image) == "f":  # a rotation reads only the image: non-finite only where the image has some
         assert np.isfinite(as_numpy(res)).all() or not np.isfinite(as_numpy(image).astype(np.float64)).all()
 
