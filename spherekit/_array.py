@@ -305,7 +305,7 @@ def check_number(value: Any, name: str, *, integer: bool = False, minimum: float
     kind = "an int" if integer else "a real number"
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral if integer else numbers.Real):
         raise TypeError(f"{name} must be {kind}, got {type(value).__name__} {value!r}")
-    v = int(v) if integer else float(v)
+    v = int(v) if isinstance(v, numbers.Integral) and integer else float(v)
     if finite and not math.isfinite(v):
         raise ValueError(f"{name} must be finite, got {v}")
     if positive and not v > 0:

@@ -52,9 +52,9 @@ def _output(rows: Any, H: int, W: int, like: Any, dtype: Any) -> Any:
         dt = float_dtype(like) if dtype is None else dtype
         if not (isinstance(dt, torch.dtype) and dt.is_floating_point):
             raise TypeError(f"dtype must be a floating torch dtype for a torch result, got {dt}")
-        out = torch.empty((H, W), dtype=dt, device=like.device)
-        out[...] = torch.as_tensor(rows()[:, None], device=like.device).to(dt)
-        return out
+        res = torch.empty((H, W), dtype=dt, device=like.device)
+        res[...] = torch.as_tensor(rows()[:, None], device=like.device).to(dt)
+        return res
     if like is not None and not isinstance(like, (np.ndarray, np.generic)):
         raise TypeError(f"like must be a numpy array, a torch tensor or None, got {type(like).__name__}")
     try:
