@@ -30,7 +30,7 @@ def _positions() -> tuple[np.ndarray, np.ndarray]:
     return rng.uniform(-3, W + 3, (5, 7)), rng.uniform(-3, H + 3, (5, 7))
 
 
-# ----------------------------------------------------------------- byte order (item 8)
+# ----------------------------------------------------------------- byte order
 def _big(a: np.ndarray) -> np.ndarray:
     b = a.astype(a.dtype.newbyteorder(">" if a.dtype.byteorder in "=<" else "<"))
     assert not b.dtype.isnative
@@ -64,7 +64,7 @@ def test_non_native_byte_order_is_accepted_and_gives_native_results(name):
     np.testing.assert_array_equal(out, ref)
 
 
-# ----------------------------------------------------------------- bfloat16 / float16 (item 9)
+# ----------------------------------------------------------------- bfloat16 / float16
 @pytest.mark.parametrize("dtype_name", ["bfloat16", "float16"])
 def test_low_precision_tensors_are_computed_in_float32(dtype_name, tmp_path):
     """Regression: bfloat16 images/flows raised 'Got unsupported ScalarType BFloat16'."""
@@ -103,7 +103,7 @@ def test_integer_tensors_are_rounded_like_integer_arrays():
         np.testing.assert_array_equal(out.numpy(), ref)
 
 
-# ----------------------------------------------------------------- complex and other dtypes (item 11)
+# ----------------------------------------------------------------- complex and other dtypes
 def test_complex_positions_and_angles_are_type_errors():
     """Regression: complex input was truncated to its real part with only a ComplexWarning."""
     img = _img()
@@ -132,7 +132,7 @@ def test_complex_positions_and_angles_are_type_errors():
         sk.sample_erp(torch.from_numpy(img), torch.zeros(2, 2, dtype=torch.complex64), torch.zeros(2, 2))
 
 
-# ----------------------------------------------------------------- empty inputs (item 12)
+# ----------------------------------------------------------------- empty inputs
 def test_empty_batches_and_positions_give_empty_results():
     """Regression: zero-size inputs leaked numpy messages ("cannot reshape array of size 0 ...")."""
     img0 = np.zeros((0, 3, H, W), np.float32)
@@ -168,7 +168,7 @@ def test_empty_batches_and_positions_give_empty_results():
         sk.rotate_erp(np.zeros((3, 0, W)), sk.R_ORTHO)
 
 
-# ----------------------------------------------------------------- rotations (items 7, 13)
+# ----------------------------------------------------------------- rotations
 def test_float32_rotation_is_accepted_with_float64_data():
     """Regression: convert_flow rejected a valid float32 R with a float64 flow ("3.09e-08 > 1e-08")."""
     for seed in range(20):
@@ -210,7 +210,7 @@ def test_random_rotation_arguments_are_validated():
     np.testing.assert_allclose(R, np.broadcast_to(np.eye(3), (3, 3, 3)))
 
 
-# ----------------------------------------------------------------- out=, options, paths (item 13)
+# ----------------------------------------------------------------- out=, options, paths
 def test_read_only_out_is_a_clear_error():
     """Regression: a read-only out= gave a numba TypingError."""
     img = _img()
@@ -258,7 +258,8 @@ def test_unclear_messages_are_clear_now(tmp_path):
         read_flow(os.fsencode(str(tmp_path / "x.bin")))
 
 
-# ----------------------------------------------------------------- image planes of 2**31 pixels (item 14)
+# ----------------------------------------------------------------- image planes of 2**31 pixels
+@pytest.mark.skipif(os.name == "nt", reason="needs sparse files (truncate allocates on Windows)")
 def test_sampling_planes_with_more_than_2_31_pixels(tmp_path):
     """Regression: the numba kernel's int32 flat indices overflowed, sampling 0 silently (40000 × 65536).
 
