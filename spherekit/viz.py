@@ -19,7 +19,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from spherekit._array import check_image, is_torch
+from spherekit._array import check_array, check_choice, check_flag, check_image, check_number, is_torch, to_numpy
 from spherekit._font import LINE_HEIGHT, text_mask, text_width
 from spherekit.area import pixel_area, row_areas
 from spherekit.metrics import epe, sepe
@@ -85,10 +85,6 @@ def make_colorwheel() -> np.ndarray:
 _WHEEL = make_colorwheel()
 
 
-def _to_numpy(x: Any) -> np.ndarray:
-    return x.detach().cpu().numpy() if is_torch(x) else x
-
-
 def _like(out: np.ndarray, ref: Any) -> Any:
     if is_torch(ref):
         import torch
@@ -146,7 +142,7 @@ def saturation_radius(flow: Any, *, percentile: float = SATURATION_PERCENTILE) -
         raise TypeError(f"percentile must be a number in (0, 100], got {type(percentile).__name__}")
     if not 0 < percentile <= 100:
         raise ValueError(f"percentile must be in (0, 100], got {percentile}")
-    return _radius(np.asarray(_to_numpy(flow), dtype=np.float64), float(percentile))
+    return _radius(np.asarray(to_numpy(flow), dtype=np.float64), float(percentile))
 
 
 def flow_to_color(flow: Any, max_radius: float | None = None, *, legend: bool = False) -> Any:
@@ -192,11 +188,10 @@ def flow_to_color(flow: Any, max_radius: float | None = None, *, legend: bool = 
         [255, 0, 0]
     """
     check_image(flow, "flow", channels=2)
-    if max_radius is not None and not (np.isfinite(max_radius) and max_radius > 0):
-        raise ValueError(f"max_radius must be a finite number > 0 (px) or None, got {max_radius}")
-    if not isinstance(legend, (bool, np.bool_)):
-        raise TypeError(f"legend must be a bool, got {type(legend).__name__}")
-    f = np.asarray(_to_numpy(flow), dtype=np.float64)
+    if max_radius is not None:
+        max_radius = check_number(max_radius, "max_radius", positive=True)
+    legend = check_flag(legend, "legend")
+    f = np.asarray(to_numpy(flow), dtype=np.float64)
     batch = f.shape[:-3]
     if max_radius is None:
         fields = f.reshape((-1,) + f.shape[-3:])
@@ -334,7 +329,7 @@ def add_title(image: Any, title: str) -> Any:
     check_image(image, "image", channels=3)
     if not isinstance(title, str):
         raise TypeError(f"title must be a string, got {type(title).__name__}")
-    img = np.asarray(_to_numpy(image))
+    img = np.asarray(to_numpy(image))
     if img.dtype != np.uint8:
         raise TypeError(f"image must have dtype uint8, got {img.dtype}")
     H, W = img.shape[-2:]
@@ -354,14 +349,18 @@ def _check_pair(pred: Any, gt: Any) -> tuple[np.ndarray, np.ndarray]:
     if tuple(pred.shape) != tuple(gt.shape):
         raise ValueError(f"pred and gt must have the same shape (..., 2, H, W), got {tuple(pred.shape)} "
                          f"and {tuple(gt.shape)}")
-    return (np.asarray(_to_numpy(pred), dtype=np.float64), np.asarray(_to_numpy(gt), dtype=np.float64))
+    if is_torch(pred) != is_torch(gt):
+        raise TypeError(f"pred and gt must both be numpy arrays or both torch tensors, got {type(pred).__name__} "
+                        f"and {type(gt).__name__}")
+    return (np.asarray(to_numpy(pred), dtype=np.float64), np.asarray(to_numpy(gt), dtype=np.float64))
 
 
 def _valid_mask(valid: Any, shape: tuple[int, ...]) -> np.ndarray:
     """``valid`` broadcast to ``shape`` = ``(..., H, W)`` as bool (None = all valid)."""
     if valid is None:
         return np.ones(shape, bool)
-    m = np.asarray(_to_numpy(valid))
+    check_array(valid, "valid")
+    m = to_numpy(valid)
     if m.dtype != bool:
         raise TypeError(f"valid must be a boolean mask, got dtype {m.dtype}")
     try:
@@ -406,12 +405,9 @@ def error_map(pred: Any, gt: Any, *, valid: Any = None, scale_px: float = ERROR_
         >>> error_map(pred, gt)[:, 0, :2].T.tolist()
         [[165, 0, 38], [49, 54, 149]]
     """
-    if not (np.isfinite(scale_px) and scale_px > 0):
-        raise ValueError(f"scale_px must be a finite number > 0, got {scale_px}")
-    if metric not in ("epe", "sepe"):
-        raise ValueError(f"metric must be 'epe' or 'sepe', got {metric!r}")
-    if not isinstance(legend, (bool, np.bool_)):
-        raise TypeError(f"legend must be a bool, got {type(legend).__name__}")
+    scale_px = check_number(scale_px, "scale_px", positive=True)
+    metric = check_choice(metric, "metric", ("epe", "sepe"))
+    legend = check_flag(legend, "legend")
     p, g = _check_pair(pred, gt)
     H, W = p.shape[-2:]
     px_rad = 2 * math.pi / W  # one equatorial pixel, radians
@@ -486,10 +482,8 @@ def error_by_latitude(pred: Any, gt: Any, *, bins: int = 18, metric: Literal["ep
         >>> np.round(values, 12).tolist(), edges.tolist()
         ([5.0, 5.0, 5.0, 5.0], [-90.0, -45.0, 0.0, 45.0, 90.0])
     """
-    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or bins < 1:
-        raise ValueError(f"bins must be a positive int, got {bins!r}")
-    if metric not in ("epe", "angular"):
-        raise ValueError(f"metric must be 'epe' or 'angular', got {metric!r}")
+    bins = check_number(bins, "bins", integer=True, minimum=1)
+    check_choice(metric, "metric", ("epe", "angular"))
     p, g = _check_pair(pred, gt)
     err = epe(p, g) if metric == "epe" else np.degrees(sepe(p, g))
     height, width = err.shape[-2:]
@@ -532,8 +526,7 @@ def plot_error_vs_latitude(pred: Any, gt: Any, path: str | os.PathLike[str] | No
         >>> ax.get_xlabel()
         'latitude (deg)'
     """
-    if metric not in ("epe", "angular", "both"):
-        raise ValueError(f"metric must be 'epe', 'angular' or 'both', got {metric!r}")
+    check_choice(metric, "metric", ("epe", "angular", "both"))
     try:
         from matplotlib.figure import Figure
     except ImportError as exc:
@@ -582,9 +575,8 @@ def save_png(path: str | os.PathLike[str], image: Any) -> None:
         >>> os.path.getsize(p) > 0
         True
     """
-    arr = _to_numpy(image)
-    if not isinstance(arr, np.ndarray):
-        raise TypeError(f"image must be a numpy array or a torch tensor, got {type(image).__name__}")
+    check_array(image, "image")
+    arr = to_numpy(image)
     if arr.dtype != np.uint8:
         raise TypeError(f"image must have dtype uint8, got {arr.dtype} (use flow_to_color / error_map output "
                         "or convert with rounding)")

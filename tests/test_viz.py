@@ -328,7 +328,7 @@ def test_legend_for_batches_and_torch() -> None:
     t = flow_to_color(torch.from_numpy(batch), legend=True)
     assert isinstance(t, torch.Tensor) and t.dtype == torch.uint8
     np.testing.assert_array_equal(t.numpy(), out)
-    with pytest.raises(TypeError, match="legend must be a bool"):
+    with pytest.raises(TypeError, match="legend must be True or False"):
         flow_to_color(one, legend="yes")  # type: ignore[arg-type]
 
 
@@ -400,9 +400,9 @@ def test_error_map_equals_the_metrics_module() -> None:
     np.testing.assert_array_equal(error_map(pred, gt, metric="sepe", scale_px=0.5), np.moveaxis(ERROR_MAP_COLORS[
         np.searchsorted(edges * 0.5, sepe_px, side="right")], -1, -3))
     assert ERROR_SCALE_PX == 1.0
-    with pytest.raises(ValueError, match="metric must be 'epe' or 'sepe'"):
+    with pytest.raises(ValueError, match="metric must be one of \\[.epe., .sepe.\\]"):
         error_map(pred, gt, metric="angular")  # type: ignore[arg-type]
-    with pytest.raises(TypeError, match="legend must be a bool"):
+    with pytest.raises(TypeError, match="legend must be True or False"):
         error_map(pred, gt, legend=1)  # type: ignore[arg-type]
 
 

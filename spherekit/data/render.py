@@ -23,13 +23,12 @@ the endpoint as ``Rᵀ P'``: its ground truth is rendered, not converted.
 
 from __future__ import annotations
 
-import os
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
-from .._array import check_size
+from .._array import REAL, check_array, check_flag, check_number, check_size, to_numpy
 from ..coords import erp_rays, pixel_grid, ray_to_pixel
 from ..rotations import R_ORTHO, check_rotation
 from .scene import SCENE_KINDS, Scene, cast_rays, make_scene
@@ -40,19 +39,6 @@ except ImportError:  # pragma: no cover - exercised only without numba
     _render_numba = None
 
 __all__ = ["camera_flow", "render_pair", "render_view"]
-
-_IMPORT_PID = os.getpid()
-
-
-def _threads_ok() -> bool:
-    """Multi-threaded kernels only in the process that imported the module.
-
-    Thread pools (GNU OpenMP in particular) are not fork-safe: a forked child, e.g. a torch
-    ``DataLoader`` worker, that enters a parallel region its parent already used is killed.
-    Forked children therefore use the single-threaded compiled kernels (one worker per core
-    is the better split anyway).
-    """
-    return os.getpid() == _IMPORT_PID
 
 _CHUNK = 1 << 16
 
@@ -65,18 +51,29 @@ def _rays(H: int, W: int, dtype: str) -> np.ndarray:
 
 
 def _pose(rotation: Any, position: Any, names: tuple[str, str]) -> tuple[np.ndarray, np.ndarray]:
-    C = np.eye(3) if rotation is None else np.asarray(check_rotation(
-        np.asarray(rotation, np.float64) if not hasattr(rotation, "detach") else rotation.detach().cpu().numpy(),
-        names[0], batch=False, atol=1e-6), np.float64)
-    if position is None:
-        o = np.zeros(3)
-    else:
-        o = np.asarray(position.detach().cpu().numpy() if hasattr(position, "detach") else position, np.float64)
-        if o.shape != (3,):
-            raise ValueError(f"{names[1]} must be a 3-vector, got shape {o.shape}")
-        if not np.all(np.isfinite(o)):
-            raise ValueError(f"{names[1]} must be finite, got {o.tolist()}")
-    return C, o
+    return _rotation(rotation, names[0]), _position(position, names[1])
+
+
+def _rotation(R: Any, name: str) -> np.ndarray:
+    """A validated ``(3, 3)`` rotation (numpy, torch or nested lists; default identity) as float64 numpy."""
+    if R is None:
+        return np.eye(3)
+    return np.asarray(to_numpy(check_rotation(R, name, batch=False, atol=1e-6)), np.float64)
+
+
+def _position(o: Any, name: str) -> np.ndarray:
+    """A validated finite 3-vector (numpy, torch or a sequence; default the origin) as float64 numpy."""
+    if o is None:
+        return np.zeros(3)
+    if isinstance(o, (list, tuple)):
+        o = np.asarray(o)
+    check_array(o, name, kinds=REAL)
+    v = np.asarray(to_numpy(o), np.float64)
+    if v.shape != (3,):
+        raise ValueError(f"{name} must be a 3-vector, got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be finite, got {v.tolist()}")
+    return v
 
 
 def _check_inside(scene: Scene, o: np.ndarray, name: str) -> None:
@@ -163,8 +160,7 @@ def render_view(
     if isinstance(supersample, bool) or not isinstance(supersample, (int, np.integer)) or supersample < 1:
         raise ValueError(f"supersample must be a positive int, got {supersample!r}")
     C, o = _pose(rotation, position, ("rotation", "position"))
-    R = np.eye(3) if view is None else np.asarray(check_rotation(np.asarray(view, np.float64), "view",
-                                                                  batch=False, atol=1e-6), np.float64)
+    R = _rotation(view, "view")
     _check_inside(scene, o, "position")
     _check_kernel(kernel)
     ss = int(supersample)
@@ -174,8 +170,7 @@ def render_view(
         _render_numba.render_kernel(
             H, W, ss, np.ascontiguousarray((C @ R).T), o, scene.room_lo, scene.room_hi,
             scene.sphere_center, scene.sphere_radius, scene.box_lo, scene.box_hi,
-            a.data, a.offsets, a.size, a.levels, a.texel.astype(np.float64), scene.light.astype(np.float64), img,
-            parallel=_threads_ok())
+            a.data, a.offsets, a.size, a.levels, a.texel.astype(np.float64), scene.light.astype(np.float64), img)
         return np.ascontiguousarray(img.transpose(2, 0, 1))
     rays = _rays(H * ss, W * ss, "float32")
     M = (C @ R).T.astype(np.float32)
@@ -232,8 +227,7 @@ def camera_flow(
     H, W = check_size(H, W)
     C1, o1 = _pose(rotation1, position1, ("rotation1", "position1"))
     C2, o2 = _pose(rotation2, position2, ("rotation2", "position2"))
-    R = np.eye(3) if view is None else np.asarray(check_rotation(np.asarray(view, np.float64), "view",
-                                                                  batch=False, atol=1e-6), np.float64)
+    R = _rotation(view, "view")
     _check_inside(scene, o1, "position1")
     _check_inside(scene, o2, "position2")
     _check_kernel(kernel)
@@ -243,7 +237,7 @@ def camera_flow(
         valid = np.empty((H, W), bool)
         _render_numba.flow_kernel(H, W, np.ascontiguousarray((C1 @ R).T), o1, np.ascontiguousarray(C2 @ R), o2,
                                   scene.room_lo, scene.room_hi, scene.sphere_center, scene.sphere_radius,
-                                  scene.box_lo, scene.box_hi, flow, depth, valid, parallel=_threads_ok())
+                                  scene.box_lo, scene.box_hi, flow, depth, valid)
         return {"flow": flow.astype(np.float32), "depth": depth.astype(np.float32), "valid": valid}
     d = _rays(H, W, "float64") @ (C1 @ R).T
     dist = cast_rays(scene, o1, d, normals=False).dist
@@ -320,6 +314,9 @@ def render_pair(
     """
     H, W = check_size(H, W)
     Q, t = _pose(rotation, translation, ("rotation", "translation"))
+    seed = check_number(seed, "seed", integer=True, minimum=0)
+    texture_size = check_number(texture_size, "texture_size", integer=True, minimum=1)
+    orthogonal_images = check_flag(orthogonal_images, "orthogonal_images")
     if isinstance(scene, Scene):
         sc = scene
     elif isinstance(scene, str):
