@@ -9,6 +9,7 @@ DataLoader workers), where the parent's threads do not exist.
 from __future__ import annotations
 
 import os
+import sys
 from typing import Any
 
 __all__ = ["run_row_blocks"]
@@ -20,12 +21,13 @@ _POOL_PID = -1
 
 
 def _workers() -> int:
-    try:
-        import numba
-
+    """As many threads as numba uses (its setting once it is imported; its default, the CPU count, before)."""
+    numba = sys.modules.get("numba")
+    if numba is not None and hasattr(numba, "get_num_threads"):
         n = numba.get_num_threads()
-    except ImportError:  # pragma: no cover - numba is optional
-        n = os.cpu_count() or 1
+    else:
+        env = os.environ.get("NUMBA_NUM_THREADS", "")
+        n = int(env) if env.isdigit() and int(env) > 0 else (os.cpu_count() or 1)
     return max(1, min(8, n))
 
 

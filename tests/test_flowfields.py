@@ -692,7 +692,7 @@ def test_conversion_without_numba(monkeypatch):
     f = _smooth_motion(24, 48, np.eye(3), np.array([0.3, -0.2, 0.5]), 0.2)
     R = sk.random_rotation(seed=12)
     want = convert_flow(f, R)
-    monkeypatch.setattr(_disp, "_numba", None)
+    monkeypatch.setattr(_disp, "kernels", lambda name: None)
     assert not _disp.fast_path(f)
     np.testing.assert_allclose(convert_flow(f, R), want, atol=1e-9)
 

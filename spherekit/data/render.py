@@ -24,7 +24,6 @@ the endpoint as ``Rᵀ P'``: its ground truth is rendered, not converted.
 from __future__ import annotations
 
 import os
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -34,10 +33,8 @@ from ..coords import erp_rays, pixel_grid, ray_to_pixel
 from ..rotations import R_ORTHO, check_rotation
 from .scene import SCENE_KINDS, Scene, cast_rays, make_scene
 
-try:  # the optional compiled kernel (same rules, much faster)
-    from . import _render_numba
-except ImportError:  # pragma: no cover - exercised only without numba
-    _render_numba = None
+from .._cache import LRUCache
+from .._compiled import kernels
 
 __all__ = ["camera_flow", "render_pair", "render_view"]
 
@@ -57,8 +54,19 @@ def _threads_ok() -> bool:
 _CHUNK = 1 << 16
 
 
-@lru_cache(maxsize=8)
+_RAYS: "LRUCache[np.ndarray]" = LRUCache(8)
+
+
+def _render_numba() -> Any:
+    """The compiled rendering kernels (imported on first use), or None without numba."""
+    return kernels("spherekit.data._render_numba")
+
+
 def _rays(H: int, W: int, dtype: str) -> np.ndarray:
+    return _RAYS.get((H, W, dtype), lambda: _build_rays(H, W, dtype))
+
+
+def _build_rays(H: int, W: int, dtype: str) -> np.ndarray:
     r = erp_rays(H, W, dtype=np.dtype(dtype)).reshape(-1, 3)
     r.setflags(write=False)
     return r
@@ -88,8 +96,8 @@ def _check_inside(scene: Scene, o: np.ndarray, name: str) -> None:
 def _check_kernel(kernel: str) -> None:
     if kernel not in ("auto", "numba", "numpy"):
         raise ValueError(f"kernel must be 'auto', 'numba' or 'numpy', got {kernel!r}")
-    if kernel == "numba" and _render_numba is None:
-        raise ImportError("kernel='numba' needs numba: pip install 'spherekit[fast]'")
+    if kernel == "numba" and _render_numba() is None:
+        raise ImportError("kernel='numba' needs numba: pip install numba")
 
 
 def _shade(scene: Scene, o: np.ndarray, dirs: np.ndarray, pixel_angle: float) -> np.ndarray:
@@ -168,10 +176,10 @@ def render_view(
     _check_inside(scene, o, "position")
     _check_kernel(kernel)
     ss = int(supersample)
-    if kernel != "numpy" and _render_numba is not None:
+    if kernel != "numpy" and _render_numba() is not None:
         a = scene.atlas
         img = np.empty((H, W, 3), np.float32)
-        _render_numba.render_kernel(
+        _render_numba().render_kernel(
             H, W, ss, np.ascontiguousarray((C @ R).T), o, scene.room_lo, scene.room_hi,
             scene.sphere_center, scene.sphere_radius, scene.box_lo, scene.box_hi,
             a.data, a.offsets, a.size, a.levels, a.texel.astype(np.float64), scene.light.astype(np.float64), img,
@@ -237,11 +245,11 @@ def camera_flow(
     _check_inside(scene, o1, "position1")
     _check_inside(scene, o2, "position2")
     _check_kernel(kernel)
-    if kernel != "numpy" and _render_numba is not None:
+    if kernel != "numpy" and _render_numba() is not None:
         flow = np.empty((2, H, W), np.float64)
         depth = np.empty((H, W), np.float64)
         valid = np.empty((H, W), bool)
-        _render_numba.flow_kernel(H, W, np.ascontiguousarray((C1 @ R).T), o1, np.ascontiguousarray(C2 @ R), o2,
+        _render_numba().flow_kernel(H, W, np.ascontiguousarray((C1 @ R).T), o1, np.ascontiguousarray(C2 @ R), o2,
                                   scene.room_lo, scene.room_hi, scene.sphere_center, scene.sphere_radius,
                                   scene.box_lo, scene.box_hi, flow, depth, valid, parallel=_threads_ok())
         return {"flow": flow.astype(np.float32), "depth": depth.astype(np.float32), "valid": valid}

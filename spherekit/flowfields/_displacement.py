@@ -23,7 +23,6 @@ the array-API version below; the tests check that both agree to float rounding.
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -31,17 +30,18 @@ import numpy as np
 from .._array import array_namespace, is_torch
 from ._common import TWO_PI, axis
 
-try:
-    from . import _numba
-except ImportError:  # pragma: no cover - exercised only without numba
-    _numba = None
+from .._cache import LRUCache
+from .._compiled import kernels
+
+_TABLES: "LRUCache[tuple[Any, ...]]" = LRUCache(8)
 
 __all__ = ["displacement", "displacement_to_flow", "fast_path"]
 
 
 def fast_path(a: Any) -> bool:
     """Whether ``a`` (a flow or a displacement field) takes the compiled numpy path."""
-    return _numba is not None and isinstance(a, np.ndarray) and a.dtype in (np.float32, np.float64)
+    return (isinstance(a, np.ndarray) and a.dtype in (np.float32, np.float64)
+            and kernels("spherekit.flowfields._numba") is not None)
 
 
 # ---------------------------------------------------------------------------------------- tables
@@ -57,13 +57,16 @@ def _angles(H: int, W: int, like: Any) -> tuple[Any, Any, Any, Any]:
     return tuple(v.astype(like.dtype) for v in vals)  # type: ignore[return-value]
 
 
-@lru_cache(maxsize=8)
 def _numpy_tables(H: int, W: int, dtype: str) -> tuple[Any, ...]:
-    """Read-only ``(cos φ, sin φ, cos θ, sin θ, dv_lo, dv_hi, kernel constants)`` for the compiled path."""
+    """Read-only ``(cos φ, sin φ, cos θ, sin θ, dv_lo, dv_hi, kernel constants)`` for the compiled path (cached)."""
+    return _TABLES.get((H, W, dtype), lambda: _build_tables(H, W, dtype))
+
+
+def _build_tables(H: int, W: int, dtype: str) -> tuple[Any, ...]:
     dt = np.dtype(dtype)
     rows = np.arange(H, dtype=np.float64)
     tabs = _angles(H, W, np.empty(0, dt)) + ((-0.5 - rows).astype(dt), (H - 0.5 - rows).astype(dt))
-    consts = _numba.constants(dt)
+    consts = kernels("spherekit.flowfields._numba").constants(dt)
     for t in tabs + tuple(consts.values()):
         t.setflags(write=False)
     return tabs + (consts,)
@@ -119,6 +122,7 @@ def _displacement_numpy(flow: np.ndarray, Rt: np.ndarray, out: np.ndarray | None
     R = np.ascontiguousarray(Rt, dtype=dt).reshape(-1, 3, 3)
     o = out.reshape(-1, H, 3 * W)
     cphi, sphi, cth, sth, _, _, consts = _numpy_tables(H, W, dt.str)
+    _numba = kernels("spherekit.flowfields._numba")
     for n in range(o.shape[0]):
         _numba.displacement(f[fidx[n]], cphi, sphi, cth, sth, R[ridx[n]], consts, o[n])
     return np.moveaxis(out, -1, -3)
@@ -164,6 +168,7 @@ def _to_flow_numpy(d: np.ndarray, out: np.ndarray | None) -> np.ndarray:
     src = np.ascontiguousarray(d).reshape(-1, 3, H, W)
     o = out.reshape(-1, 2, H, W)
     tables = _numpy_tables(H, W, dt.str)
+    _numba = kernels("spherekit.flowfields._numba")
     for n in range(o.shape[0]):
         _numba.displacement_to_flow(src[n], *tables, o[n])
     return out

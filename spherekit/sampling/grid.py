@@ -11,7 +11,7 @@ kernels derive neighbours and weights on the fly.
 Kernels (``kernel=`` argument; ``"auto"`` picks the fastest correct one):
 
 * ``"numba"`` — compiled, multi-threaded, for numpy arrays and CPU tensors that
-  need no gradient (needs the ``fast`` extra);
+  need no gradient (numba, a core dependency, imported on first use);
 * ``"numpy"`` — the reference implementation, always available;
 * ``"torch"`` — ``grid_sample`` on a sphere-padded image, differentiable with
   respect to the image and the positions, any device.
@@ -30,10 +30,13 @@ from .._array import array_namespace, as_float, check_image, check_positions, ch
 from . import _numpy
 from ._rules import check_boundary, check_mode
 
-try:  # the optional compiled kernel
-    from . import _numba
-except ImportError:  # pragma: no cover - exercised only without numba
-    _numba = None
+from .._compiled import kernels, warn_numpy_fallback
+
+
+def _kernels():
+    """The compiled kernel module (imported on first use), or None without numba."""
+    return kernels("spherekit.sampling._numba")
+
 
 __all__ = ["SamplingGrid", "sample_erp", "has_numba", "KERNELS"]
 
@@ -41,8 +44,8 @@ KERNELS = ("auto", "numba", "numpy", "torch")
 
 
 def has_numba() -> bool:
-    """True when the compiled kernel is available (``pip install spherekit[fast]``)."""
-    return _numba is not None
+    """True when the compiled kernel is available (numba is installed; it is a core dependency)."""
+    return _kernels() is not None
 
 
 class SamplingGrid:
@@ -159,7 +162,7 @@ class SamplingGrid:
         Returns the grid itself, so ``grid = SamplingGrid.from_rotation(R, H, W).prepare()`` works.
         """
         code = check_mode(mode)
-        if _numba is not None:
+        if _kernels() is not None:
             self._plan(code)
         return self
 
@@ -222,8 +225,8 @@ class SamplingGrid:
         if kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {KERNELS}, got {kernel!r}")
         torch_img = is_torch(image)
-        if kernel == "numba" and _numba is None:
-            raise ImportError("kernel='numba' needs numba: pip install 'spherekit[fast]'")
+        if kernel == "numba" and _kernels() is None:
+            raise ImportError("kernel='numba' needs numba: pip install numba")
         if kernel == "torch" and not torch_img:
             raise ValueError("kernel='torch' needs a torch tensor image")
         if kernel != "auto":
@@ -231,10 +234,13 @@ class SamplingGrid:
                 raise ValueError(f"kernel={kernel!r} needs a CPU image and positions without autograd")
             return kernel
         if torch_img:
-            if image.device.type != "cpu" or _needs_grad(image, self.x) or _numba is None:
+            if image.device.type != "cpu" or _needs_grad(image, self.x) or _kernels() is None:
                 return "torch"
             return "numba"
-        return "numba" if _numba is not None else "numpy"
+        if _kernels() is not None:
+            return "numba"
+        warn_numpy_fallback()
+        return "numpy"
 
     def _positions(self, key: Any, convert: Any) -> tuple[Any, Any]:
         if key not in self._copies:
@@ -263,13 +269,14 @@ class SamplingGrid:
             H, W = self.src_size
             Ho, Wo = self.out_size
             xs2, ys2 = xs.reshape(-1, Ho, Wo), ys.reshape(-1, Ho, Wo)
-            plans = [_numba.plan(xs2[k], ys2[k], code, H, W) for k in range(xs2.shape[0])]
+            plans = [_plan_in_blocks(_kernels().plan, xs2[k], ys2[k], code, H, W) for k in range(xs2.shape[0])]
             self._copies[key] = [tuple(np.ascontiguousarray(a) for a in p) for p in plans]
         return self._copies[key]
 
     def _apply_planes(self, image: Any, code: int, bshape: tuple[int, ...], kernel: str, dest: Any = None) -> Any:
         if kernel == "numba":
             plans = self._plan(code)
+            _numba = _kernels()
             flat_index = {idx: k for k, idx in enumerate(np.ndindex(*self.batch_shape))}
 
             def fn(src, xs, ys, code, boundary, out, gidx=()):
@@ -353,6 +360,29 @@ class SamplingGrid:
             return out > 0.5
         info = torch.iinfo(in_dtype)
         return torch.floor(out + 0.5).clamp_(info.min, info.max).to(in_dtype)
+
+
+def _plan_in_blocks(plan: Any, xs: np.ndarray, ys: np.ndarray, code: int, H: int, W: int) -> tuple[np.ndarray, ...]:
+    """`plan(xs, ys, code, H, W)` computed over cache-sized row blocks on a few threads (the same arrays)."""
+    from .._blocks import run_row_blocks
+
+    Ho, Wo = xs.shape
+    base = np.empty((Ho, Wo), np.int32)
+    frac = [np.empty((Ho, Wo), xs.dtype) for _ in range(2)] if code else None
+    rest: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def block(r0: int, r1: int) -> None:
+        b, fx, fy, slow, fast = plan(xs[r0:r1], ys[r0:r1], code, H, W)
+        base[r0:r1] = b
+        if frac is not None:
+            frac[0][r0:r1], frac[1][r0:r1] = fx, fy
+        rest[r0] = (slow + r0 * Wo, fast, fx)
+
+    run_row_blocks(block, Ho, Wo)
+    first = rest[min(rest)]
+    slow = np.concatenate([rest[r][0] for r in sorted(rest)])
+    fx, fy = (first[2], first[2]) if frac is None else frac
+    return base, fx, fy, slow, first[1]
 
 
 def _needs_grad(image: Any, x: Any) -> bool:

@@ -144,7 +144,7 @@ def test_serial_and_parallel_kernels_agree():
     from spherekit.data import make_scene
     from spherekit.data import render as render_mod
 
-    K = render_mod._render_numba
+    K = render_mod._render_numba()
     if K is None:
         pytest.skip("numba not installed")
     s = make_scene(2, "objects", texture_size=32)

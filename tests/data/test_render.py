@@ -17,7 +17,7 @@ from .helpers import analytic_rotation_flow, flowfields, pole_mask, warp_error
 SCENE = make_scene(7, "room", texture_size=32)
 OBJ_CAMS = np.array([[0.0, 0.0, 0.0], [0.25, -0.2, 0.1]])
 OBJ_SCENE = make_scene(11, "objects", cameras=OBJ_CAMS, texture_size=64)
-KERNELS = ["numpy"] + (["numba"] if render_mod._render_numba is not None else [])
+KERNELS = ["numpy"] + (["numba"] if render_mod._render_numba() is not None else [])
 
 
 def _wrapdiff(a, b, W):
