@@ -26,14 +26,14 @@ from .._cache import LRUCache
 from .._array import (array_namespace, as_float, check_array, check_image, check_positions, check_size, is_torch,
                       round_to_dtype)
 from ..sampling import SamplingGrid
-from .base import Projection
-from .perspective import _BEHIND, Perspective, _const, _edge_tol
+from .base import Projection, RayRegion, pixel_coords
+from .perspective import BEHIND, Perspective, const_like, edge_tol, pinhole_region
 
 __all__ = ["TiledProjection", "TiledSamplingGrid"]
 
 PAD = 2
 _CHUNK = 1 << 22  # entries of the rays × tiles dot matrix computed at once
-_PAD_MAPS: "LRUCache[tuple[np.ndarray, np.ndarray]]" = LRUCache(8)  # shared by equal projections
+_PAD_MAPS: "LRUCache[tuple[np.ndarray, np.ndarray, np.ndarray]]" = LRUCache(8)  # shared by equal projections
 
 
 def _take(table: Any, idx: Any) -> Any:
@@ -116,7 +116,7 @@ class TiledProjection(Projection):
         """
         xp = array_namespace(x)
         rows, cols = self.grid_shape
-        e = _edge_tol(x)
+        e = edge_tol(x)
         table = _int_const(self._table, x)
         tile = inside = cc = rr = None
         for ox, oy in ((0.0, 0.0), (e, 0.0), (0.0, e), (e, e)):
@@ -149,7 +149,7 @@ class TiledProjection(Projection):
         c = (self.S - 1) / 2.0
         cam = xp.stack([xp.ones_like(lx), (lx - c) / self.focal, -(ly - c) / self.focal], axis=-1)
         cam = cam / xp.sqrt(xp.sum(cam * cam, axis=-1, keepdims=True))
-        Rt = _take(_const(self.rotations.reshape(-1, 9), x), tile)  # (..., 9), row-major R_t
+        Rt = _take(const_like(self.rotations.reshape(-1, 9), x), tile)  # (..., 9), row-major R_t
         c0, c1, c2 = cam[..., 0], cam[..., 1], cam[..., 2]
         ray = xp.stack([Rt[..., 3 * i] * c0 + Rt[..., 3 * i + 1] * c1 + Rt[..., 3 * i + 2] * c2 for i in range(3)],
                        axis=-1)
@@ -158,7 +158,7 @@ class TiledProjection(Projection):
     def _local(self, ray: Any, tile: Any) -> tuple[Any, Any, Any]:
         """Rays → ``(local x, local y, ahead)`` in the given tiles (positions unbounded)."""
         xp = array_namespace(ray)
-        Rt = _take(_const(self.rotations.reshape(-1, 9), ray), tile)  # (..., 9), row-major R_t
+        Rt = _take(const_like(self.rotations.reshape(-1, 9), ray), tile)  # (..., 9), row-major R_t
         x, y, z = ray[..., 0], ray[..., 1], ray[..., 2]
         cam = [Rt[..., j] * x + Rt[..., 3 + j] * y + Rt[..., 6 + j] * z for j in range(3)]  # R_t^T ray
         f = cam[0]
@@ -169,7 +169,7 @@ class TiledProjection(Projection):
 
     def _images(self, lx: Any, ly: Any, ahead: Any) -> Any:
         """Local positions inside the tile's image area (with the rounding tolerance)."""
-        e = _edge_tol(lx)
+        e = edge_tol(lx)
         lo, hi = -0.5 - e, self.S - 0.5 + e
         return ahead & (lx >= lo) & (lx <= hi) & (ly >= lo) & (ly <= hi)
 
@@ -182,7 +182,7 @@ class TiledProjection(Projection):
         r = ray.detach() if is_torch(ray) else ray
         shape = tuple(r.shape[:-1])
         r = xp.reshape(r, (-1, 3))
-        C = xp.matrix_transpose(_const(self.centers, r))
+        C = xp.matrix_transpose(const_like(self.centers, r))
         N = self.num_tiles
         ids = _int_const(np.arange(N), r)
         step = max(1, _CHUNK // N)
@@ -223,19 +223,58 @@ class TiledProjection(Projection):
         cells = _take(_int_const(self.cells, ray), tile)
         x = lx + xp.astype(cells[..., 1], lx.dtype) * self.S
         y = ly + xp.astype(cells[..., 0], ly.dtype) * self.S
-        far = xp.full_like(x, _BEHIND)
+        far = xp.full_like(x, BEHIND)
         return xp.where(valid, x, far), xp.where(valid, y, far), valid
 
     def valid_mask(self, *, like: Any = None) -> Any:
         """``(H, W)`` bool: True inside tiles, False in blank cells."""
-        from ..coords import pixel_grid
+        rows, cols = self.grid_shape
+        cells = (self._table >= 0).reshape(rows, cols)
+        mask = np.repeat(np.repeat(cells, self.S, axis=0), self.S, axis=1)
+        if like is not None and is_torch(like):
+            import torch
 
-        x, y = pixel_grid(*self.size, like=like)
-        return self._cells_of(x, y)[3]
+            return torch.as_tensor(mask, device=like.device)
+        return mask
 
     def sampling_grid(self, x: Any, y: Any) -> "TiledSamplingGrid":
         """A seamless :class:`TiledSamplingGrid` reading this projection's images at layout positions ``(x, y)``."""
         return TiledSamplingGrid(self, x, y)
+
+    # ------------------------------------------------------------------ fast numpy grid builds
+    def ray_factors(self, M: np.ndarray, sub: int = 1) -> list[RayRegion]:
+        """One region per tile: the tile's pinhole rays turned by `M · rotations[t]` (blank cells have none)."""
+        S, f = self.S, self.focal
+        c = (S - 1) / 2.0
+        X = (pixel_coords(S, sub) - c) / f
+        out = []
+        for t, (r, col) in enumerate(self.cells.tolist()):
+            n = S * sub
+            out.append(pinhole_region(M @ self.rotations[t], X, X, 0.0, slice(r * n, (r + 1) * n),
+                                      slice(col * n, (col + 1) * n)))
+        return out
+
+    def grid_positions(self, e0: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> tuple[Any, Any, Any]:
+        """*Atlas* positions ``(X, Y, valid)`` of rays (see :class:`TiledSamplingGrid`); far away where invalid."""
+        ray = np.stack([e0, e1, e2], axis=-1)
+        tile, lx, ly, ahead = self._locate(ray)
+        valid = self._images(lx, ly, ahead)
+        return self.atlas_positions(tile, lx, ly, valid) + (valid,)
+
+    def atlas_positions(self, tile: Any, lx: Any, ly: Any, valid: Any) -> tuple[Any, Any]:
+        """Tile-local positions → positions in the padded atlas (far away where not ``valid``)."""
+        xp = array_namespace(lx)
+        P = self.S + 2 * PAD
+        far = xp.full_like(lx, BEHIND)
+        X = xp.where(valid, lx + PAD, far)
+        Y = xp.where(valid, ly + PAD + xp.astype(tile, ly.dtype) * P, far)
+        return X, Y
+
+    def grid_from_positions(self, x: Any, y: Any) -> "TiledSamplingGrid":
+        """The grid of atlas positions made by :meth:`grid_positions`."""
+        return TiledSamplingGrid.from_atlas(self, x, y)
+
+    blank_position = BEHIND
 
     # ------------------------------------------------------------------ tiles ⇄ layout
     def to_tiles(self, image: Any) -> Any:
@@ -243,83 +282,147 @@ class TiledProjection(Projection):
         check_image(image)
         self._check_size(image)
         xp = array_namespace(image)
-        S = self.S
-        return xp.stack([image[..., r * S:(r + 1) * S, c * S:(c + 1) * S] for r, c in self.cells.tolist()], axis=-4)
+        return xp.stack(self.tile_views(image), axis=-4)
 
     def from_tiles(self, tiles: Any) -> Any:
-        """Tiles ``(..., N, C, S, S)`` → layout image ``(..., C, H, W)`` (zeros in blank cells)."""
-        check_array(tiles, "tiles", min_ndim=4)
+        """Tiles ``(..., N, C, S, S)`` (or a sequence of ``N`` arrays ``(..., C, S, S)``) → layout image
+        ``(..., C, H, W)`` (zeros in blank cells)."""
         N, S = self.num_tiles, self.S
-        if tuple(tiles.shape[-4:-3]) != (N,) or tuple(tiles.shape[-2:]) != (S, S):
-            raise ValueError(f"tiles must have shape (..., {N}, C, {S}, {S}), got shape {tuple(tiles.shape)}")
-        xp = array_namespace(tiles)
-        blank = xp.zeros_like(tiles[..., 0, :, :, :])
-        rows, cols = self.grid_shape
-        table = self._table.reshape(rows, cols)
-        return xp.concat([xp.concat([tiles[..., int(table[r, c]), :, :, :] if table[r, c] >= 0 else blank
-                                     for c in range(cols)], axis=-1) for r in range(rows)], axis=-2)
+        if isinstance(tiles, (list, tuple)):
+            views = list(tiles)
+            for k, t in enumerate(views):
+                check_array(t, f"tiles[{k}]", min_ndim=3)
+            if len(views) != N or any(tuple(t.shape) != tuple(views[0].shape) for t in views) \
+                    or tuple(views[0].shape[-2:]) != (S, S):
+                raise ValueError(f"tiles must be {N} arrays of one shape (..., C, {S}, {S}), got shapes "
+                                 f"{[tuple(t.shape) for t in views]}")
+        else:
+            check_array(tiles, "tiles", min_ndim=4)
+            if tuple(tiles.shape[-4:-3]) != (N,) or tuple(tiles.shape[-2:]) != (S, S):
+                raise ValueError(f"tiles must have shape (..., {N}, C, {S}, {S}), got shape {tuple(tiles.shape)}")
+            views = [tiles[..., t, :, :, :] for t in range(N)]
+        first = views[0]
+        H, W = self.size
+        shape = tuple(first.shape[:-2]) + (H, W)
+        if is_torch(first):
+            import torch
+
+            make = torch.zeros if N < self.grid_shape[0] * self.grid_shape[1] else torch.empty
+            out = make(shape, dtype=first.dtype, device=first.device)
+        else:
+            out = (np.zeros if N < self.grid_shape[0] * self.grid_shape[1] else np.empty)(shape, dtype=first.dtype)
+        for t, (r, c) in enumerate(self.cells.tolist()):
+            out[..., r * S:(r + 1) * S, c * S:(c + 1) * S] = views[t]
+        return out
 
     def _check_size(self, image: Any) -> None:
         if tuple(image.shape[-2:]) != self.size:
             raise ValueError(f"image must have size (H, W) = {self.size} for {self!r}, got shape {tuple(image.shape)}")
 
     # ------------------------------------------------------------------ seamless padding
-    def pad_map(self) -> tuple[np.ndarray, np.ndarray]:
-        """Where the padded atlas reads the layout: ``(index, weight)``, each ``(4, N·P·P)`` with ``P = S + 2·PAD``.
+    def pad_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Where the padding of the atlas reads the tiles: ``(ring, tile, index, weight)``.
 
-        Atlas pixel ``a`` (tiles stacked vertically, each padded by ``PAD``) is
-        ``Σ_k weight[k, a] · layout.flat[index[k, a]]``: a copy inside the tile, a bilinear
-        sample of the neighbouring tile (found by ray geometry) in the padding.
+        The atlas (tiles stacked vertically, each padded by ``PAD`` pixels, ``P = S + 2·PAD``
+        pixels square) copies each tile into its centre. Its padding pixel ``ring[m]`` (a flat
+        atlas index) is ``Σ_k weight[k, m] · tiles[tile[m]].flat[index[k, m]]`` (``index``,
+        ``weight``: ``(4, M)``; flat indices within an ``S × S`` tile): a bilinear sample of the
+        neighbouring tile that images the padding pixel's ray (found by ray geometry), or of
+        the tile's own edge where none does.
         """
         return _PAD_MAPS.get(self._key(), self._compute_pad_map)
 
-    def _compute_pad_map(self) -> tuple[np.ndarray, np.ndarray]:
+    def _compute_pad_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         S, N, p = self.S, self.num_tiles, PAD
-        W = self.size[1]
+        P = S + 2 * p
         loc = np.arange(-p, S + p, dtype=np.float64)
         ly, lx = np.meshgrid(loc, loc, indexing="ij")
-        interior = (lx >= 0) & (lx < S) & (ly >= 0) & (ly < S)
+        ring = ~((lx >= 0) & (lx < S) & (ly >= 0) & (ly < S))
+        lx, ly = lx[ring], ly[ring]
         c = (S - 1) / 2.0
         cam = np.stack([np.ones_like(lx), (lx - c) / self.focal, -(ly - c) / self.focal], axis=-1)
         cam /= np.linalg.norm(cam, axis=-1, keepdims=True)
-        idx, wts = [], []
+        local = np.flatnonzero(ring.reshape(-1))
+        pos, tiles, idx, wts = [], [], [], []
         for t in range(N):
             tile2, lx2, ly2, ahead = self._locate(cam @ self.rotations[t].T)
             h = S - 0.5
-            other = ~interior & (tile2 != t) & ahead & (lx2 >= -0.5) & (lx2 <= h) & (ly2 >= -0.5) & (ly2 <= h)
-            src = np.where(other, tile2, t)
+            other = (tile2 != t) & ahead & (lx2 >= -0.5) & (lx2 <= h) & (ly2 >= -0.5) & (ly2 <= h)
             sx = np.clip(np.where(other, lx2, lx), 0, S - 1)
             sy = np.clip(np.where(other, ly2, ly), 0, S - 1)
             x0 = np.clip(np.floor(sx), 0, max(S - 2, 0)).astype(np.int64)
             y0 = np.clip(np.floor(sy), 0, max(S - 2, 0)).astype(np.int64)
             tx, ty = sx - x0, sy - y0
             x1, y1 = np.minimum(x0 + 1, S - 1), np.minimum(y0 + 1, S - 1)
-            r0, c0 = self.cells[src, 0] * S, self.cells[src, 1] * S
-            flat = lambda yy, xx: (r0 + yy) * W + c0 + xx  # noqa: E731
-            idx.append(np.stack([flat(y0, x0), flat(y0, x1), flat(y1, x0), flat(y1, x1)]).reshape(4, -1))
-            wts.append(np.stack([(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty]).reshape(4, -1))
-        out = (np.ascontiguousarray(np.concatenate(idx, axis=1)), np.ascontiguousarray(np.concatenate(wts, axis=1)))
+            pos.append(local + t * P * P)
+            tiles.append(np.where(other, tile2, t))
+            idx.append(np.stack([y0 * S + x0, y0 * S + x1, y1 * S + x0, y1 * S + x1]))
+            wts.append(np.stack([(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty]))
+        out = (np.concatenate(pos), np.concatenate(tiles), np.ascontiguousarray(np.concatenate(idx, axis=1)),
+               np.ascontiguousarray(np.concatenate(wts, axis=1)))
         for a in out:
             a.setflags(write=False)
         return out
 
     def atlas(self, image: Any) -> Any:
-        """The padded atlas ``(..., C, N·P, P)`` of a layout image (floating; differentiable in torch)."""
+        """The padded atlas ``(..., C, N·P, P)`` of a layout image, in the image's dtype (differentiable in torch).
+
+        Integer images get their padding rounded to the nearest integer.
+        """
         check_image(image)
         self._check_size(image)
-        xp = array_namespace(image)
-        img = image if _is_float(image) else as_float(image, _work_dtype(image))
-        idx, w = self.pad_map()
-        H, W = self.size
-        P = self.S + 2 * PAD
-        flat = xp.reshape(img, tuple(img.shape[:-2]) + (H * W,))
-        ii = _int_const(idx, img)
-        ww = _const(w, img)
-        acc = None
-        for k in range(4):
-            term = xp.take(flat, ii[k], axis=-1) * ww[k]
-            acc = term if acc is None else acc + term
-        return xp.reshape(acc, tuple(img.shape[:-2]) + (self.num_tiles * P, P))
+        return self.atlas_from_tiles(self.tile_views(image))
+
+    def tile_views(self, image: Any) -> list[Any]:
+        """The ``N`` tiles ``(..., C, S, S)`` of a layout image, as views (no copies)."""
+        S = self.S
+        return [image[..., r * S:(r + 1) * S, c * S:(c + 1) * S] for r, c in self.cells.tolist()]
+
+    def atlas_from_tiles(self, tiles: Any) -> Any:
+        """The padded atlas ``(..., C, N·P, P)`` of ``N`` tiles ``(..., C, S, S)`` (a sequence, or stacked on axis -4)."""
+        S, N, p = self.S, self.num_tiles, PAD
+        if not isinstance(tiles, (list, tuple)):
+            check_array(tiles, "tiles", min_ndim=4)
+            tiles = [tiles[..., t, :, :, :] for t in range(int(tiles.shape[-4]))]
+        if len(tiles) != N or any(tuple(t.shape) != tuple(tiles[0].shape) for t in tiles) \
+                or tuple(tiles[0].shape[-2:]) != (S, S):
+            raise ValueError(f"tiles must be {N} arrays of one shape (..., C, {S}, {S}), got shapes "
+                             f"{[tuple(t.shape) for t in tiles]}")
+        first = tiles[0]
+        check_image(first, "tiles[0]")
+        xp = array_namespace(first)
+        P = S + 2 * p
+        lead = tuple(first.shape[:-2])
+        if is_torch(first):
+            import torch
+
+            atlas = torch.empty(lead + (N * P, P), dtype=first.dtype, device=first.device)
+        else:
+            atlas = np.empty(lead + (N * P, P), dtype=first.dtype)
+        for t in range(N):
+            atlas[..., t * P + p:t * P + p + S, p:p + S] = tiles[t]
+        ring, src, idx, w = self.pad_map()
+        floating = _is_float(first)
+        work = first if floating else as_float(first[..., :1, :1], _work_dtype(first))
+        ww = const_like(w, work)
+        vals = None
+        for t in range(N):   # the padding's four neighbours, read from the tile that holds them
+            sel = np.flatnonzero(src == t)
+            if sel.size == 0:
+                continue
+            flat = xp.reshape(tiles[t], lead + (S * S,))
+            got = xp.take(flat, _int_const(idx[:, sel].reshape(-1), work), axis=-1)
+            got = got if floating else as_float(got, work.dtype)
+            if vals is None:
+                vals = xp.zeros(lead + (4, ring.size), dtype=got.dtype) if not is_torch(got) else \
+                    got.new_zeros(lead + (4, ring.size))
+            vals[..., _int_const(sel, work)] = xp.reshape(got, lead + (4, sel.size))
+        acc = vals[..., 0, :] * ww[0] + vals[..., 1, :] * ww[1] + vals[..., 2, :] * ww[2] + vals[..., 3, :] * ww[3]
+        if not floating:
+            acc = round_to_dtype(acc, first)
+        flat_atlas = atlas.reshape(lead + (N * P * P,))  # a view: writes go to the atlas
+        flat_atlas[..., _int_const(ring, work)] = acc
+        return atlas
 
     # ------------------------------------------------------------------ identity
     def _key(self) -> tuple:
@@ -348,42 +451,104 @@ def _work_dtype(a: Any) -> Any:
 class TiledSamplingGrid(SamplingGrid):
     """A :class:`~spherekit.SamplingGrid` for tiled layouts, seamless across tile edges.
 
-    Holds the layout positions ``(x, y)`` it was built from and reads the tiles
-    through the projection's padded :meth:`TiledProjection.atlas`. Applying it
-    to a layout image ``(*batch, C, H, W)`` gives ``(*batch', C, Ho, Wo)`` with the
-    image's array type, device and dtype (integers rounded), zeros at positions in
-    blank cells or outside the layout. Modes and kernels as for ``SamplingGrid``.
+    Reads the tiles through the projection's padded :meth:`TiledProjection.atlas` at
+    atlas positions (built from layout positions ``(x, y)``, or given directly by
+    :meth:`from_atlas`). Applying it to a layout image ``(*batch, C, H, W)`` gives
+    ``(*batch', C, Ho, Wo)`` with the image's array type, device and dtype (integers
+    rounded), zeros at positions in blank cells or outside the layout. Modes and kernels
+    as for ``SamplingGrid``; ``x`` and ``y`` are the layout positions.
     """
 
     def __init__(self, projection: TiledProjection, x: Any, y: Any) -> None:  # noqa: D107 - documented above
         check_positions(x, y, min_ndim=2)
-        xp = array_namespace(x)
         x = as_float(x)
         y = as_float(y, x.dtype)
+        tile, lx, ly, inside = projection._cells_of(x, y)
+        self._setup(projection, *projection.atlas_positions(tile, lx, ly, inside))
+
+    @classmethod
+    def from_atlas(cls, projection: TiledProjection, X: Any, Y: Any) -> "TiledSamplingGrid":
+        """The grid reading ``projection``'s atlas at positions ``(X, Y)`` (see :meth:`TiledProjection.atlas`)."""
+        check_positions(X, Y, min_ndim=2)
+        grid = cls.__new__(cls)
+        grid._setup(projection, X, Y)
+        return grid
+
+    def _setup(self, projection: TiledProjection, X: Any, Y: Any) -> None:
         self.projection = projection
         self.src_size = projection.size
         self.boundary = "tiles"
-        self.x, self.y = x, y
         self._copies = {}
-        tile, lx, ly, inside = projection._cells_of(x, y)
         P = projection.S + 2 * PAD
-        far = xp.full_like(x, _BEHIND)
-        X = xp.where(inside, lx + PAD, far)
-        Y = xp.where(inside, ly + PAD + xp.astype(tile, x.dtype) * P, far)
         self._atlas_grid = SamplingGrid(X, Y, (projection.num_tiles * P, P), boundary="planar")
 
-    def __call__(self, image: Any, mode: str = "bilinear", *, kernel: str = "auto") -> Any:
+    @property
+    def atlas_grid(self) -> SamplingGrid:
+        """The planar grid of atlas positions this grid samples the padded atlas with."""
+        return self._atlas_grid
+
+    # ------------------------------------------------------------------ layout positions, derived on demand
+    def _layout(self) -> tuple[Any, Any]:
+        if "layout" not in self._copies:
+            p = self.projection
+            X, Y = self._atlas_grid.x, self._atlas_grid.y
+            xp = array_namespace(X)
+            P = p.S + 2 * PAD
+            valid = X > BEHIND / 2
+            tile = xp.astype(xp.clip(xp.floor(Y / P), 0, p.num_tiles - 1), xp.int64)
+            cells = _take(_int_const(p.cells, X), tile)
+            x = X - PAD + xp.astype(cells[..., 1], X.dtype) * p.S
+            y = Y - PAD - xp.astype(tile, Y.dtype) * P + xp.astype(cells[..., 0], Y.dtype) * p.S
+            far = xp.full_like(X, BEHIND)
+            self._copies["layout"] = (xp.where(valid, x, far), xp.where(valid, y, far))
+        return self._copies["layout"]
+
+    @property
+    def x(self) -> Any:  # type: ignore[override]
+        """Layout column positions ``(*gbatch, Ho, Wo)`` (far away where the grid reads nothing)."""
+        return self._layout()[0]
+
+    @property
+    def y(self) -> Any:  # type: ignore[override]
+        """Layout row positions ``(*gbatch, Ho, Wo)``."""
+        return self._layout()[1]
+
+    @property
+    def out_size(self) -> tuple[int, int]:
+        return self._atlas_grid.out_size
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        return self._atlas_grid.batch_shape
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the atlas positions, in bytes."""
+        return self._atlas_grid.nbytes
+
+    def prepare(self, mode: str = "bilinear") -> "TiledSamplingGrid":
+        """Precompute the compiled kernel's plan for ``mode`` (see :meth:`SamplingGrid.prepare`)."""
+        self._atlas_grid.prepare(mode)
+        return self
+
+    def __call__(self, image: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None) -> Any:
         check_image(image)
         if tuple(image.shape[-2:]) != self.src_size:
             raise ValueError(f"image must have size (H, W) = {self.src_size} for this grid, "
                              f"got shape {tuple(image.shape)}")
-        out = self._atlas_grid(self.projection.atlas(image), mode, kernel=kernel)
-        if _is_float(image):
-            if out.dtype == image.dtype:
-                return out
-            return out.to(image.dtype) if is_torch(out) else out.astype(image.dtype)
-        return round_to_dtype(out, image)
+        return self._atlas_grid(self.projection.atlas(image), mode, kernel=kernel, out=out)
+
+    def sample_tiles(self, tiles: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None) -> Any:
+        """Like calling the grid on the layout image, from the tiles themselves (no layout image is assembled).
+
+        Args:
+            tiles: ``N`` arrays ``(*batch, C, S, S)`` in tile order, or one array ``(*batch, N, C, S, S)``.
+            mode: as for :meth:`__call__`.
+            kernel: as for :meth:`__call__`.
+            out: as for :meth:`__call__`.
+        """
+        return self._atlas_grid(self.projection.atlas_from_tiles(tiles), mode, kernel=kernel, out=out)
 
     def __repr__(self) -> str:
         return (f"TiledSamplingGrid(projection={self.projection!r}, out_size={self.out_size}, "
-                f"batch_shape={self.batch_shape}, dtype={self.x.dtype})")
+                f"batch_shape={self.batch_shape}, dtype={self._atlas_grid.x.dtype})")

@@ -17,24 +17,26 @@ from typing import Any
 import numpy as np
 
 from .._array import array_namespace, as_float, check_image, is_torch, round_to_dtype
-from ..rotations import check_rotation
-from .any_to_any import projection_grid, rotated_rays
-from .base import Projection
+from .._cache import LRUCache
+from .any_to_any import check_projection, numpy_float, numpy_rotation, projection_grid
+from ._plan import rotation_key, resample_plan
+from .base import Projection, RayRegion
 
-__all__ = ["antialias_factor", "resample_antialiased"]
+__all__ = ["antialias_factor", "resample_antialiased", "Supersampled"]
 
-
-def _check_proj(p: Any, name: str) -> None:
-    if not isinstance(p, Projection):
-        raise TypeError(f"{name} must be a spherekit Projection, got {type(p).__name__}")
+_FACTORS: "LRUCache[int]" = LRUCache(256)
 
 
-def _numpy_rotation(R: Any) -> np.ndarray | None:
+def _rotation_for_factor(R: Any) -> np.ndarray | None:
+    """`R` as float64 numpy (detached; the first of a batch)."""
     if R is None:
         return None
+    from ..rotations import check_rotation
+
     R = check_rotation(R)
     R = R.detach().cpu().numpy() if is_torch(R) else np.asarray(R)
-    return np.asarray(R, dtype=np.float64)
+    R = np.asarray(R, dtype=np.float64)
+    return R.reshape(-1, 3, 3)[0] if R.ndim > 2 else R
 
 
 def antialias_factor(src: Projection, dst: Projection, R: Any = None, *, max_factor: int = 8,
@@ -52,13 +54,18 @@ def antialias_factor(src: Projection, dst: Projection, R: Any = None, *, max_fac
         >>> antialias_factor(ERP(64, 128), ERP(64, 128)), antialias_factor(ERP(256, 512), ERP(32, 64))
         (1, 8)
     """
-    _check_proj(src, "src")
-    _check_proj(dst, "dst")
+    check_projection(src, "src")
+    check_projection(dst, "dst")
     if isinstance(max_factor, bool) or not isinstance(max_factor, (int, np.integer)) or max_factor < 1:
         raise ValueError(f"max_factor must be an int >= 1, got {max_factor!r}")
-    Rn = _numpy_rotation(R)
-    if Rn is not None and Rn.ndim > 2:
-        Rn = Rn.reshape(-1, 3, 3)[0]
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
+        raise ValueError(f"samples must be an int >= 2, got {samples!r}")
+    Rn = _rotation_for_factor(R)
+    key = (src, dst, rotation_key(Rn), int(max_factor), int(samples))
+    return _FACTORS.get(key, lambda: _measure_factor(src, dst, Rn, int(max_factor), int(samples)))
+
+
+def _measure_factor(src: Projection, dst: Projection, Rn: np.ndarray | None, max_factor: int, samples: int) -> int:
     H, W = dst.size
     ys = np.unique(np.linspace(0, H - 1, min(H, samples)).round())
     xs = np.unique(np.linspace(0, W - 1, min(W, samples)).round())
@@ -92,6 +99,13 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
                          antialias: Any = "auto", max_factor: int = 8, return_valid: bool = False) -> Any:
     """:func:`spherekit.resample` with ``k × k`` supersampling of every destination pixel.
 
+    Cost: ``k = 1`` samples once per output pixel; ``k > 1`` samples ``k²`` times per output
+    pixel (and builds a grid ``k²`` times larger on the first call), then averages. With
+    ``antialias="auto"``, ``k`` is :func:`antialias_factor`: 1 unless the destination's pixels
+    are coarser than the source's (the 90th percentile of the ratio of their angular sizes
+    rounds to 2 or more), e.g. an ERP panorama to a much smaller cubemap or view, or a
+    wide-angle view to a fine ERP. Grids and factors are cached, so repeated calls only sample.
+
     Args:
         image: ``(*batch, C, H, W)`` in ``src``'s layout (numpy or torch; autograd flows to
             ``image`` and to a torch ``R``).
@@ -118,8 +132,8 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
         (3, 8, 16)
     """
     check_image(image)
-    _check_proj(src, "src")
-    _check_proj(dst, "dst")
+    check_projection(src, "src")
+    check_projection(dst, "dst")
     if tuple(image.shape[-2:]) != tuple(src.size):
         raise ValueError(f"image must have size (H, W) = {tuple(src.size)} of src, got shape {tuple(image.shape)}")
     if antialias is True or (isinstance(antialias, str) and antialias == "auto"):
@@ -131,31 +145,41 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
     else:
         raise ValueError(f"antialias must be 'auto', True, False, None or an int >= 1, got {antialias!r}")
     torch_img = is_torch(image)
-    like = image if torch_img else None
-    fimg = image
     floating = bool(image.dtype.is_floating_point) if torch_img else image.dtype.kind == "f"
-    if not floating:
-        fimg = as_float(image, _work_dtype(image))
-    dtype = fimg.dtype if torch_img else (np.float64 if fimg.dtype == np.float64 else np.float32)
-    grid, valid = projection_grid(src, _Supersampled(dst, k) if k > 1 else dst, R, like=like, dtype=dtype)
-    out = grid(fimg, mode)
+    wide = (str(image.dtype) in ("float64", "torch.float64"))
+    Rn = numpy_rotation(R)
+    if Rn is None and R is not None or dst.ray_factors(np.eye(3)) is None:
+        return _reference(image, src, dst, R, mode, k, floating, return_valid)
+    plan = resample_plan(src, dst, Rn, np.float64 if wide else np.float32, mode, k)
     if k == 1:
-        centre = valid
-        xp = array_namespace(out)
-        if not bool(xp.all(centre)):
-            out = xp.where(centre[..., None, :, :], out, xp.zeros_like(out))
+        out = plan.grid(image, mode)
+        if not plan.all_valid:
+            out = _zero(out, plan.invalid_like(out))
+    else:
+        fimg = image if floating else as_float(image, _work_dtype(image))
+        out = _average(plan.grid(fimg, mode), plan.sub_valid_like(fimg), k, dst.size)
+        if not plan.all_valid:
+            out = _zero(out, plan.invalid_like(out))
         if not floating:
             out = round_to_dtype(out, image)
-        return (out, centre) if return_valid else out
+    return (out, plan.valid_like(out)) if return_valid else out
+
+
+def _reference(image: Any, src: Projection, dst: Projection, R: Any, mode: str, k: int, floating: bool,
+               return_valid: bool) -> Any:
+    """`resample_antialiased` through full ray fields (uncached; differentiable with respect to a torch `R`)."""
+    torch_img = is_torch(image)
+    like = image if torch_img else None
+    fimg = image if floating else as_float(image, _work_dtype(image))
+    dtype = fimg.dtype if torch_img else numpy_float(fimg.dtype)
+    grid, valid = projection_grid(src, Supersampled(dst, k) if k > 1 else dst, R, like=like, dtype=dtype)
+    out = grid(fimg, mode)
     xp = array_namespace(out)
-    Ho, Wo = dst.size
-    vs = xp.astype(valid, out.dtype)
-    lead = tuple(out.shape[:-2])
-    acc = xp.reshape(out * vs[..., None, :, :], lead + (Ho, k, Wo, k))
-    acc = xp.sum(xp.sum(acc, axis=-1), axis=-2)
-    cnt = xp.sum(xp.sum(xp.reshape(vs, tuple(vs.shape[:-2]) + (Ho, k, Wo, k)), axis=-1), axis=-2)
-    out = acc / xp.clip(cnt, 1.0, None)[..., None, :, :]
-    centre = _centre_valid(src, dst, R, like, dtype)
+    if k == 1:
+        centre = valid
+    else:
+        out = _average(out, xp.astype(valid, out.dtype), k, dst.size)
+        centre = projection_grid(src, dst, R, like=like, dtype=dtype)[1]
     if not bool(xp.all(centre)):
         out = xp.where(centre[..., None, :, :], out, xp.zeros_like(out))
     if not floating:
@@ -163,12 +187,24 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
     return (out, centre) if return_valid else out
 
 
-def _centre_valid(src: Projection, dst: Projection, R: Any, like: Any, dtype: Any) -> Any:
-    """``projection_grid``'s validity mask without building its grid."""
-    rays, valid = rotated_rays(dst, R, like=like, dtype=dtype)
-    xp = array_namespace(rays)
-    _, _, src_valid = src.ray_to_pixel(rays)
-    return xp.logical_and(src_valid, valid)
+def _average(out: Any, weights: Any, k: int, size: tuple[int, int]) -> Any:
+    """Mean of the valid `k × k` sub-samples of every pixel: `(..., C, k·Ho, k·Wo)` → `(..., C, Ho, Wo)`."""
+    xp = array_namespace(out)
+    Ho, Wo = size
+    lead = tuple(out.shape[:-2])
+    acc = xp.reshape(out * weights[..., None, :, :], lead + (Ho, k, Wo, k))
+    acc = xp.sum(xp.sum(acc, axis=-1), axis=-2)
+    cnt = xp.sum(xp.sum(xp.reshape(weights, tuple(weights.shape[:-2]) + (Ho, k, Wo, k)), axis=-1), axis=-2)
+    return acc / xp.clip(cnt, 1.0, None)[..., None, :, :]
+
+
+def _zero(out: Any, invalid: Any) -> Any:
+    """`out` with 0 where `invalid` (`(*B, Ho, Wo)`, broadcast over channels); NaNs there become 0 too."""
+    mask = invalid[..., None, :, :]
+    if is_torch(out):
+        return out.masked_fill(mask, 0)
+    np.copyto(out, 0, where=mask)
+    return out
 
 
 def _work_dtype(a: Any) -> Any:
@@ -179,7 +215,7 @@ def _work_dtype(a: Any) -> Any:
     return np.float32
 
 
-class _Supersampled(Projection):
+class Supersampled(Projection):
     """``dst`` seen at ``k × k`` sub-pixel positions: pixel ``(m, n)`` of this ``(kH, kW)`` grid is at
     ``((m + 0.5) / k − 0.5, (n + 0.5) / k − 0.5)`` of ``dst``."""
 
@@ -200,8 +236,11 @@ class _Supersampled(Projection):
         k = float(self.k)
         return (x + 0.5) * k - 0.5, (y + 0.5) * k - 0.5, v
 
+    def ray_factors(self, M: np.ndarray, sub: int = 1) -> list[RayRegion] | None:
+        return self.dst.ray_factors(M, sub * self.k)
+
     def __eq__(self, other: object) -> bool:
-        return isinstance(other, _Supersampled) and self.dst == other.dst and self.k == other.k
+        return isinstance(other, Supersampled) and self.dst == other.dst and self.k == other.k
 
     def __hash__(self) -> int:
-        return hash(("_Supersampled", self.dst, self.k))
+        return hash(("Supersampled", self.dst, self.k))

@@ -6,12 +6,15 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, as_float, check_image, is_torch
+from .._array import array_namespace, as_float, is_torch
 from ..rotations import check_rotation
 from ..sampling import SamplingGrid
+from ._build import supports_separable
+from ._plan import resample_plan
 from .base import Projection
 
-__all__ = ["projection_grid", "resample", "rotated_rays"]
+__all__ = ["projection_grid", "resample", "rotated_rays", "check_projection", "numpy_rotation", "numpy_float",
+           "positions_of"]
 
 
 def projection_grid(src: Projection, dst: Projection, R: Any = None, *, like: Any = None,
@@ -20,6 +23,10 @@ def projection_grid(src: Projection, dst: Projection, R: Any = None, *, like: An
 
     Output pixel ray ``d`` of ``dst`` reads ``src`` at the ray ``R · d`` (``R = I`` by
     default) — the same rotation rule as :func:`spherekit.rotate_erp`.
+
+    Grids are cached (see `spherekit.projections.PLAN_CACHE`; `spherekit.clear_caches()` empties
+    it): equal arguments return the same grid object, which must not be modified. A torch `R`
+    that requires grad builds a new, differentiable grid every call.
 
     Args:
         src: the projection of the input images.
@@ -32,16 +39,59 @@ def projection_grid(src: Projection, dst: Projection, R: Any = None, *, like: An
         ``(grid, valid)`` with ``valid`` of shape ``(*B, Ho, Wo)``: True where the output
         pixel images a ray that ``src`` images too.
     """
-    for p, n in ((src, "src"), (dst, "dst")):
-        if not isinstance(p, Projection):
-            raise TypeError(f"{n} must be a spherekit Projection, got {type(p).__name__}")
+    check_projection(src, "src")
+    check_projection(dst, "dst")
     if dtype is None:
         dtype = like.dtype if (like is not None and is_torch(like) and like.dtype.is_floating_point) else np.float32
+    Rn = numpy_rotation(R)
+    if Rn is None and R is not None or not supports_separable(dst):
+        return _reference_grid(src, dst, R, like=like, dtype=dtype)
+    plan = resample_plan(src, dst, Rn, numpy_float(dtype), None, 1)
+    if like is None or not is_torch(like):
+        return plan.grid, plan.valid
+    import torch
+
+    x, y = positions_of(plan.grid)
+    t = lambda a: torch.as_tensor(a, device=like.device, dtype=dtype)  # noqa: E731
+    return src.grid_from_positions(t(x), t(y)), plan.valid_like(like)
+
+
+def _reference_grid(src: Projection, dst: Projection, R: Any, *, like: Any, dtype: Any) -> tuple[SamplingGrid, Any]:
+    """`projection_grid` from the full ray field, in any array namespace (differentiable in torch)."""
     rays, dst_valid = rotated_rays(dst, R, like=like, dtype=dtype)
     xp = array_namespace(rays)
     x, y, src_valid = src.ray_to_pixel(rays)
     grid = src.sampling_grid(x, y)
     return grid, xp.logical_and(src_valid, dst_valid)
+
+
+def check_projection(p: Any, name: str) -> None:
+    """Raise a TypeError naming `name` unless `p` is a `Projection`."""
+    if not isinstance(p, Projection):
+        raise TypeError(f"{name} must be a spherekit Projection, got {type(p).__name__}")
+
+
+def numpy_rotation(R: Any) -> np.ndarray | None:
+    """`R` validated as float64 numpy, or None when `R` is None or a torch tensor that requires grad."""
+    if R is None:
+        return None
+    R = check_rotation(R)
+    if is_torch(R):
+        if R.requires_grad:
+            return None
+        R = R.detach().cpu().numpy()
+    return np.ascontiguousarray(R, dtype=np.float64)
+
+
+def numpy_float(dtype: Any) -> Any:
+    """The numpy float dtype matching a numpy or torch float dtype (float64 stays, others are float32)."""
+    return np.float64 if "float64" in str(dtype) else np.float32
+
+
+def positions_of(grid: SamplingGrid) -> tuple[Any, Any]:
+    """The position arrays a grid samples at (a tiled grid's atlas positions)."""
+    inner = getattr(grid, "atlas_grid", grid)
+    return inner.x, inner.y
 
 
 def rotated_rays(dst: Projection, R: Any = None, *, like: Any = None, dtype: Any = None) -> tuple[Any, Any]:
@@ -51,7 +101,7 @@ def rotated_rays(dst: Projection, R: Any = None, *, like: Any = None, dtype: Any
     """
     rays = dst.pixel_rays(like=like, dtype=dtype)  # (Ho, Wo, 3)
     xp = array_namespace(rays)
-    _, _, dst_valid = dst.ray_to_pixel(rays)
+    dst_valid = dst.valid_mask(like=rays)
     if R is not None:
         R = check_rotation(R)
         if is_torch(rays) and not is_torch(R):
@@ -61,13 +111,16 @@ def rotated_rays(dst: Projection, R: Any = None, *, like: Any = None, dtype: Any
         elif not is_torch(rays) and is_torch(R):
             R = R.detach().cpu().numpy()
         R = xp.astype(as_float(R), rays.dtype)
-        rays = xp.sum(R[..., None, None, :, :] * rays[..., None, :], axis=-1)
+        Rt = xp.matrix_transpose(R)
+        rays = rays @ (Rt if R.ndim == 2 else Rt[..., None, :, :])
     return rays, dst_valid
 
 
 def resample(image: Any, src: Projection, dst: Projection, R: Any = None, *,
              mode: str = "bilinear", antialias: Any = None) -> Any:
     """Resample ``image`` from projection ``src`` to projection ``dst`` (output ray ``d`` reads ``src`` at ``R·d``).
+
+    The grid is cached (see :func:`projection_grid`), so repeated calls only sample.
 
     Args:
         image: ``(*batch, C, H, W)`` in ``src``'s pixel layout (numpy or torch).
@@ -77,8 +130,8 @@ def resample(image: Any, src: Projection, dst: Projection, R: Any = None, *,
         mode: ``"nearest"``, ``"bilinear"`` or ``"bicubic"``.
         antialias: ``None`` (one sample per output pixel), ``"auto"`` (supersample each
             output pixel ``k × k`` with ``k`` from the ratio of pixel footprints, for targets
-            much coarser than the source) or an int ``k``; see
-            :func:`spherekit.projections.resample_antialiased`.
+            much coarser than the source; costs about ``k²`` times the samples) or an int ``k``;
+            see :func:`spherekit.projections.resample_antialiased`.
 
     Returns:
         ``(*batch, C, Ho, Wo)`` with zeros where ``dst`` pixels have no valid source ray.
@@ -90,27 +143,6 @@ def resample(image: Any, src: Projection, dst: Projection, R: Any = None, *,
         >>> bool(np.allclose(resample(img, ERP(8, 16), ERP(8, 16)), img, atol=1e-5))
         True
     """
-    check_image(image)
-    if tuple(image.shape[-2:]) != tuple(src.size):
-        raise ValueError(f"image must have size (H, W) = {tuple(src.size)} of src, got shape {tuple(image.shape)}")
-    if antialias is not None:
-        from .antialias import resample_antialiased
+    from .antialias import resample_antialiased
 
-        return resample_antialiased(image, src, dst, R, mode=mode, antialias=antialias)
-    like = image if is_torch(image) else None
-    dtype = None
-    if like is not None and not image.dtype.is_floating_point:
-        import torch
-
-        dtype = torch.float32
-    elif like is None:
-        import numpy as np
-
-        dtype = np.float64 if image.dtype == np.float64 else np.float32
-    grid, valid = projection_grid(src, dst, R, like=like, dtype=dtype)
-    out = grid(image, mode)
-    xp = array_namespace(out)
-    if not bool(xp.all(valid)):
-        mask = valid[..., None, :, :]
-        out = xp.where(mask, out, xp.zeros_like(out))
-    return out
+    return resample_antialiased(image, src, dst, R, mode=mode, antialias=1 if antialias is None else antialias)

@@ -11,13 +11,43 @@ falls in the input image and how to sample there.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..sampling import SamplingGrid
 
-__all__ = ["Projection"]
+__all__ = ["Projection", "RayRegion", "pixel_coords"]
+
+
+class RayRegion(NamedTuple):
+    """Rays of a rectangle of pixels in separable form: component `k` of the ray of row `i`, column `j`
+    (within the rectangle) is `p[i] * q[k, j] + u[k, i]` (unnormalised).
+
+    Attributes:
+        rows: the rectangle's rows in the image.
+        cols: its columns.
+        p: `(h,)` float64, or None for all ones.
+        q: `(3, w)` float64.
+        u: `(3, h)` float64.
+    """
+
+    rows: slice
+    cols: slice
+    p: np.ndarray | None
+    q: np.ndarray
+    u: np.ndarray
+
+
+def pixel_coords(n: int, sub: int = 1) -> np.ndarray:
+    """Continuous coordinates of `n` pixels seen as `n·sub` sub-pixels: `(i + 0.5) / sub - 0.5`, float64.
+
+    Examples:
+        >>> pixel_coords(2, 2).tolist()
+        [-0.25, 0.25, 0.75, 1.25]
+    """
+    i = np.arange(n * sub, dtype=np.float64)
+    return i if sub == 1 else (i + 0.5) / sub - 0.5
 
 
 class Projection(ABC):
@@ -71,6 +101,50 @@ class Projection(ABC):
     def sampling_grid(self, x: Any, y: Any) -> SamplingGrid:
         """A :class:`~spherekit.SamplingGrid` reading this projection's images at positions ``(x, y)``."""
         return SamplingGrid(x, y, self.size, boundary=self.boundary)
+
+    # ------------------------------------------------------------------ fast numpy grid builds (optional)
+    def ray_factors(self, M: np.ndarray, sub: int = 1) -> list[RayRegion] | None:
+        """The rays `M · d` of this projection's pixels in separable form, or None where there is none.
+
+        Used by `spherekit.projection_grid` to build numpy grids without per-pixel matrices.
+        Each `RayRegion` covers a rectangle of the image; pixels of no region image no ray.
+
+        Args:
+            M: `(3, 3)` float64 rotation applied to the pixel rays.
+            sub: supersampling factor: the image is seen as `(sub·H, sub·W)` sub-pixels at
+                offsets `(i + 0.5) / sub - 0.5` pixel.
+        """
+        return None
+
+    def positions_into(self, dst: "Projection", M: np.ndarray, dtype: Any,
+                       sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """A closed-form build of where `dst`'s (sub-)pixels read this projection, for special pairs.
+
+        Returns `(x, y, valid)` like `spherekit.projections._build.separable_positions`, or None
+        (the default) to use the general separable build.
+        """
+        return None
+
+    def positions_from(self, src: "Projection", M: np.ndarray, dtype: Any,
+                       sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """`positions_into` seen from the destination: where this projection's pixels read `src`, or None."""
+        return None
+
+    def grid_positions(self, e0: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> tuple[Any, Any, Any]:
+        """Where rays with components `(e0, e1, e2)` (any length, same shape) are read: `(x, y, valid)`.
+
+        The positions are those `grid_from_positions` takes (pixel positions unless a subclass
+        says otherwise); `valid` is None when every ray is imaged.
+        """
+        x, y, valid = self.ray_to_pixel(np.stack([e0, e1, e2], axis=-1))
+        return x, y, valid
+
+    def grid_from_positions(self, x: Any, y: Any) -> SamplingGrid:
+        """The sampling grid of positions made by `grid_positions`."""
+        return self.sampling_grid(x, y)
+
+    #: position given to output pixels that image no ray (their samples are masked to 0)
+    blank_position: float = 0.0
 
     def _key(self) -> tuple:
         """Hashable identity of the projection (its class and attributes; arrays by value)."""

@@ -14,7 +14,7 @@ from typing import Any, Sequence
 
 from .._array import check_image, check_size
 from .antialias import resample_antialiased
-from .cubemap import Cubemap, _check_stack, faces_from_layout, faces_to_layout
+from .cubemap import CUBE_LAYOUTS, Cubemap, arrange_faces, check_stack, layout_face_size, layout_faces
 from .erp import ERP
 from .perspective import Perspective
 
@@ -43,10 +43,12 @@ def erp_to_cubemap(image: Any, face_size: int, *, mode: str = "bilinear", antial
         (6, 3, 16, 16)
     """
     check_image(image)
+    if layout not in CUBE_LAYOUTS:
+        raise ValueError(f"layout must be one of {CUBE_LAYOUTS}, got {layout!r}")
     cube = Cubemap(face_size)
     H, W = image.shape[-2:]
     strip = resample_antialiased(image, ERP(H, W), cube, mode=mode, antialias=antialias)
-    return faces_to_layout(cube.to_tiles(strip), layout)
+    return strip if layout == "horizon" else arrange_faces(cube.tile_views(strip), layout)
 
 
 def cubemap_to_erp(faces: Any, H: int, W: int, *, mode: str = "bilinear", antialias: Any = "auto",
@@ -70,10 +72,13 @@ def cubemap_to_erp(faces: Any, H: int, W: int, *, mode: str = "bilinear", antial
     """
     H, W = check_size(H, W)
     if layout == "stack":
-        _check_stack(faces, "faces")
-    stack = faces_from_layout(faces, layout)
-    cube = Cubemap(int(stack.shape[-1]))
-    return resample_antialiased(cube.from_tiles(stack), cube, ERP(H, W), mode=mode, antialias=antialias)
+        check_stack(faces, "faces")
+    if layout in ("horizon", "dice"):          # sampled in place: the faces are views of the layout image
+        cube = Cubemap(layout_face_size(faces, layout), layout)
+        return resample_antialiased(faces, cube, ERP(H, W), mode=mode, antialias=antialias)
+    views = layout_faces(faces, layout)
+    cube = Cubemap(int(views[0].shape[-1]))
+    return resample_antialiased(cube.from_tiles(views), cube, ERP(H, W), mode=mode, antialias=antialias)
 
 
 def erp_to_perspective(image: Any, fov_deg: float | Sequence[float], size: int | Sequence[int], R: Any = None, *,

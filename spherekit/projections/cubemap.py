@@ -36,15 +36,20 @@ sampling it is seamless (see :class:`~spherekit.projections.TiledSamplingGrid`).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
 from .._array import array_namespace, check_image
-from ._tiles import TiledProjection
+from .._blocks import run_row_blocks
+from ._tiles import PAD, TiledProjection
+from .base import pixel_coords
+from .erp import ERP
+from .perspective import BEHIND
 
 __all__ = ["Cubemap", "CUBE_FACES", "FACE_ROTATIONS", "CUBE_LAYOUTS", "PY360_LAYOUTS", "faces_to_layout",
-           "faces_from_layout"]
+           "faces_from_layout", "arrange_faces", "layout_faces", "layout_face_size"]
 
 #: Face keys in spherekit's (and py360convert's) face order.
 CUBE_FACES: tuple[str, ...] = ("F", "R", "B", "L", "U", "D")
@@ -100,6 +105,138 @@ class Cubemap(TiledProjection):
     def face_size(self) -> int:
         return self.S
 
+    def grid_positions(self, e0: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> tuple[Any, Any, Any]:
+        """Atlas positions of rays by the largest-component rule (the nearest face centre; it always images the ray).
+
+        Ties between faces go to the first in ``F R B L U D`` order, as for the nearest-centre rule.
+        """
+        a0, a1, a2 = np.abs(e0), np.abs(e1), np.abs(e2)
+        # x faces win ties with y faces, except +y (R) against -x (B), which comes first in the face order
+        on_x = ((a0 > a1) | ((a0 == a1) & ((e0 >= 0) | (e1 <= 0)))) & (a0 >= a2)
+        on_y = ~on_x & (a1 >= a2)
+        on_z = ~(on_x | on_y)
+        fwd = np.where(on_x, a0, np.where(on_y, a1, a2))
+        # image right and up of the chosen face (see the table of the module docs)
+        right = np.where(on_x, np.where(e0 >= 0, e1, -e1), np.where(on_y, np.where(e1 >= 0, -e0, e0), e1))
+        up = np.where(on_z, np.where(e2 >= 0, -e0, e0), e2)
+        tile = np.where(on_x, np.where(e0 >= 0, 0, 2), np.where(on_y, np.where(e1 >= 0, 1, 3),
+                                                                  np.where(e2 >= 0, 4, 5)))
+        valid = fwd > 0
+        scale = np.divide(self.focal, fwd, out=np.zeros_like(fwd), where=valid)
+        P = self.S + 2 * PAD
+        c = (self.S - 1) / 2.0 + PAD
+        X = right * scale + c
+        Y = up * -scale + (tile * P + c).astype(X.dtype)
+        if not bool(valid.all()):
+            X[~valid] = BEHIND
+            Y[~valid] = BEHIND
+        return X, Y, valid
+
+    # ------------------------------------------------------------------ closed forms with an unrotated ERP
+    def positions_into(self, dst: Any, M: np.ndarray, dtype: Any,
+                       sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Atlas positions read by the pixels of an unrotated ERP `dst` (cubemap → ERP), separably.
+
+        A pixel at latitude `φ` and longitude `θ` lies on a side face when `|tan φ| ≤ m(θ) =
+        max(|cos θ|, |sin θ|)`; there its face column depends on `θ` only and its row is
+        `c - f tan φ / m(θ)`; on `U`/`D` both are `c + f |cot φ| (sin θ, ±cos θ)`.
+        """
+        if type(dst) is not ERP or not np.array_equal(M, np.eye(3)):
+            return None
+        H, W = dst.size
+        lon = (pixel_coords(W, sub) + 0.5) * (2 * math.pi / W) - math.pi
+        lat = math.pi / 2 - (pixel_coords(H, sub) + 0.5) * (math.pi / H)
+        ct, st = np.cos(lon), np.sin(lon)
+        m = np.maximum(np.abs(ct), np.abs(st))
+        # the side face of every column, by the same rule as for any ray (ties as in grid_positions)
+        side_x, side_y0, _ = self.grid_positions(ct[None], st[None], np.zeros((1, ct.size)))
+        side_x, side_y0 = side_x[0].astype(dtype), side_y0[0].astype(dtype)
+        f, P = self.focal, self.S + 2 * PAD
+        c = (self.S - 1) / 2.0 + PAD
+        tl = np.tan(lat)
+        inv_m = (f / m).astype(dtype)
+        sin_f, cos_f = (f * st).astype(dtype), (f * ct).astype(dtype)
+        Ho, Wo = H * sub, W * sub
+        x, y = np.empty((Ho, Wo), dtype), np.empty((Ho, Wo), dtype)
+        m_lo, m_hi = float(m.min()), float(m.max())
+
+        def block(r0: int, r1: int) -> None:
+            t = tl[r0:r1]
+            a = np.abs(t)
+            bx, by = x[r0:r1], y[r0:r1]
+            side = a <= m_lo                       # rows entirely on side faces
+            pole = a > m_hi                        # rows entirely on U / D
+            mixed = ~(side | pole)
+            if side.any():
+                rows = np.flatnonzero(side)
+                bx[rows] = side_x
+                by[rows] = side_y0 - t[rows, None].astype(dtype) * inv_m
+            for rows, is_mixed in ((np.flatnonzero(pole), False), (np.flatnonzero(mixed), True)):
+                if rows.size == 0:
+                    continue
+                cot = (1.0 / a[rows]).astype(dtype)[:, None]
+                north = t[rows] > 0
+                px = cot * sin_f + np.asarray(c, dtype)
+                py = (np.where(north, 1.0, -1.0).astype(dtype)[:, None] * cot) * cos_f \
+                    + np.where(north, 4 * P + c, 5 * P + c).astype(dtype)[:, None]
+                if is_mixed:
+                    on_side = m[None, :] >= a[rows, None]
+                    sy = side_y0 - t[rows, None].astype(dtype) * inv_m
+                    px = np.where(on_side, side_x, px)
+                    py = np.where(on_side, sy, py)
+                bx[rows] = px
+                by[rows] = py
+
+        run_row_blocks(block, Ho, Wo)
+        valid = np.ones((Ho, Wo), bool)
+        return x, y, valid
+
+    def positions_from(self, src: Any, M: np.ndarray, dtype: Any,
+                       sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """ERP positions read by this cubemap's faces from an unrotated ERP `src` (ERP → cubemap).
+
+        The side faces are the front face turned about `z`: one face's latitudes serve all
+        four, their longitudes are one row shifted by 90° each; `D` is `U` mirrored.
+        """
+        if type(src) is not ERP or not np.array_equal(M, np.eye(3)):
+            return None
+        H, W = src.size
+        n = self.S * sub
+        X = (pixel_coords(self.S, sub) - (self.S - 1) / 2.0) / self.focal     # also the rows' Y (symmetric)
+        kx, ky = W / (2 * math.pi), -H / math.pi
+        ox, oy = W / 2 - 0.5, H / 2 - 0.5
+        side_x = np.arctan2(X, 1.0) * kx + ox                                # F: one row of columns
+        side_y = (np.arctan2(-X[:, None], np.sqrt(1.0 + X * X)[None, :]) * ky + oy).astype(dtype)
+        XX, YY = X[None, :].astype(dtype), X[:, None].astype(dtype)
+        up_x = np.arctan2(XX, YY)                                            # U: world ray (Y, X, 1)
+        up_x *= kx
+        up_x += ox
+        np.add(up_x, W, out=up_x, where=up_x < 0)
+        up_y = np.arctan2(np.ones((), dtype), np.hypot(XX, YY))
+        up_y *= ky
+        up_y += oy
+        rows, cols = self.grid_shape
+        Ho, Wo = rows * n, cols * n
+        blank = len(self.cells) < rows * cols
+        fill = np.full if blank else (lambda shape, _v, dtype: np.empty(shape, dtype))
+        x, y = fill((Ho, Wo), src.blank_position, dtype=dtype), fill((Ho, Wo), src.blank_position, dtype=dtype)
+        valid = np.zeros((Ho, Wo), bool) if blank else np.ones((Ho, Wo), bool)
+        for t, (r, col) in enumerate(self.cells.tolist()):
+            rs, cs = slice(r * n, (r + 1) * n), slice(col * n, (col + 1) * n)
+            if t < 4:                                                        # F R B L: +90° each
+                xt = side_x + t * (W / 4)
+                xt = np.where(xt >= W, xt - W, xt)
+                x[rs, cs] = xt.astype(dtype)[None, :]
+                y[rs, cs] = side_y
+            elif t == 4:
+                x[rs, cs] = up_x
+                y[rs, cs] = up_y
+            else:                                                            # D: world ray (-Y, X, -1)
+                x[rs, cs] = up_x[::-1]
+                y[rs, cs] = (H - 1) - up_y
+            valid[rs, cs] = True
+        return x, y, valid
+
     def _key(self) -> tuple:
         return super()._key() + (self.layout,)
 
@@ -107,7 +244,7 @@ class Cubemap(TiledProjection):
         return f"Cubemap(face_size={self.S}, layout={self.layout!r})"
 
 
-def _check_stack(faces: Any, name: str = "faces") -> None:
+def check_stack(faces: Any, name: str = "faces") -> None:
     check_image(faces, name)
     if faces.ndim < 4 or faces.shape[-4] != 6 or faces.shape[-1] != faces.shape[-2]:
         raise ValueError(f"{name} must have shape (..., 6, C, S, S), got shape {tuple(faces.shape)}")
@@ -130,15 +267,25 @@ def faces_to_layout(faces: Any, layout: str) -> Any:
         >>> faces_to_layout(faces, "dice")[0].tolist()
         [[0.0, 5.0, 0.0, 0.0], [4.0, 1.0, 2.0, 3.0], [0.0, 6.0, 0.0, 0.0]]
     """
-    _check_stack(faces)
+    check_stack(faces)
     if layout == "stack":
         return faces
+    return arrange_faces([faces[..., k, :, :, :] for k in range(6)], layout)
+
+
+def arrange_faces(faces: list[Any], layout: str) -> Any:
+    """Six faces ``(..., C, S, S)`` (order ``F R B L U D``) → the cubemap in ``layout``.
+
+    ``"list"`` and ``"dict"`` hold the given arrays themselves; the other layouts are new arrays.
+    """
     if layout == "list":
-        return [faces[..., k, :, :, :] for k in range(6)]
+        return list(faces)
     if layout == "dict":
-        return {key: faces[..., k, :, :, :] for k, key in enumerate(CUBE_FACES)}
+        return dict(zip(CUBE_FACES, faces))
+    if layout == "stack":
+        return array_namespace(faces[0]).stack(faces, axis=-4)
     if layout in _CELLS:
-        return Cubemap(int(faces.shape[-1]), layout).from_tiles(faces)
+        return Cubemap(int(faces[0].shape[-1]), layout).from_tiles(faces)
     raise ValueError(f"layout must be one of {CUBE_LAYOUTS}, got {layout!r}")
 
 
@@ -157,8 +304,20 @@ def faces_from_layout(cube: Any, layout: str) -> Any:
         [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
     """
     if layout == "stack":
-        _check_stack(cube, "cube")
+        check_stack(cube, "cube")
         return cube
+    faces = layout_faces(cube, layout)
+    return array_namespace(faces[0]).stack(faces, axis=-4)
+
+
+def layout_faces(cube: Any, layout: str) -> list[Any]:
+    """A cubemap in ``layout`` → its six faces ``(..., C, S, S)`` (order ``F R B L U D``), as views where possible.
+
+    Validates the layout's shapes like :func:`faces_from_layout`.
+    """
+    if layout == "stack":
+        check_stack(cube, "cube")
+        return [cube[..., k, :, :, :] for k in range(6)]
     if layout in ("list", "dict"):
         if layout == "dict":
             if not isinstance(cube, dict) or set(cube) != set(CUBE_FACES):
@@ -175,15 +334,19 @@ def faces_from_layout(cube: Any, layout: str) -> Any:
             if tuple(f.shape) != tuple(items[0].shape) or f.shape[-1] != f.shape[-2]:
                 raise ValueError(f"every face must be square with the same shape (..., C, S, S); face {k!r} has "
                                  f"shape {tuple(f.shape)}, face 'F' {tuple(items[0].shape)}")
-        xp = array_namespace(items[0])
-        return xp.stack(items, axis=-4)
+        return items
     if layout in _CELLS:
-        check_image(cube, "cube")
-        rows, cols = _CELLS[layout][0]
-        H, W = cube.shape[-2:]
-        S = H // rows
-        if S < 1 or H != rows * S or W != cols * S:
-            raise ValueError(f"cube must have shape (..., C, {rows}·S, {cols}·S) for layout {layout!r}, "
-                             f"got shape {tuple(cube.shape)}")
-        return Cubemap(S, layout).to_tiles(cube)
+        return Cubemap(layout_face_size(cube, layout), layout).tile_views(cube)
     raise ValueError(f"layout must be one of {CUBE_LAYOUTS}, got {layout!r}")
+
+
+def layout_face_size(cube: Any, layout: str) -> int:
+    """The face size ``S`` of a ``"horizon"`` or ``"dice"`` cubemap image, with a clear error for a wrong shape."""
+    check_image(cube, "cube")
+    rows, cols = _CELLS[layout][0]
+    H, W = cube.shape[-2:]
+    S = H // rows
+    if S < 1 or H != rows * S or W != cols * S:
+        raise ValueError(f"cube must have shape (..., C, {rows}·S, {cols}·S) for layout {layout!r}, "
+                         f"got shape {tuple(cube.shape)}")
+    return int(S)

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
+import numpy as np
+
 from .._array import array_namespace, check_size
-from ..coords import erp_rays, pixel_to_ray, ray_to_pixel
-from .base import Projection
+from ..coords import erp_rays, pixel_grid, pixel_to_ray, ray_to_pixel
+from ..sampling import SamplingGrid
+from .base import Projection, RayRegion, pixel_coords
 
 __all__ = ["ERP"]
 
@@ -39,6 +43,37 @@ class ERP(Projection):
 
     def pixel_rays(self, *, like: Any = None, dtype: Any = None) -> Any:
         return erp_rays(self.H, self.W, like=like, dtype=dtype)
+
+    def valid_mask(self, *, like: Any = None) -> Any:
+        """All True: every ERP pixel images a ray."""
+        x, _ = pixel_grid(self.H, self.W, like=like)
+        xp = array_namespace(x)
+        return xp.ones_like(x, dtype=xp.bool)
+
+    def ray_factors(self, M: np.ndarray, sub: int = 1) -> list[RayRegion]:
+        """Ray `M · d` of the pixel at longitude `θ_j`, latitude `φ_i`:
+        `cos φ_i (M_k0 cos θ_j + M_k1 sin θ_j) + M_k2 sin φ_i`."""
+        lon = (pixel_coords(self.W, sub) + 0.5) * (2 * math.pi / self.W) - math.pi
+        lat = math.pi / 2 - (pixel_coords(self.H, sub) + 0.5) * (math.pi / self.H)
+        ct, st, cl, sl = np.cos(lon), np.sin(lon), np.cos(lat), np.sin(lat)
+        q = M[:, 0, None] * ct + M[:, 1, None] * st
+        u = M[:, 2, None] * sl
+        return [RayRegion(slice(0, self.H * sub), slice(0, self.W * sub), cl, q, u)]
+
+    def grid_positions(self, e0: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> tuple[Any, Any, Any]:
+        """Pixel positions of rays, canonical for the sphere boundary (`x` in `[0, W]`, `y` in `[-0.5, H - 0.5]`)."""
+        x = np.arctan2(e1, e0)
+        h = np.hypot(e0, e1)
+        y = np.arctan2(e2, h, out=h)
+        x *= self.W / (2 * math.pi)
+        x += self.W / 2 - 0.5
+        np.add(x, self.W, out=x, where=x < 0)
+        y *= -self.H / math.pi
+        y += self.H / 2 - 0.5
+        return x, y, None
+
+    def grid_from_positions(self, x: Any, y: Any) -> SamplingGrid:
+        return SamplingGrid(x, y, self.size, boundary="sphere", _canonical=True)
 
     def __repr__(self) -> str:
         return f"ERP(H={self.H}, W={self.W})"

@@ -27,10 +27,10 @@ from typing import Any, Sequence
 import numpy as np
 
 from .._array import array_namespace, as_float, check_array, check_size, is_torch
-from ..rotations import check_rotation, rotation_x, rotation_y, rotation_z
-from .base import Projection
+from ..rotations import check_rotation, yaw_pitch_roll_to_matrix
+from .base import Projection, RayRegion, pixel_coords
 
-__all__ = ["Perspective", "view_rotation", "CV_TO_CAMERA"]
+__all__ = ["Perspective", "view_rotation", "CV_TO_CAMERA", "pinhole_region"]
 
 #: Maps OpenCV camera directions ``(X right, Y down, Z forward)`` to spherekit camera rays
 #: ``(forward, right, up)``: ``d = CV_TO_CAMERA @ v_cv``. Its determinant is −1: spherekit's
@@ -38,10 +38,10 @@ __all__ = ["Perspective", "view_rotation", "CV_TO_CAMERA"]
 CV_TO_CAMERA: np.ndarray = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 CV_TO_CAMERA.setflags(write=False)
 
-_BEHIND = -1.0e4  # position given to rays the camera cannot see (the planar sampler reads 0 there)
+BEHIND = -1.0e4  # position given to rays the camera cannot see (the planar sampler reads 0 there)
 
 
-def _const(a: np.ndarray, like: Any) -> Any:
+def const_like(a: np.ndarray, like: Any) -> Any:
     """A float64 numpy constant in ``like``'s namespace, device and dtype."""
     if is_torch(like):
         import torch
@@ -62,13 +62,14 @@ def _as_matrix(R: Any, name: str = "R") -> np.ndarray:
 def view_rotation(yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0, *, degrees: bool = True) -> np.ndarray:
     """The rotation of a camera turned by ``yaw`` (right), ``pitch`` (up) and ``roll``, ``(3, 3)`` float64.
 
-    In words: the camera first rolls about its own viewing axis, then pitches up,
-    then yaws to the right about the world's up axis ``+z``:
-    ``R = R_z(yaw) · R_y(-pitch) · R_x(-roll)``. Positive ``yaw`` looks towards
-    increasing longitude (image right in the ERP), positive ``pitch`` towards the
-    north pole; positive ``roll`` turns the camera clockwise about its viewing axis
-    as seen from behind it (its right direction tilts down), so the image content
-    turns counter-clockwise.
+    spherekit's angle convention for views, :func:`spherekit.yaw_pitch_roll_to_matrix`, for one
+    view and in degrees by default: ``R = R_z(yaw) · R_y(-pitch) · R_x(-roll)``. In words: the
+    camera first rolls about its own viewing axis, then pitches up, then yaws to the right about
+    the world's up axis ``+z``. Positive ``yaw`` looks towards increasing longitude (image right
+    in the ERP), positive ``pitch`` towards the north pole; positive ``roll`` turns the camera
+    clockwise about its viewing axis as seen from behind it (its right direction tilts down), so
+    the image content turns counter-clockwise. The view's centre looks at longitude ``yaw`` and
+    latitude ``pitch``.
 
     ``py360convert.e2p(img, fov, u_deg, v_deg, out_hw, in_rot_deg)`` looks along
     ``view_rotation(u_deg, v_deg, in_rot_deg)`` (tested).
@@ -78,11 +79,12 @@ def view_rotation(yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0, *, de
         >>> R[:, 0].round(12).tolist()        # the viewing direction
         [0.0, 1.0, 0.0]
     """
-    s = math.pi / 180.0 if degrees else 1.0
     for v, n in ((yaw, "yaw"), (pitch, "pitch"), (roll, "roll")):
         if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
             raise TypeError(f"{n} must be a finite real number, got {v!r}")
-    return rotation_z(float(yaw) * s) @ rotation_y(-float(pitch) * s) @ rotation_x(-float(roll) * s)
+    if not isinstance(degrees, bool):
+        raise TypeError(f"degrees must be True or False, got {degrees!r}")
+    return np.asarray(yaw_pitch_roll_to_matrix(float(yaw), float(pitch), float(roll), degrees=degrees), np.float64)
 
 
 class Perspective(Projection):
@@ -180,21 +182,34 @@ class Perspective(Projection):
     def ray_to_pixel(self, ray: Any) -> tuple[Any, Any, Any]:
         """World rays ``(..., 3)`` → ``(x, y, valid)``; rays behind the camera get far-away positions, invalid."""
         check_array(ray, "ray", last_dims=(3,))
-        xp = array_namespace(ray)
         ray = as_float(ray)
-        cam = _apply(self.R.T, ray)
-        f = cam[..., 0]
-        ahead = f > 1e-12 * xp.sqrt(xp.sum(ray * ray, axis=-1))
+        return self.grid_positions(ray[..., 0], ray[..., 1], ray[..., 2])
+
+    def grid_positions(self, e0: Any, e1: Any, e2: Any) -> tuple[Any, Any, Any]:
+        """Pixel positions ``(x, y, valid)`` of rays given by their components (any length; numpy or torch)."""
+        xp = array_namespace(e0)
+        Rt = const_like(self.R, e0)
+        f, right, up = (e0 * Rt[0, j] + e1 * Rt[1, j] + e2 * Rt[2, j] for j in range(3))  # R^T ray
+        ahead = f > 1e-12 * xp.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
         f = xp.where(ahead, f, xp.ones_like(f))
-        X, Y = cam[..., 1] / f, -cam[..., 2] / f
+        X, Y = right / f, -up / f
         (fx, s, cx), (_, fy, cy) = self.K[0], self.K[1]
         x = fx * X + s * Y + cx
         y = fy * Y + cy
-        x = xp.where(ahead, x, xp.full_like(x, _BEHIND))
-        y = xp.where(ahead, y, xp.full_like(y, _BEHIND))
-        e = _edge_tol(x)
+        x = xp.where(ahead, x, xp.full_like(x, BEHIND))
+        y = xp.where(ahead, y, xp.full_like(y, BEHIND))
+        e = edge_tol(x)
         valid = ahead & (x >= -0.5 - e) & (x <= self.W - 0.5 + e) & (y >= -0.5 - e) & (y <= self.H - 0.5 + e)
         return x, y, valid
+
+    def ray_factors(self, M: np.ndarray, sub: int = 1) -> list[RayRegion]:
+        """Camera ray `(1, X, -Y)` of pixel `(x, y)`, `Y = (y - cy) / fy`, `X = (x - cx - s Y) / fx`, turned by `M · R`."""
+        (fx, s, cx), (_, fy, cy) = self.K[0], self.K[1]
+        return [pinhole_region(M @ self.R, (pixel_coords(self.W, sub) - cx) / fx,
+                               (pixel_coords(self.H, sub) - cy) / fy, s / fx, slice(0, self.H * sub),
+                               slice(0, self.W * sub))]
+
+    blank_position = BEHIND
 
     def valid_mask(self, *, like: Any = None) -> Any:
         """All True: every pixel of a pinhole image sees a ray."""
@@ -253,7 +268,14 @@ class Perspective(Projection):
         return f"Perspective(size=({self.H}, {self.W}), fov_deg=({h:.4g}, {v:.4g}), R={np.round(self.R, 6).tolist()})"
 
 
-def _edge_tol(x: Any) -> float:
+def pinhole_region(M: np.ndarray, X: np.ndarray, Y: np.ndarray, shear: float, rows: slice, cols: slice) -> RayRegion:
+    """The separable rays `M · (1, X_j - shear·Y_i, -Y_i)` of a pinhole camera's pixels (unnormalised)."""
+    q = M[:, 1, None] * X[None, :]
+    u = M[:, 0, None] - (M[:, 1, None] * shear + M[:, 2, None]) * Y[None, :]
+    return RayRegion(rows, cols, None, q, u)
+
+
+def edge_tol(x: Any) -> float:
     """Rounding tolerance (pixels) for "on the image border": rays exactly on an edge stay valid."""
     return 1e-6 if x.dtype in (np.float64,) or str(x.dtype) == "torch.float64" else 1e-3
 
@@ -261,5 +283,5 @@ def _edge_tol(x: Any) -> float:
 def _apply(M: np.ndarray, v: Any) -> Any:
     """``M @ v`` for a float64 numpy ``(3, 3)`` constant and vectors ``v (..., 3)`` of any backend."""
     xp = array_namespace(v)
-    Mc = _const(M, v)
+    Mc = const_like(M, v)
     return xp.stack([v[..., 0] * Mc[i, 0] + v[..., 1] * Mc[i, 1] + v[..., 2] * Mc[i, 2] for i in range(3)], axis=-1)

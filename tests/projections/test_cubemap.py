@@ -8,6 +8,7 @@ import spherekit as sk
 from spherekit import strategies as sks
 from spherekit.projections.cubemap import (CUBE_FACES, CUBE_LAYOUTS, FACE_ROTATIONS, Cubemap, faces_from_layout,
                                            faces_to_layout)
+from spherekit.projections._tiles import PAD
 from spherekit.projections.perspective import Perspective
 from spherekit.sampling import SamplingGrid
 
@@ -175,7 +176,15 @@ def test_tiled_grid_kernels_agree_and_integers_round(mode):
     out8 = grid(u8, mode)
     assert out8.dtype == np.uint8
     ref8 = np.clip(grid(u8.astype(np.float32), mode), 0, 255)      # bicubic overshoot saturates
-    assert np.abs(out8.astype(float) - ref8).max() <= 0.5 + 1e-3
+    err = np.abs(out8.astype(float) - ref8)
+    # integer atlases keep the image's dtype: their padding (from the neighbouring face) is rounded too
+    assert err.max() <= 1.0 + 1e-3
+    X, Y = grid.atlas_grid.x, grid.atlas_grid.y
+    lx, ly = X - PAD, (Y - PAD) % (6 + 2 * PAD)
+    reach = 1 if mode == "bicubic" else 0        # neighbours that stay inside the face read no padding
+    inner = (lx >= reach) & (lx <= 6 - 2 - reach) & (ly >= reach) & (ly <= 6 - 2 - reach)
+    assert inner.sum() > 20
+    assert err[..., inner].max() <= 0.5 + 1e-3
 
 
 @pytest.mark.parametrize("device", devices())
