@@ -13,15 +13,59 @@ from typing import Any
 
 import numpy as np
 
-from ._array import check_image, is_torch
+from ._array import check_image, check_size, is_torch
 from ._cache import LRUCache
 from .rotations import R_ORTHO
 from .sampling import SamplingGrid
 
-__all__ = ["rotate_erp", "orthogonal_view", "primitive_view", "rotation_grid"]
+__all__ = ["rotate_erp", "orthogonal_view", "primitive_view", "rotation_grid", "check_out_size"]
 
 _R_PRIM = np.ascontiguousarray(R_ORTHO.T)
-_CACHE: "LRUCache[SamplingGrid]" = LRUCache(16)
+#: grids of the orthogonal and primitive views, per size and dtype (with their kernel plans)
+_CACHE: "LRUCache[SamplingGrid]" = LRUCache(16, max_bytes=256 << 20)
+
+
+def check_out_size(out_size: Any, name: str = "out_size") -> tuple[int, int] | None:
+    """`None`, or a pair `(Ho, Wo)` (tuple, list or array of two positive ints) as a tuple of ints."""
+    if out_size is None:
+        return None
+    if isinstance(out_size, (str, bytes)) or not hasattr(out_size, "__len__") or len(out_size) != 2:
+        raise TypeError(f"{name} must be None or a pair (Ho, Wo) of positive ints, got {out_size!r}")
+    return check_size(out_size[0], out_size[1], names=(f"{name}[0]", f"{name}[1]"))
+
+
+def _position_dtype(dtype: Any, R: Any, like: Any) -> Any:
+    """The positions' float dtype: `dtype` checked, or by default float32 (torch: `like`'s or `R`'s float dtype)."""
+    name = None if dtype is None else _float_name(dtype)
+    if not (is_torch(like) if like is not None else is_torch(R)):
+        return np.float32 if name is None else np.dtype(name).type
+    import torch
+
+    if name is not None:
+        return getattr(torch, name)
+    for src in (like, R):
+        if is_torch(src) and src.dtype in (torch.float32, torch.float64):
+            return src.dtype
+    return torch.float32
+
+
+def _float_name(dtype: Any) -> str:
+    """`"float32"` or `"float64"` for a numpy or torch float dtype; TypeError naming `dtype` otherwise."""
+    if is_torch_dtype(dtype):
+        name = str(dtype).replace("torch.", "")
+    else:
+        try:
+            name = np.dtype(dtype).name
+        except TypeError:
+            name = None
+    if name not in ("float32", "float64"):
+        raise TypeError(f"dtype must be a float dtype, float32 or float64 (numpy or torch), got {dtype!r}")
+    return name
+
+
+def is_torch_dtype(dtype: Any) -> bool:
+    """Whether `dtype` is a `torch.dtype` (without importing torch)."""
+    return type(dtype).__module__ == "torch" and type(dtype).__name__ == "dtype"
 
 
 def _grid_dtype(image: Any) -> Any:
@@ -33,14 +77,30 @@ def _grid_dtype(image: Any) -> Any:
 
 
 def rotation_grid(
-    R: Any, H: int, W: int, *, out_size: tuple[int, int] | None = None, dtype: Any = np.float32
+    R: Any, H: int, W: int, *, out_size: tuple[int, int] | None = None, dtype: Any = None, like: Any = None
 ) -> SamplingGrid:
     """The reusable grid of ``rotate_erp(·, R)`` for ``H × W`` images.
 
     Equivalent to :meth:`SamplingGrid.from_rotation`; build it once and call it on
     every frame: ``grid = rotation_grid(R, H, W); J = grid(I)``.
+
+    Args:
+        R: rotation ``(3, 3)`` or ``(*B, 3, 3)`` (numpy, torch or nested lists).
+        H: source ERP height.
+        W: source ERP width.
+        out_size: ``(Ho, Wo)`` of the output (default ``(H, W)``).
+        dtype: float32 or float64 (numpy or torch) for the positions; default float32, or the float
+            dtype of a torch ``R`` / ``like``. Use float64 for float64 images.
+        like: build the positions in this array's namespace and device (e.g. the image).
+
+    Examples:
+        >>> import numpy as np, spherekit as sk
+        >>> rotation_grid(sk.R_ORTHO, 16, 32, out_size=[8, 16]).x.shape
+        (8, 16)
     """
-    return SamplingGrid.from_rotation(R, H, W, out_size=out_size, dtype=dtype)
+    H, W = check_size(H, W)
+    out_size = check_out_size(out_size)
+    return SamplingGrid.from_rotation(R, H, W, out_size=out_size, dtype=_position_dtype(dtype, R, like), like=like)
 
 
 def rotate_erp(
@@ -71,12 +131,14 @@ def rotate_erp(
     """
     check_image(image)
     H, W = image.shape[-2:]
+    out_size = check_out_size(out_size)
     grid = SamplingGrid.from_rotation(R, H, W, out_size=out_size, dtype=_grid_dtype(image), like=image)
     return grid(image, mode, out=out)
 
 
 def _cached_grid(R: np.ndarray, key: str, image: Any, out_size: tuple[int, int] | None) -> SamplingGrid:
     H, W = image.shape[-2:]
+    out_size = check_out_size(out_size)
     dtype = _grid_dtype(image)
     np_dtype = np.float64 if "64" in str(dtype) else np.float32
     return _CACHE.get((key, H, W, out_size, str(dtype)),
