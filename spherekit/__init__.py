@@ -3,7 +3,16 @@
 The contract for coordinates, rotations, flows, areas and metrics is documented
 in ``docs/conventions.md``. numpy arrays and torch tensors are accepted
 everywhere; results keep the caller's array type, device and dtype.
+
+Subpackages (`spherekit.data`, `spherekit.flow`, `spherekit.strategies`, ...) are
+attributes, imported on first access: `import spherekit` itself imports neither
+torch nor numba (numba loads when a compiled kernel is first needed).
 """
+
+import importlib as _importlib
+from typing import Any as _Any
+
+from ._cache import clear_caches
 
 from .coords import (
     column_longitudes,
@@ -54,6 +63,7 @@ from .rotations import (
     rotation_y,
     rotation_z,
     to_scipy,
+    yaw_pitch_roll_to_matrix,
 )
 from .sampling import SamplingGrid, has_numba, sample_erp
 from .area import pixel_area, pixel_weights, quadrature_weights, row_areas
@@ -76,15 +86,29 @@ from .viz import error_map, flow_to_color, plot_error_vs_latitude, save_png
 
 __version__ = "0.1.0"
 
+#: Subpackages and modules reachable as attributes (imported on first access).
+_SUBMODULES: tuple[str, ...] = ("area", "cli", "coords", "data", "flow", "flowfields", "io", "metrics", "projections",
+                               "regions", "rotations", "sampling", "strategies", "views", "viz")
+
+
+def __getattr__(name: str) -> _Any:
+    if name in _SUBMODULES:
+        return _importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_SUBMODULES))
+
 __all__ = [
-    "__version__",
+    "__version__", "clear_caches",
     # coordinates
     "pixel_to_lonlat", "lonlat_to_pixel", "lonlat_to_ray", "ray_to_lonlat", "pixel_to_ray", "ray_to_pixel",
     "wrap_x", "pixel_grid", "erp_rays", "row_latitudes", "column_longitudes",
     # rotations
     "R_ORTHO", "rotation_x", "rotation_y", "rotation_z", "axis_angle_to_matrix", "matrix_to_axis_angle",
     "euler_to_matrix", "quaternion_to_matrix", "matrix_to_quaternion", "from_scipy", "to_scipy",
-    "random_rotation", "rotation_angle", "check_rotation",
+    "random_rotation", "rotation_angle", "check_rotation", "yaw_pitch_roll_to_matrix",
     # resampling
     "SamplingGrid", "sample_erp", "has_numba", "rotate_erp", "rotation_grid", "orthogonal_view", "primitive_view",
     # projections

@@ -143,7 +143,8 @@ def euler_to_matrix(angles: Any, axes: str, *, frame: str, degrees: bool = False
 
     Args:
         angles: the three angles, in the order of ``axes``.
-        axes: three lower-case letters from ``"xyz"``, e.g. ``"zyx"`` (yaw, pitch, roll).
+        axes: three lower-case letters from ``"xyz"``, e.g. ``"zyx"`` (scipy's sign rule; for a
+            camera's yaw, pitch and roll use :func:`yaw_pitch_roll_to_matrix`).
         frame: ``"extrinsic"`` — rotate about the fixed world axes, the first
             letter first: ``R = R_{a3}(γ) R_{a2}(β) R_{a1}(α)``; or ``"intrinsic"`` —
             rotate about the moving body axes, the first letter first:
@@ -336,3 +337,71 @@ def _det3(R: Any) -> Any:
         - a[..., 1] * (b[..., 0] * c[..., 2] - b[..., 2] * c[..., 0])
         + a[..., 2] * (b[..., 0] * c[..., 1] - b[..., 1] * c[..., 0])
     )
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# The camera angle convention for people: yaw, pitch and roll of a view (used by view_rotation, the CLI and the docs).
+
+__all__ += ["yaw_pitch_roll_to_matrix"]
+
+
+def yaw_pitch_roll_to_matrix(yaw: Any, pitch: Any, roll: Any = 0.0, *, degrees: bool) -> Any:
+    """The rotation of a camera turned by `yaw`, `pitch` and `roll`: `R = R_z(yaw) · R_y(-pitch) · R_x(-roll)`.
+
+    spherekit's one angle convention for views (`view_rotation`, `spherekit rotate --yaw/--pitch/--roll`):
+
+    * `yaw > 0` turns the view towards increasing longitude (to the right in the ERP image),
+      about the world's up axis `+z`;
+    * `pitch > 0` tilts the view up, towards the north pole;
+    * `roll > 0` turns the camera clockwise about its own viewing axis, as seen from behind
+      the camera: its right direction tilts down, so the image content turns counter-clockwise.
+
+    The camera rolls first, then pitches, then yaws. With `R = I` a view looks at the ERP centre
+    (`+x`, longitude 0, latitude 0), right is `+y` and up is `+z`; the view's centre looks along
+    `R[:, 0]`, at longitude `yaw` and latitude `pitch`. A view rotated by `R` shows world ray
+    `R · d` at its camera ray `d` (the `rotate_erp` rule).
+
+    This is not `euler_to_matrix(..., "zyx", frame="intrinsic")`, which follows scipy's signs
+    (`R_z(a) R_y(b) R_x(c)`): there a positive second angle looks down.
+
+    Args:
+        yaw: angle(s) about `+z`; scalars, numpy arrays or torch tensors (broadcast together).
+        pitch: angle(s) up.
+        roll: angle(s) about the viewing axis.
+        degrees: whether the angles are in degrees (True) or radians (False); required.
+
+    Returns:
+        `(..., 3, 3)` rotation matrices (float64 for Python and numpy inputs; a torch input keeps
+        its dtype, device and autograd).
+
+    Examples:
+        >>> import numpy as np
+        >>> R = yaw_pitch_roll_to_matrix(30, 20, 0, degrees=True)
+        >>> lon, lat = np.degrees(np.arctan2(R[1, 0], R[0, 0])), np.degrees(np.arcsin(R[2, 0]))
+        >>> round(float(lon), 9), round(float(lat), 9)     # the view's centre
+        (30.0, 20.0)
+        >>> yaw_pitch_roll_to_matrix([0, 90], 0, 0, degrees=True).shape
+        (2, 3, 3)
+    """
+    if not isinstance(degrees, bool):
+        raise TypeError(f"degrees must be True or False, got {degrees!r}")
+    parts = []
+    for v, n in ((yaw, "yaw"), (pitch, "pitch"), (roll, "roll")):
+        if isinstance(v, bool):
+            raise TypeError(f"{n} must be a real number or an array of angles, got {v!r}")
+        if isinstance(v, (int, float, list, tuple, np.integer, np.floating)):
+            v = np.asarray(v, dtype=np.float64)
+        check_array(v, n)
+        if not is_torch(v) and v.dtype.kind not in "iuf":
+            raise TypeError(f"{n} must be real angles, got dtype {v.dtype}")
+        parts.append(as_float(v))
+    if any(is_torch(p) for p in parts):
+        import torch
+
+        ref = next(p for p in parts if is_torch(p))
+        parts = [p if is_torch(p) else torch.as_tensor(p, dtype=ref.dtype, device=ref.device) for p in parts]
+    xp = array_namespace(parts[0])
+    y, p, r = xp.broadcast_arrays(*parts)
+    if degrees:
+        y, p, r = y * (math.pi / 180.0), p * (math.pi / 180.0), r * (math.pi / 180.0)
+    return rotation_z(y) @ rotation_y(-p) @ rotation_x(-r)

@@ -38,11 +38,15 @@ MODES = ("nearest", "bilinear", "bicubic")
 EPILOG = """examples:
   spherekit rotate pano.png ortho.png --ortho             # the PriOr orthogonal view
   spherekit rotate ortho.png pano.png --prim              # and back
-  spherekit rotate pano.jpg turned.jpg --euler zyx 90 20 0 --degrees --frame intrinsic --mode bicubic
+  spherekit rotate pano.jpg turned.jpg --yaw 90 --pitch 20 --mode bicubic   # centred on lon 90, lat 20
+  spherekit rotate pano.jpg turned.jpg --euler zyx 90 20 0 --degrees --frame intrinsic
   spherekit rotate flow.flo flow_ortho.flo --ortho        # flows are converted exactly, not resampled
   spherekit rotate frames/ frames_ortho/ --ortho          # every image and flow in a folder (recursive)
 
 The view rotated by R is the panorama seen by a camera rotated by R: J(d) = I(R d).
+--yaw/--pitch/--roll (degrees) are spherekit.yaw_pitch_roll_to_matrix: yaw > 0 turns towards increasing
+longitude, pitch > 0 looks up, roll > 0 turns the camera clockwise as seen from behind it (the image
+content turns counter-clockwise); the output's centre shows longitude YAW, latitude PITCH.
 .png/.jpg/.jpeg are images; .flo/.pfm/.npy/.npz are flows (use convert-flow for KITTI .png flows)."""
 
 
@@ -54,8 +58,13 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                                    "and flow in a folder.")
     p.add_argument("input", metavar="IN", help="image (.png/.jpg), flow (.flo/.pfm/.npy/.npz) or folder")
     p.add_argument("output", metavar="OUT", help="output file (same kind as IN) or folder")
-    group = p.add_mutually_exclusive_group(required=True)
+    group = p.add_mutually_exclusive_group()
     add_rotation_arguments(group)
+    for name, text in (("yaw", "turn towards increasing longitude (to the right)"), ("pitch", "look up"),
+                       ("roll", "turn the camera clockwise about its viewing axis, seen from behind it")):
+        p.add_argument(f"--{name}", type=float, metavar="DEG",
+                       help=f"camera {name} in degrees: {text} (combine --yaw, --pitch and --roll; "
+                            "not with the other rotation options)")
     add_rotation_modifiers(p)
     p.add_argument("--mode", choices=MODES, default="bilinear",
                    help="interpolation of images (and of a flow's endpoint field) (default: bilinear)")
@@ -102,11 +111,34 @@ def _process(src: Path, dst: Path, rot: _Rotator) -> str:
     return kind
 
 
+_ANGLE_OPTIONS = "--yaw/--pitch/--roll"
+_OTHER_OPTIONS = "--ortho --prim --euler --axis-angle"
+
+
+def _rotation(args: argparse.Namespace) -> np.ndarray:
+    """The rotation of the options: exactly one of the rotation options, or any of --yaw/--pitch/--roll."""
+    from spherekit.rotations import yaw_pitch_roll_to_matrix
+
+    R = rotation_from_args(args)
+    angles = [getattr(args, n, None) for n in ("yaw", "pitch", "roll")]
+    if any(a is not None for a in angles):
+        if R is not None:
+            raise CLIError(f"argument {_ANGLE_OPTIONS}: not allowed with {_OTHER_OPTIONS}")
+        if not all(np.isfinite(a) for a in angles if a is not None):
+            raise CLIError(f"{_ANGLE_OPTIONS} must be finite numbers of degrees, got "
+                           f"{' '.join(str(a) for a in angles if a is not None)}")
+        yaw, pitch, roll = (0.0 if a is None else float(a) for a in angles)
+        return np.asarray(yaw_pitch_roll_to_matrix(yaw, pitch, roll, degrees=True), dtype=np.float64)
+    if R is None:
+        raise CLIError(f"one of the arguments {_OTHER_OPTIONS} {_ANGLE_OPTIONS} is required")
+    return R
+
+
 def run(args: argparse.Namespace) -> int:
     """Handler of ``spherekit rotate``."""
     from spherekit.io import FLOW_EXTENSIONS
 
-    R = rotation_from_args(args)
+    R = _rotation(args)
     src, dst = Path(args.input), Path(args.output)
     rot = _Rotator(R, args.mode)
     if not src.exists():
