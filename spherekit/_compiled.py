@@ -85,7 +85,7 @@ def _what(module: str) -> str:
     for prefix, text in _WHAT.items():
         if module.startswith(prefix):
             return text
-    return "a compiled kernel"
+    return "a kernel"
 
 
 def _install_compile_notice() -> None:

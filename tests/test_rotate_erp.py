@@ -184,3 +184,40 @@ def test_out_buffer_is_filled_and_returned():
     assert sk.orthogonal_view(img, out=buf) is buf and sk.primitive_view(img, out=buf) is buf
     with pytest.raises(ValueError, match="out"):
         sk.rotate_erp(img, sk.R_ORTHO, out=np.empty((2, 3, 8, 15), np.float32))
+
+
+def test_out_size_may_be_a_list_everywhere():
+    """Regression: a list out_size reached a cache key ("unhashable type: 'list'")."""
+    img = np.random.default_rng(0).random((3, 8, 16)).astype(np.float32)
+    want = sk.rotate_erp(img, sk.R_ORTHO, out_size=(4, 8))
+    for size in ([4, 8], np.array([4, 8])):
+        np.testing.assert_array_equal(sk.orthogonal_view(img, out_size=size), want)
+        np.testing.assert_array_equal(sk.rotate_erp(img, sk.R_ORTHO, out_size=size), want)
+        assert sk.rotation_grid(sk.R_ORTHO, 8, 16, out_size=size).out_size == (4, 8)
+    np.testing.assert_array_equal(sk.primitive_view(img, out_size=[4, 8]),
+                                  sk.rotate_erp(img, sk.R_ORTHO.T, out_size=(4, 8)))
+    for bad, err in (([4], TypeError), ([4, 0], ValueError), ("48", TypeError)):
+        with pytest.raises(err, match="out_size"):
+            sk.orthogonal_view(img, out_size=bad)
+
+
+def test_rotation_grid_dtype_follows_a_torch_rotation_or_like():
+    """Regression: the numpy float32 default made torch rotations raise a TypeError."""
+    torch = pytest.importorskip("torch")
+    R64 = torch.tensor(sk.R_ORTHO, dtype=torch.float64)
+    g = sk.rotation_grid(R64, 8, 16)
+    assert isinstance(g.x, torch.Tensor) and g.x.dtype == torch.float64
+    assert sk.rotation_grid(R64.float(), 8, 16).x.dtype == torch.float32
+    img = torch.rand(1, 8, 16, dtype=torch.float64)
+    assert sk.rotation_grid(sk.R_ORTHO, 8, 16, like=img).x.dtype == torch.float64
+    assert sk.rotation_grid(R64, 8, 16, dtype=torch.float32).x.dtype == torch.float32
+    np.testing.assert_allclose(g(img).numpy(), sk.rotate_erp(img, R64).numpy(), atol=1e-12)
+    assert sk.rotation_grid(sk.R_ORTHO, 8, 16).x.dtype == np.float32            # numpy default unchanged
+
+
+@pytest.mark.parametrize("dtype", [np.int32, "int64", np.bool_, "float16", 5])
+def test_rotation_grid_rejects_non_float_dtypes(dtype):
+    """Regression: dtype=np.int32 silently returned float64 positions."""
+    with pytest.raises(TypeError, match="dtype"):
+        sk.rotation_grid(sk.R_ORTHO, 8, 16, dtype=dtype)
+    assert sk.rotation_grid(sk.R_ORTHO, 8, 16, dtype="float64").x.dtype == np.float64

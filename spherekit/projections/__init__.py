@@ -6,6 +6,7 @@ between any two of them, :func:`resample_flow` converts flows.
 """
 
 from .antialias import antialias_factor, resample_antialiased
+from ._plan import PLAN_CACHE
 from .any_to_any import projection_grid, resample
 from .base import Projection
 from .convenience import cubemap_to_erp, erp_to_cubemap, erp_to_perspective, perspective_to_erp
@@ -25,7 +26,7 @@ from .tangent import TangentImages, coverage_fov_deg, fibonacci_centers, icosahe
 
 __all__ = [
     "Projection", "ERP", "Perspective", "Cubemap", "TangentImages",
-    "projection_grid", "resample", "resample_antialiased", "antialias_factor",
+    "projection_grid", "resample", "resample_antialiased", "antialias_factor", "PLAN_CACHE",
     "erp_to_cubemap", "cubemap_to_erp", "erp_to_perspective", "perspective_to_erp",
     "faces_to_layout", "faces_from_layout", "CUBE_FACES", "CUBE_LAYOUTS", "FACE_ROTATIONS", "PY360_LAYOUTS",
     "view_rotation", "CV_TO_CAMERA",

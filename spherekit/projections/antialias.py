@@ -100,11 +100,14 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
     """:func:`spherekit.resample` with ``k × k`` supersampling of every destination pixel.
 
     Cost: ``k = 1`` samples once per output pixel; ``k > 1`` samples ``k²`` times per output
-    pixel (and builds a grid ``k²`` times larger on the first call), then averages. With
-    ``antialias="auto"``, ``k`` is :func:`antialias_factor`: 1 unless the destination's pixels
-    are coarser than the source's (the 90th percentile of the ratio of their angular sizes
-    rounds to 2 or more), e.g. an ERP panorama to a much smaller cubemap or view, or a
-    wide-angle view to a fine ERP. Grids and factors are cached, so repeated calls only sample.
+    pixel, averages, and on its first call builds a grid ``k²`` times larger. ``antialias="auto"``
+    (:func:`antialias_factor`) gives ``k > 1`` where the destination's pixels are about 1.5× or
+    more larger, in angle, than the source pixels they read (90th percentile over the image), e.g.
+    ERP 1024×2048 → cubemap faces of 256 px (``k = 2``) or 128 px (``k = 5``), or a 90° view of
+    1024 px → ERP 1024×2048 (``k = 2``: the view's pixels off its centre are finer than the ERP's);
+    ``k = 1`` for ERP 1024×2048 ⇄ faces of 512 px or a 90° view of 512 px. Pass ``antialias=None``
+    to sample once per pixel regardless. Grids and factors are cached, so repeated calls only
+    sample.
 
     Args:
         image: ``(*batch, C, H, W)`` in ``src``'s layout (numpy or torch; autograd flows to

@@ -13,8 +13,8 @@ from ._build import supports_separable
 from ._plan import resample_plan
 from .base import Projection
 
-__all__ = ["projection_grid", "resample", "rotated_rays", "check_projection", "numpy_rotation", "numpy_float",
-           "positions_of"]
+__all__ = ["projection_grid", "reference_grid", "resample", "rotated_rays", "check_projection", "numpy_rotation",
+           "numpy_float", "positions_of"]
 
 
 def projection_grid(src: Projection, dst: Projection, R: Any = None, *, like: Any = None,
@@ -45,7 +45,7 @@ def projection_grid(src: Projection, dst: Projection, R: Any = None, *, like: An
         dtype = like.dtype if (like is not None and is_torch(like) and like.dtype.is_floating_point) else np.float32
     Rn = numpy_rotation(R)
     if Rn is None and R is not None or not supports_separable(dst):
-        return _reference_grid(src, dst, R, like=like, dtype=dtype)
+        return reference_grid(src, dst, R, like=like, dtype=dtype)
     plan = resample_plan(src, dst, Rn, numpy_float(dtype), None, 1)
     if like is None or not is_torch(like):
         return plan.grid, plan.valid
@@ -56,8 +56,15 @@ def projection_grid(src: Projection, dst: Projection, R: Any = None, *, like: An
     return src.grid_from_positions(t(x), t(y)), plan.valid_like(like)
 
 
-def _reference_grid(src: Projection, dst: Projection, R: Any, *, like: Any, dtype: Any) -> tuple[SamplingGrid, Any]:
-    """`projection_grid` from the full ray field, in any array namespace (differentiable in torch)."""
+def reference_grid(src: Projection, dst: Projection, R: Any = None, *, like: Any = None,
+                   dtype: Any = None) -> tuple[SamplingGrid, Any]:
+    """`projection_grid` from the full ray field `R · d` of `dst`, in any array namespace, uncached.
+
+    The reference the fast numpy builds are tested against; differentiable in torch (also
+    with respect to `R`). Same arguments and result as `projection_grid`.
+    """
+    if dtype is None:
+        dtype = like.dtype if (like is not None and is_torch(like) and like.dtype.is_floating_point) else np.float32
     rays, dst_valid = rotated_rays(dst, R, like=like, dtype=dtype)
     xp = array_namespace(rays)
     x, y, src_valid = src.ray_to_pixel(rays)
