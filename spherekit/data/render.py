@@ -156,7 +156,7 @@ def render_view(
         view: view rotation ``R`` (default identity; :data:`~spherekit.R_ORTHO` for the orthogonal view):
             pixel ray ``d`` shows the world direction ``C R d``.
         supersample: sub-rays per pixel side (1 = no anti-aliasing).
-        kernel: ``"numba"`` (compiled, multi-threaded; needs the ``fast`` extra), ``"numpy"``
+        kernel: ``"numba"`` (compiled, multi-threaded; needs numba, a core dependency), ``"numpy"``
             (vectorised reference) or ``"auto"`` (numba when installed). Both agree to ~1e-5.
 
     Returns:
