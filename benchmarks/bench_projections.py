@@ -18,7 +18,9 @@ Two interleaved loops (every repeat runs each method once; medians are compared)
 
 Prints the medians, the ratios spherekit / py360convert and whether the targets hold
 (repeated ≤ 1.0, cold ≤ 2.0; exit status 1 if one misses). Also printed, not checked: the cold
-spherekit call against py360convert's repeated one.
+spherekit call against py360convert's repeated one, and default calls where spherekit's
+`antialias="auto"` supersamples (py360convert never does; the same call with
+`antialias=None` is the one compared).
 """
 
 from __future__ import annotations
@@ -33,7 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _timing import interleaved_ms, load_note, report_checks, table  # noqa: E402
 
 import spherekit as sk  # noqa: E402
-from spherekit.projections import cubemap_to_erp, erp_to_cubemap, erp_to_perspective, view_rotation  # noqa: E402
+from spherekit.projections import (ERP, Perspective, antialias_factor, cubemap_to_erp, erp_to_cubemap,  # noqa: E402
+                                   erp_to_perspective, view_rotation)
 
 
 def clear_py360convert() -> None:
@@ -53,8 +56,13 @@ def _fmt(ms: float) -> str:
     return f"{ms:.2f}" if ms < 10 else f"{ms:.1f}"
 
 
-def cases(H: int, p3: object) -> dict[str, tuple[object, object]]:
-    """name → (spherekit call, py360convert call), on the same uint8 RGB image of H × 2H."""
+def cases(H: int, p3: object) -> list[tuple[str, object, object, bool]]:
+    """(name, spherekit call, py360convert call, checked) on the same uint8 RGB image of H × 2H.
+
+    spherekit's calls use its defaults (`antialias="auto"`). Where that supersamples (k > 1),
+    py360convert does less work: that row is printed but not checked, and the same call with
+    `antialias=None` (one sample per pixel, like py360convert) is added and checked.
+    """
     W, S = 2 * H, H // 2
     rng = np.random.default_rng(0)
     hwc = (rng.random((H, W, 3)) * 255).astype(np.uint8)
@@ -64,18 +72,24 @@ def cases(H: int, p3: object) -> dict[str, tuple[object, object]]:
     horizon_hwc = np.ascontiguousarray(horizon.transpose(1, 2, 0))
     dice_hwc = np.ascontiguousarray(dice.transpose(1, 2, 0))
     R = view_rotation(30, 10)
-    return {
-        f"ERP -> cubemap horizon, S={S}": (lambda: erp_to_cubemap(chw, S, layout="horizon"),
-                                           lambda: p3.e2c(hwc, S, cube_format="horizon")),
-        f"ERP -> cubemap dice, S={S}": (lambda: erp_to_cubemap(chw, S, layout="dice"),
-                                        lambda: p3.e2c(hwc, S, cube_format="dice")),
-        f"cubemap horizon -> ERP {H}x{W}": (lambda: cubemap_to_erp(horizon, H, W, layout="horizon"),
-                                            lambda: p3.c2e(horizon_hwc, H, W, cube_format="horizon")),
-        f"cubemap dice -> ERP {H}x{W}": (lambda: cubemap_to_erp(dice, H, W, layout="dice"),
-                                         lambda: p3.c2e(dice_hwc, H, W, cube_format="dice")),
-        "ERP -> perspective 512x512, 90 deg": (lambda: erp_to_perspective(chw, 90, (512, 512), R),
-                                               lambda: p3.e2p(hwc, 90, 30, 10, (512, 512))),
-    }
+    k_view = antialias_factor(ERP(H, W), Perspective(512, 90, R=R))
+    out = [
+        (f"ERP -> cubemap horizon, S={S}", lambda: erp_to_cubemap(chw, S, layout="horizon"),
+         lambda: p3.e2c(hwc, S, cube_format="horizon"), True),
+        (f"ERP -> cubemap dice, S={S}", lambda: erp_to_cubemap(chw, S, layout="dice"),
+         lambda: p3.e2c(hwc, S, cube_format="dice"), True),
+        (f"cubemap horizon -> ERP {H}x{W}", lambda: cubemap_to_erp(horizon, H, W, layout="horizon"),
+         lambda: p3.c2e(horizon_hwc, H, W, cube_format="horizon"), True),
+        (f"cubemap dice -> ERP {H}x{W}", lambda: cubemap_to_erp(dice, H, W, layout="dice"),
+         lambda: p3.c2e(dice_hwc, H, W, cube_format="dice"), True),
+        (f"ERP -> perspective 512x512, 90 deg (auto: k={k_view})", lambda: erp_to_perspective(chw, 90, (512, 512), R),
+         lambda: p3.e2p(hwc, 90, 30, 10, (512, 512)), k_view == 1),
+    ]
+    if k_view > 1:
+        out.append(("ERP -> perspective 512x512, 90 deg, antialias=None",
+                    lambda: erp_to_perspective(chw, 90, (512, 512), R, antialias=None),
+                    lambda: p3.e2p(hwc, 90, 30, 10, (512, 512)), True))
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -103,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"spherekit {sk.__version__}, numba kernel: {sk.has_numba()}; {load_note()}")
     rows, checks = [], []
     for H in args.sizes:
-        for name, (ours, theirs) in cases(H, p3).items():
+        for name, ours, theirs, checked in cases(H, p3):
             ours(), theirs()  # compile, warm the caches
             warm = interleaved_ms({"sk": ours, "p3": theirs}, args.repeats)
 
@@ -120,8 +134,9 @@ def main(argv: list[str] | None = None) -> int:
             rows.append((label, _fmt(warm["sk"]), _fmt(warm["p3"]), f"{warm['sk'] / warm['p3']:.2f}",
                          _fmt(cold["sk"]), _fmt(cold["p3"]), f"{cold['sk'] / cold['p3']:.2f}",
                          f"{cold['sk'] / warm['p3']:.2f}"))
-            checks.append((f"repeated <= 1.0x py360convert ({label})", warm["sk"] / warm["p3"], 1.0))
-            checks.append((f"cold <= 2.0x py360convert cold ({label})", cold["sk"] / cold["p3"], 2.0))
+            if checked:
+                checks.append((f"repeated <= 1.0x py360convert ({label})", warm["sk"] / warm["p3"], 1.0))
+                checks.append((f"cold <= 2.0x py360convert cold ({label})", cold["sk"] / cold["p3"], 2.0))
     print(table(rows, ("uint8 RGB", "sk ms", "p3 ms", "ratio", "sk cold", "p3 cold", "cold ratio",
                        "sk cold / p3")))
     print()

@@ -4,10 +4,11 @@ Run: python benchmarks/bench_rotate.py [--sizes 512 1024] [--batches 1 8] [--rep
                                        [--device cpu|cuda]
 
 Every peer is measured in the same run, on an ERP rotation of 90° about x,
-bilinear: spherekit and OpenCV interleaved (each repeat runs every method once;
+bilinear, and ``orthogonal_view`` (what a default install runs: the cached grid and the
+kernel spherekit picks, numba when it imports) against ``cv2.remap`` of the same rotation: spherekit and OpenCV interleaved (each repeat runs every method once;
 medians are compared), the torch peers interleaved among themselves right after
 (their OpenMP threads keep spinning after a call and would slow whatever runs next). Missing peers are skipped with a note. Prints a table of medians,
-the ratios of issue 7's targets and which hold (exit status 1 if one misses).
+the ratios against the targets and which hold (exit status 1 if one misses).
 ``--device cuda`` adds the same rotation on CUDA tensors (skipped when no GPU).
 """
 
@@ -130,6 +131,25 @@ def main(argv: list[str] | None = None) -> int:
         checks.append((f"grid build extra memory <= 2x its output ({size}, peak {mem:.0f} MB for a {out_mb:.0f} MB grid)",
                        (mem - out_mb) / out_mb, 2.0))
         mx, my = cv2_maps(R, H, W)
+        # the default path users call: orthogonal_view (cached grid, the kernel spherekit picks itself)
+        mxo, myo = cv2_maps(np.asarray(sk.R_ORTHO), H, W)
+        for dtype in ("float32", "uint8"):
+            img = rng.random((1, 3, H, W), dtype=np.float32)
+            if dtype == "uint8":
+                img = (img * 255).astype(np.uint8)
+            sk.orthogonal_view(img)
+            fns = {"spherekit orthogonal_view (default install)": lambda: sk.orthogonal_view(img)}
+            if cv2 is not None:
+                hwc = np.ascontiguousarray(img[0].transpose(1, 2, 0))
+                fns["cv2.remap float maps, HWC, same rotation"] = lambda: cv2.remap(
+                    hwc, mxo, myo, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+            ms = interleaved_ms(fns, rep)
+            rows += [(size, 1, dtype, k, _fmt(v)) for k, v in ms.items()]
+            if cv2 is not None:
+                checks.append((f"orthogonal_view <= 1.5x cv2.remap ({size}, {dtype}, "
+                               f"{'numba' if sk.has_numba() else 'numpy'} kernel)",
+                               ms["spherekit orthogonal_view (default install)"]
+                               / ms["cv2.remap float maps, HWC, same rotation"], 1.5))
         for B in args.batches:
             for dtype in ("float32", "uint8"):
                 img = rng.random((B, 3, H, W), dtype=np.float32)

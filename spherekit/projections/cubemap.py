@@ -158,34 +158,44 @@ class Cubemap(TiledProjection):
         sin_f, cos_f = (f * st).astype(dtype), (f * ct).astype(dtype)
         Ho, Wo = H * sub, W * sub
         x, y = np.empty((Ho, Wo), dtype), np.empty((Ho, Wo), dtype)
-        m_lo, m_hi = float(m.min()), float(m.max())
+        a_all = np.abs(tl)
+        pole_all = a_all > float(m.max())          # rows entirely on U / D
+        side_all = a_all <= float(m.min())         # rows entirely on side faces; the rest are mixed
+        cot_all = (1.0 / a_all).astype(dtype)      # |cot φ|
+        sign_all = np.where(tl > 0, 1.0, -1.0).astype(dtype)
+        off_all = np.where(tl > 0, 4 * P + c, 5 * P + c).astype(dtype)
+        ftl_all = tl.astype(dtype)
+        cx = np.asarray(c, dtype)
+
+        def pole_rows(bx: np.ndarray, by: np.ndarray, r0: int, r1: int) -> None:
+            np.multiply(cot_all[r0:r1, None], sin_f, out=bx)
+            bx += cx
+            np.multiply((sign_all[r0:r1] * cot_all[r0:r1])[:, None], cos_f, out=by)
+            by += off_all[r0:r1, None]
+
+        def side_rows(bx: np.ndarray, by: np.ndarray, r0: int, r1: int) -> None:
+            bx[...] = side_x
+            np.multiply(ftl_all[r0:r1, None], inv_m, out=by)
+            np.subtract(side_y0, by, out=by)
 
         def block(r0: int, r1: int) -> None:
-            t = tl[r0:r1]
-            a = np.abs(t)
-            bx, by = x[r0:r1], y[r0:r1]
-            side = a <= m_lo                       # rows entirely on side faces
-            pole = a > m_hi                        # rows entirely on U / D
-            mixed = ~(side | pole)
-            if side.any():
-                rows = np.flatnonzero(side)
-                bx[rows] = side_x
-                by[rows] = side_y0 - t[rows, None].astype(dtype) * inv_m
-            for rows, is_mixed in ((np.flatnonzero(pole), False), (np.flatnonzero(mixed), True)):
-                if rows.size == 0:
+            # rows of one kind are contiguous: |tan φ| falls from the north pole to the equator, then rises
+            kinds = np.where(pole_all[r0:r1], 0, np.where(side_all[r0:r1], 1, 2))
+            cuts = np.flatnonzero(np.diff(kinds)) + 1
+            for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [r1 - r0]])):
+                lo, hi = r0 + int(a), r0 + int(b)
+                bx, by = x[lo:hi], y[lo:hi]
+                kind = kinds[a]
+                if kind == 1:
+                    side_rows(bx, by, lo, hi)
                     continue
-                cot = (1.0 / a[rows]).astype(dtype)[:, None]
-                north = t[rows] > 0
-                px = cot * sin_f + np.asarray(c, dtype)
-                py = (np.where(north, 1.0, -1.0).astype(dtype)[:, None] * cot) * cos_f \
-                    + np.where(north, 4 * P + c, 5 * P + c).astype(dtype)[:, None]
-                if is_mixed:
-                    on_side = m[None, :] >= a[rows, None]
-                    sy = side_y0 - t[rows, None].astype(dtype) * inv_m
-                    px = np.where(on_side, side_x, px)
-                    py = np.where(on_side, sy, py)
-                bx[rows] = px
-                by[rows] = py
+                pole_rows(bx, by, lo, hi)
+                if kind == 2:                  # mixed rows: side faces where |tan φ| <= m(θ)
+                    on_side = m[None, :] >= a_all[lo:hi, None]
+                    sx, sy = np.empty_like(bx), np.empty_like(by)
+                    side_rows(sx, sy, lo, hi)
+                    np.copyto(bx, sx, where=on_side)
+                    np.copyto(by, sy, where=on_side)
 
         run_row_blocks(block, Ho, Wo)
         valid = np.ones((Ho, Wo), bool)
@@ -206,13 +216,15 @@ class Cubemap(TiledProjection):
         kx, ky = W / (2 * math.pi), -H / math.pi
         ox, oy = W / 2 - 0.5, H / 2 - 0.5
         side_x = np.arctan2(X, 1.0) * kx + ox                                # F: one row of columns
-        side_y = (np.arctan2(-X[:, None], np.sqrt(1.0 + X * X)[None, :]) * ky + oy).astype(dtype)
         XX, YY = X[None, :].astype(dtype), X[:, None].astype(dtype)
+        side_y = np.arctan2(-YY, np.sqrt(1.0 + XX * XX))
+        side_y *= ky
+        side_y += oy
         up_x = np.arctan2(XX, YY)                                            # U: world ray (Y, X, 1)
         up_x *= kx
         up_x += ox
         np.add(up_x, W, out=up_x, where=up_x < 0)
-        up_y = np.arctan2(np.ones((), dtype), np.hypot(XX, YY))
+        up_y = np.arctan2(np.ones((), dtype), np.sqrt(XX * XX + YY * YY))
         up_y *= ky
         up_y += oy
         rows, cols = self.grid_shape

@@ -63,8 +63,9 @@ class ERP(Projection):
     def grid_positions(self, e0: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> tuple[Any, Any, Any]:
         """Pixel positions of rays, canonical for the sphere boundary (`x` in `[0, W]`, `y` in `[-0.5, H - 0.5]`)."""
         x = np.arctan2(e1, e0)
-        h = np.hypot(e0, e1)
-        y = np.arctan2(e2, h, out=h)
+        h = e0 * e0
+        h += e1 * e1
+        y = np.arctan2(e2, np.sqrt(h, out=h), out=h)
         x *= self.W / (2 * math.pi)
         x += self.W / 2 - 0.5
         np.add(x, self.W, out=x, where=x < 0)
