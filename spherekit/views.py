@@ -1,6 +1,6 @@
 """Rotated ERP views: ``rotate_erp``, the PriOr orthogonal/primitive views and their cached grids.
 
-Convention (``shared/CONVENTIONS.md``): the view rotated by ``R`` is the
+Convention (``docs/conventions.md``): the view rotated by ``R`` is the
 panorama seen by a camera rotated by ``R``; for every output ray ``d``,
 ``J(d) = I(R · d)``. Rotating by ``R1`` then by ``R2`` equals rotating by
 ``R1 @ R2``. The orthogonal view is ``rotate_erp(I, R_ORTHO)`` and the
@@ -79,18 +79,18 @@ def _grid_dtype(image: Any) -> Any:
 def rotation_grid(
     R: Any, H: int, W: int, *, out_size: tuple[int, int] | None = None, dtype: Any = None, like: Any = None
 ) -> SamplingGrid:
-    """The reusable grid of ``rotate_erp(·, R)`` for ``H × W`` images.
+    """The reusable grid of `rotate_erp(·, R)` for `H × W` images.
 
-    Equivalent to :meth:`SamplingGrid.from_rotation`; build it once and call it on
-    every frame: ``grid = rotation_grid(R, H, W); J = grid(I)``.
+    Equivalent to `SamplingGrid.from_rotation`; build it once and call it on
+    every frame: `grid = rotation_grid(R, H, W); J = grid(I)`.
 
     Args:
-        R: rotation ``(3, 3)`` or ``(*B, 3, 3)`` (numpy, torch or nested lists).
+        R: rotation `(3, 3)` or `(*B, 3, 3)` (numpy, torch or nested lists).
         H: source ERP height.
         W: source ERP width.
-        out_size: ``(Ho, Wo)`` of the output (default ``(H, W)``).
+        out_size: `(Ho, Wo)` of the output (default `(H, W)`).
         dtype: float32 or float64 (numpy or torch) for the positions; default float32, or the float
-            dtype of a torch ``R`` / ``like``. Use float64 for float64 images.
+            dtype of a torch `R` / `like`. Use float64 for float64 images.
         like: build the positions in this array's namespace and device (e.g. the image).
 
     Examples:

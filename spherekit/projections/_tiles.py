@@ -3,7 +3,7 @@
 A :class:`TiledProjection` is ``N`` square ``S × S`` pinhole tiles (tile ``t`` is
 a camera with rotation ``rotations[t]`` and focal length ``f`` pixels, centred)
 placed at cells ``(row, col)`` of a ``rows × cols`` grid of ``S × S`` cells.
-Every pixel follows the pixel-centre rule of ``shared/CONVENTIONS.md`` inside
+Every pixel follows the pixel-centre rule of ``docs/conventions.md`` inside
 its tile. A ray is assigned to the tile whose viewing direction is nearest to it
 (for a cube this is the usual largest-component face rule) or, where that tile
 does not image it, to the next nearest that does.
@@ -227,7 +227,7 @@ class TiledProjection(Projection):
         return xp.where(valid, x, far), xp.where(valid, y, far), valid
 
     def valid_mask(self, *, like: Any = None) -> Any:
-        """``(H, W)`` bool: True inside tiles, False in blank cells."""
+        """`(H, W)` bool: True inside tiles, False in blank cells."""
         rows, cols = self.grid_shape
         cells = (self._table >= 0).reshape(rows, cols)
         mask = np.repeat(np.repeat(cells, self.S, axis=0), self.S, axis=1)
@@ -255,14 +255,14 @@ class TiledProjection(Projection):
         return out
 
     def grid_positions(self, e0: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> tuple[Any, Any, Any]:
-        """*Atlas* positions ``(X, Y, valid)`` of rays (see :class:`TiledSamplingGrid`); far away where invalid."""
+        """*Atlas* positions `(X, Y, valid)` of rays (see `TiledSamplingGrid`); far away where invalid."""
         ray = np.stack([e0, e1, e2], axis=-1)
         tile, lx, ly, ahead = self._locate(ray)
         valid = self._images(lx, ly, ahead)
         return self.atlas_positions(tile, lx, ly, valid) + (valid,)
 
     def atlas_positions(self, tile: Any, lx: Any, ly: Any, valid: Any) -> tuple[Any, Any]:
-        """Tile-local positions → positions in the padded atlas (far away where not ``valid``)."""
+        """Tile-local positions → positions in the padded atlas (far away where not `valid`)."""
         xp = array_namespace(lx)
         P = self.S + 2 * PAD
         far = xp.full_like(lx, BEHIND)
@@ -271,7 +271,7 @@ class TiledProjection(Projection):
         return X, Y
 
     def grid_from_positions(self, x: Any, y: Any) -> "TiledSamplingGrid":
-        """The grid of atlas positions made by :meth:`grid_positions`."""
+        """The grid of atlas positions made by `grid_positions`."""
         return TiledSamplingGrid.from_atlas(self, x, y)
 
     blank_position = BEHIND
@@ -285,8 +285,8 @@ class TiledProjection(Projection):
         return xp.stack(self.tile_views(image), axis=-4)
 
     def from_tiles(self, tiles: Any) -> Any:
-        """Tiles ``(..., N, C, S, S)`` (or a sequence of ``N`` arrays ``(..., C, S, S)``) → layout image
-        ``(..., C, H, W)`` (zeros in blank cells)."""
+        """Tiles `(..., N, C, S, S)` (or a sequence of `N` arrays `(..., C, S, S)`) → layout image
+        `(..., C, H, W)` (zeros in blank cells)."""
         N, S = self.num_tiles, self.S
         if isinstance(tiles, (list, tuple)):
             views = list(tiles)
@@ -321,12 +321,12 @@ class TiledProjection(Projection):
 
     # ------------------------------------------------------------------ seamless padding
     def pad_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Where the padding of the atlas reads the tiles: ``(ring, tile, index, weight)``.
+        """Where the padding of the atlas reads the tiles: `(ring, tile, index, weight)`.
 
-        The atlas (tiles stacked vertically, each padded by ``PAD`` pixels, ``P = S + 2·PAD``
-        pixels square) copies each tile into its centre. Its padding pixel ``ring[m]`` (a flat
-        atlas index) is ``Σ_k weight[k, m] · tiles[tile[m]].flat[index[k, m]]`` (``index``,
-        ``weight``: ``(4, M)``; flat indices within an ``S × S`` tile): a bilinear sample of the
+        The atlas (tiles stacked vertically, each padded by `PAD` pixels, `P = S + 2·PAD`
+        pixels square) copies each tile into its centre. Its padding pixel `ring[m]` (a flat
+        atlas index) is `Σ_k weight[k, m] · tiles[tile[m]].flat[index[k, m]]` (`index`,
+        `weight`: `(4, M)`; flat indices within an `S × S` tile): a bilinear sample of the
         neighbouring tile that images the padding pixel's ray (found by ray geometry), or of
         the tile's own edge where none does.
         """
@@ -365,7 +365,7 @@ class TiledProjection(Projection):
         return out
 
     def atlas(self, image: Any) -> Any:
-        """The padded atlas ``(..., C, N·P, P)`` of a layout image, in the image's dtype (differentiable in torch).
+        """The padded atlas `(..., C, N·P, P)` of a layout image, in the image's dtype (differentiable in torch).
 
         Integer images get their padding rounded to the nearest integer.
         """
@@ -374,12 +374,12 @@ class TiledProjection(Projection):
         return self.atlas_from_tiles(self.tile_views(image))
 
     def tile_views(self, image: Any) -> list[Any]:
-        """The ``N`` tiles ``(..., C, S, S)`` of a layout image, as views (no copies)."""
+        """The `N` tiles `(..., C, S, S)` of a layout image, as views (no copies)."""
         S = self.S
         return [image[..., r * S:(r + 1) * S, c * S:(c + 1) * S] for r, c in self.cells.tolist()]
 
     def atlas_from_tiles(self, tiles: Any) -> Any:
-        """The padded atlas ``(..., C, N·P, P)`` of ``N`` tiles ``(..., C, S, S)`` (a sequence, or stacked on axis -4)."""
+        """The padded atlas `(..., C, N·P, P)` of `N` tiles `(..., C, S, S)` (a sequence, or stacked on axis -4)."""
         S, N, p = self.S, self.num_tiles, PAD
         if not isinstance(tiles, (list, tuple)):
             check_array(tiles, "tiles", min_ndim=4)
@@ -449,14 +449,14 @@ def _work_dtype(a: Any) -> Any:
 
 
 class TiledSamplingGrid(SamplingGrid):
-    """A :class:`~spherekit.SamplingGrid` for tiled layouts, seamless across tile edges.
+    """A `SamplingGrid` for tiled layouts, seamless across tile edges.
 
-    Reads the tiles through the projection's padded :meth:`TiledProjection.atlas` at
-    atlas positions (built from layout positions ``(x, y)``, or given directly by
-    :meth:`from_atlas`). Applying it to a layout image ``(*batch, C, H, W)`` gives
-    ``(*batch', C, Ho, Wo)`` with the image's array type, device and dtype (integers
+    Reads the tiles through the projection's padded `TiledProjection.atlas` at
+    atlas positions (built from layout positions `(x, y)`, or given directly by
+    `from_atlas`). Applying it to a layout image `(*batch, C, H, W)` gives
+    `(*batch', C, Ho, Wo)` with the image's array type, device and dtype (integers
     rounded), zeros at positions in blank cells or outside the layout. Modes and kernels
-    as for ``SamplingGrid``; ``x`` and ``y`` are the layout positions.
+    as for `SamplingGrid`; `x` and `y` are the layout positions.
     """
 
     def __init__(self, projection: TiledProjection, x: Any, y: Any) -> None:  # noqa: D107 - documented above
@@ -468,7 +468,7 @@ class TiledSamplingGrid(SamplingGrid):
 
     @classmethod
     def from_atlas(cls, projection: TiledProjection, X: Any, Y: Any) -> "TiledSamplingGrid":
-        """The grid reading ``projection``'s atlas at positions ``(X, Y)`` (see :meth:`TiledProjection.atlas`)."""
+        """The grid reading `projection`'s atlas at positions `(X, Y)` (see `TiledProjection.atlas`)."""
         check_positions(X, Y, min_ndim=2)
         grid = cls.__new__(cls)
         grid._setup(projection, X, Y)
@@ -527,7 +527,7 @@ class TiledSamplingGrid(SamplingGrid):
         return self._atlas_grid.nbytes
 
     def prepare(self, mode: str = "bilinear") -> "TiledSamplingGrid":
-        """Precompute the compiled kernel's plan for ``mode`` (see :meth:`SamplingGrid.prepare`)."""
+        """Precompute the compiled kernel's plan for `mode` (see `SamplingGrid.prepare`)."""
         self._atlas_grid.prepare(mode)
         return self
 
@@ -542,10 +542,10 @@ class TiledSamplingGrid(SamplingGrid):
         """Like calling the grid on the layout image, from the tiles themselves (no layout image is assembled).
 
         Args:
-            tiles: ``N`` arrays ``(*batch, C, S, S)`` in tile order, or one array ``(*batch, N, C, S, S)``.
-            mode: as for :meth:`__call__`.
-            kernel: as for :meth:`__call__`.
-            out: as for :meth:`__call__`.
+            tiles: `N` arrays `(*batch, C, S, S)` in tile order, or one array `(*batch, N, C, S, S)`.
+            mode: as for `__call__`.
+            kernel: as for `__call__`.
+            out: as for `__call__`.
         """
         return self._atlas_grid(self.projection.atlas_from_tiles(tiles), mode, kernel=kernel, out=out)
 

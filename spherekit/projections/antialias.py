@@ -41,13 +41,13 @@ def _rotation_for_factor(R: Any) -> np.ndarray | None:
 
 def antialias_factor(src: Projection, dst: Projection, R: Any = None, *, max_factor: int = 8,
                      samples: int = 64) -> int:
-    """The supersampling factor ``k`` for ``dst`` pixels reading ``src`` (``1`` = no anti-aliasing needed).
+    """The supersampling factor `k` for `dst` pixels reading `src` (`1` = no anti-aliasing needed).
 
-    For a lattice of up to ``samples × samples`` destination pixels, the ratio of the
+    For a lattice of up to `samples × samples` destination pixels, the ratio of the
     destination pixel's angular size to the source pixel's angular size where it reads
-    (each measured along the pixel's coarser axis, e.g. ``π / H`` for ERP rows, so that the
-    ERP's horizontal oversampling near the poles does not inflate it); ``k`` is the 90th
-    percentile of that ratio, rounded, within ``[1, max_factor]``.
+    (each measured along the pixel's coarser axis, e.g. `π / H` for ERP rows, so that the
+    ERP's horizontal oversampling near the poles does not inflate it); `k` is the 90th
+    percentile of that ratio, rounded, within `[1, max_factor]`.
 
     Examples:
         >>> from spherekit.projections import ERP
@@ -97,35 +97,35 @@ def _measure_factor(src: Projection, dst: Projection, Rn: np.ndarray | None, max
 
 def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = None, *, mode: str = "bilinear",
                          antialias: Any = "auto", max_factor: int = 8, return_valid: bool = False) -> Any:
-    """:func:`spherekit.resample` with ``k × k`` supersampling of every destination pixel.
+    """`spherekit.resample` with `k × k` supersampling of every destination pixel.
 
-    Cost: ``k = 1`` samples once per output pixel; ``k > 1`` samples ``k²`` times per output
-    pixel, averages, and on its first call builds a grid ``k²`` times larger. ``antialias="auto"``
-    (:func:`antialias_factor`) gives ``k > 1`` where the destination's pixels are about 1.5× or
+    Cost: `k = 1` samples once per output pixel; `k > 1` samples `k²` times per output
+    pixel, averages, and on its first call builds a grid `k²` times larger. `antialias="auto"`
+    (`antialias_factor`) gives `k > 1` where the destination's pixels are about 1.5× or
     more larger, in angle, than the source pixels they read (90th percentile over the image), e.g.
-    ERP 1024×2048 → cubemap faces of 256 px (``k = 2``) or 128 px (``k = 5``), or a 90° view of
-    1024 px → ERP 1024×2048 (``k = 2``: the view's pixels off its centre are finer than the ERP's);
-    ``k = 1`` for ERP 1024×2048 ⇄ faces of 512 px or a 90° view of 512 px. Pass ``antialias=None``
+    ERP 1024×2048 → cubemap faces of 256 px (`k = 2`) or 128 px (`k = 5`), or a 90° view of
+    1024 px → ERP 1024×2048 (`k = 2`: the view's pixels off its centre are finer than the ERP's);
+    `k = 1` for ERP 1024×2048 ⇄ faces of 512 px or a 90° view of 512 px. Pass `antialias=None`
     to sample once per pixel regardless. Grids and factors are cached, so repeated calls only
     sample.
 
     Args:
-        image: ``(*batch, C, H, W)`` in ``src``'s layout (numpy or torch; autograd flows to
-            ``image`` and to a torch ``R``).
-        src: projections. Output ray ``d`` of ``dst`` reads ``src`` at ``R · d``.
-        dst: projections. Output ray ``d`` of ``dst`` reads ``src`` at ``R · d``.
-        R: optional rotation ``(3, 3)`` or ``(B, 3, 3)``.
-        mode: ``"nearest"``, ``"bilinear"`` or ``"bicubic"`` (for each sub-ray).
-        antialias: ``"auto"`` (:func:`antialias_factor`), ``True`` (same), ``False``/``None``/``1``
-            (plain :func:`spherekit.resample`), or an int ``k``.
-        max_factor: cap on the automatic ``k``.
-        return_valid: also return the ``(*B, Ho, Wo)`` validity mask.
+        image: `(*batch, C, H, W)` in `src`'s layout (numpy or torch; autograd flows to
+            `image` and to a torch `R`).
+        src: projections. Output ray `d` of `dst` reads `src` at `R · d`.
+        dst: projections. Output ray `d` of `dst` reads `src` at `R · d`.
+        R: optional rotation `(3, 3)` or `(B, 3, 3)`.
+        mode: `"nearest"`, `"bilinear"` or `"bicubic"` (for each sub-ray).
+        antialias: `"auto"` (`antialias_factor`), `True` (same), `False`/`None`/`1`
+            (plain `spherekit.resample`), or an int `k`.
+        max_factor: cap on the automatic `k`.
+        return_valid: also return the `(*B, Ho, Wo)` validity mask.
 
     Returns:
-        ``(*batch, C, Ho, Wo)`` (caller's array type, device, dtype; integers rounded), the mean
+        `(*batch, C, Ho, Wo)` (caller's array type, device, dtype; integers rounded), the mean
         of the valid sub-samples of each pixel and 0 where none is valid; with
-        ``return_valid``, ``(out, valid)`` where ``valid`` marks pixels whose centre ray is
-        imaged by ``src``.
+        `return_valid`, `(out, valid)` where `valid` marks pixels whose centre ray is
+        imaged by `src`.
 
     Examples:
         >>> import numpy as np
@@ -219,8 +219,8 @@ def _work_dtype(a: Any) -> Any:
 
 
 class Supersampled(Projection):
-    """``dst`` seen at ``k × k`` sub-pixel positions: pixel ``(m, n)`` of this ``(kH, kW)`` grid is at
-    ``((m + 0.5) / k − 0.5, (n + 0.5) / k − 0.5)`` of ``dst``."""
+    """`dst` seen at `k × k` sub-pixel positions: pixel `(m, n)` of this `(kH, kW)` grid is at
+    `((m + 0.5) / k − 0.5, (n + 0.5) / k − 0.5)` of `dst`."""
 
     def __init__(self, dst: Projection, k: int) -> None:
         self.dst, self.k = dst, k

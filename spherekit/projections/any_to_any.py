@@ -19,10 +19,10 @@ __all__ = ["projection_grid", "reference_grid", "resample", "rotated_rays", "che
 
 def projection_grid(src: Projection, dst: Projection, R: Any = None, *, like: Any = None,
                     dtype: Any = None) -> tuple[SamplingGrid, Any]:
-    """The sampling grid from ``src`` images to ``dst`` pixels, and ``dst``'s validity mask.
+    """The sampling grid from `src` images to `dst` pixels, and `dst`'s validity mask.
 
-    Output pixel ray ``d`` of ``dst`` reads ``src`` at the ray ``R · d`` (``R = I`` by
-    default) — the same rotation rule as :func:`spherekit.rotate_erp`.
+    Output pixel ray `d` of `dst` reads `src` at the ray `R · d` (`R = I` by
+    default) — the same rotation rule as `spherekit.rotate_erp`.
 
     Grids are cached (see `spherekit.projections.PLAN_CACHE`; `spherekit.clear_caches()` empties
     it): equal arguments return the same grid object, which must not be modified. A torch `R`
@@ -31,13 +31,13 @@ def projection_grid(src: Projection, dst: Projection, R: Any = None, *, like: An
     Args:
         src: the projection of the input images.
         dst: the projection of the output images.
-        R: optional rotation ``(3, 3)`` (or ``(B, 3, 3)``).
+        R: optional rotation `(3, 3)` (or `(B, 3, 3)`).
         like: build positions in this array's namespace/device (default numpy).
         dtype: float dtype of the positions (default float32 numpy / tensor's dtype).
 
     Returns:
-        ``(grid, valid)`` with ``valid`` of shape ``(*B, Ho, Wo)``: True where the output
-        pixel images a ray that ``src`` images too.
+        `(grid, valid)` with `valid` of shape `(*B, Ho, Wo)`: True where the output
+        pixel images a ray that `src` images too.
     """
     check_projection(src, "src")
     check_projection(dst, "dst")
@@ -102,9 +102,9 @@ def positions_of(grid: SamplingGrid) -> tuple[Any, Any]:
 
 
 def rotated_rays(dst: Projection, R: Any = None, *, like: Any = None, dtype: Any = None) -> tuple[Any, Any]:
-    """The rays ``R · d`` that the pixels of ``dst`` read, ``(*B, Ho, Wo, 3)``, and ``dst``'s validity ``(Ho, Wo)``.
+    """The rays `R · d` that the pixels of `dst` read, `(*B, Ho, Wo, 3)`, and `dst`'s validity `(Ho, Wo)`.
 
-    ``R`` (``(3, 3)`` or ``(B, 3, 3)``, validated) is moved to the rays' array type and dtype.
+    `R` (`(3, 3)` or `(B, 3, 3)`, validated) is moved to the rays' array type and dtype.
     """
     rays = dst.pixel_rays(like=like, dtype=dtype)  # (Ho, Wo, 3)
     xp = array_namespace(rays)
@@ -125,23 +125,23 @@ def rotated_rays(dst: Projection, R: Any = None, *, like: Any = None, dtype: Any
 
 def resample(image: Any, src: Projection, dst: Projection, R: Any = None, *,
              mode: str = "bilinear", antialias: Any = None) -> Any:
-    """Resample ``image`` from projection ``src`` to projection ``dst`` (output ray ``d`` reads ``src`` at ``R·d``).
+    """Resample `image` from projection `src` to projection `dst` (output ray `d` reads `src` at `R·d`).
 
-    The grid is cached (see :func:`projection_grid`), so repeated calls only sample.
+    The grid is cached (see `projection_grid`), so repeated calls only sample.
 
     Args:
-        image: ``(*batch, C, H, W)`` in ``src``'s pixel layout (numpy or torch).
-        src: projections; ``image.shape[-2:]`` must equal ``src.size``.
-        dst: projections; ``image.shape[-2:]`` must equal ``src.size``.
-        R: optional rotation ``(3, 3)`` or ``(B, 3, 3)``.
-        mode: ``"nearest"``, ``"bilinear"`` or ``"bicubic"``.
-        antialias: ``None`` (one sample per output pixel), ``"auto"`` (supersample each
-            output pixel ``k × k`` with ``k`` from the ratio of pixel footprints, for targets
-            much coarser than the source; costs about ``k²`` times the samples) or an int ``k``;
-            see :func:`spherekit.projections.resample_antialiased`.
+        image: `(*batch, C, H, W)` in `src`'s pixel layout (numpy or torch).
+        src: projections; `image.shape[-2:]` must equal `src.size`.
+        dst: projections; `image.shape[-2:]` must equal `src.size`.
+        R: optional rotation `(3, 3)` or `(B, 3, 3)`.
+        mode: `"nearest"`, `"bilinear"` or `"bicubic"`.
+        antialias: `None` (one sample per output pixel), `"auto"` (supersample each
+            output pixel `k × k` with `k` from the ratio of pixel footprints, for targets
+            much coarser than the source; costs about `k²` times the samples) or an int `k`;
+            see `spherekit.projections.resample_antialiased`.
 
     Returns:
-        ``(*batch, C, Ho, Wo)`` with zeros where ``dst`` pixels have no valid source ray.
+        `(*batch, C, Ho, Wo)` with zeros where `dst` pixels have no valid source ray.
 
     Examples:
         >>> import numpy as np

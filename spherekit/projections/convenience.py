@@ -1,11 +1,13 @@
 """The conversions users search for: ERP ⇄ cubemap and ERP ⇄ perspective view, one call each.
 
-All are :func:`~spherekit.projections.antialias.resample_antialiased` between the
-projections of :mod:`spherekit.projections` (ERP sources are sampled without a
-seam and across the poles, cubemap sources without face seams), with
-``antialias="auto"``: when the target is much coarser than the source every
-target pixel averages ``k × k`` sub-rays. Modes, batching, devices, dtypes and
-autograd are those of :func:`spherekit.rotate_erp`.
+All are `resample_antialiased` between the projections of `spherekit.projections`
+(ERP sources are sampled without a seam and across the poles, cubemap sources
+without face seams), with `antialias="auto"`: when the target's pixels are about
+1.5× or more coarser than the source's, every target pixel averages `k × k`
+sub-rays, at about `k²` times the cost (see `resample_antialiased`; pass
+`antialias=None` for one sample per pixel). Grids are cached per geometry, so
+repeated calls only sample. Modes, batching, devices, dtypes and autograd are
+those of `spherekit.rotate_erp`.
 """
 
 from __future__ import annotations
@@ -23,19 +25,22 @@ __all__ = ["erp_to_cubemap", "cubemap_to_erp", "erp_to_perspective", "perspectiv
 
 def erp_to_cubemap(image: Any, face_size: int, *, mode: str = "bilinear", antialias: Any = "auto",
                    layout: str = "stack") -> Any:
-    """ERP image ``(..., C, H, W)`` → cubemap faces ``(..., 6, C, S, S)`` in the order ``F R B L U D``.
+    """ERP image `(..., C, H, W)` → cubemap faces `(..., 6, C, S, S)` in the order `F R B L U D`.
 
-    Face ``k`` is the 90° view :data:`~spherekit.projections.cubemap.FACE_ROTATIONS` ``[k]``:
-    ``F`` looks at the ERP centre (``+x``), ``R`` at longitude +90°, ``B`` at 180°, ``L`` at −90°,
-    ``U``/``D`` at the north/south pole (see :mod:`spherekit.projections.cubemap`).
+    Face `k` is the 90° view `FACE_ROTATIONS` `[k]`:
+    `F` looks at the ERP centre (`+x`), `R` at longitude +90°, `B` at 180°, `L` at −90°,
+    `U`/`D` at the north/south pole (see `spherekit.projections.cubemap`).
 
     Args:
         image: ERP image, numpy or torch.
-        face_size: ``S``, the face side in pixels.
-        mode: ``"nearest"``, ``"bilinear"`` or ``"bicubic"``.
-        antialias: see :func:`~spherekit.projections.antialias.resample_antialiased`.
-        layout: ``"stack"`` (default) or another of
-            :data:`~spherekit.projections.cubemap.CUBE_LAYOUTS` (``"dict"``, ``"list"``, ``"horizon"``, ``"dice"``).
+        face_size: `S`, the face side in pixels.
+        mode: `"nearest"`, `"bilinear"` or `"bicubic"`.
+        antialias: `"auto"` (default: `k × k` supersampling where the faces are coarser than
+            the ERP, e.g. `k = 2` for 256-px faces of a 1024×2048 ERP, at about `k²` times the
+            cost; `k = 1`, free, for 512-px faces), `None` for one sample per pixel, or an int
+            `k` (see `resample_antialiased`).
+        layout: `"stack"` (default) or another of
+            `CUBE_LAYOUTS` (`"dict"`, `"list"`, `"horizon"`, `"dice"`).
 
     Examples:
         >>> import numpy as np
@@ -53,17 +58,17 @@ def erp_to_cubemap(image: Any, face_size: int, *, mode: str = "bilinear", antial
 
 def cubemap_to_erp(faces: Any, H: int, W: int, *, mode: str = "bilinear", antialias: Any = "auto",
                    layout: str = "stack") -> Any:
-    """Cubemap faces ``(..., 6, C, S, S)`` (order ``F R B L U D``) → ERP image ``(..., C, H, W)``.
+    """Cubemap faces `(..., 6, C, S, S)` (order `F R B L U D`) → ERP image `(..., C, H, W)`.
 
     Sampling near a face edge takes its neighbours from the adjacent face (no seams).
 
     Args:
-        faces: the cubemap in ``layout`` (default ``"stack"``).
+        faces: the cubemap in `layout` (default `"stack"`).
         H: ERP output height.
         W: ERP output width.
-        mode: as for :func:`erp_to_cubemap`.
-        antialias: as for :func:`erp_to_cubemap`.
-        layout: the layout of ``faces`` (:data:`~spherekit.projections.cubemap.CUBE_LAYOUTS`).
+        mode: as for `erp_to_cubemap`.
+        antialias: as for `erp_to_cubemap` (`k > 1` where the ERP is coarser than the faces).
+        layout: the layout of `faces` (`CUBE_LAYOUTS`).
 
     Examples:
         >>> import numpy as np
@@ -83,20 +88,21 @@ def cubemap_to_erp(faces: Any, H: int, W: int, *, mode: str = "bilinear", antial
 
 def erp_to_perspective(image: Any, fov_deg: float | Sequence[float], size: int | Sequence[int], R: Any = None, *,
                        mode: str = "bilinear", antialias: Any = "auto") -> Any:
-    """ERP image ``(..., C, H, W)`` → the pinhole view ``(..., C, h, w)`` with rotation ``R``.
+    """ERP image `(..., C, H, W)` → the pinhole view `(..., C, h, w)` with rotation `R`.
 
-    With ``R = I`` the view looks at the ERP centre (``+x``), right = ``+y``, up = ``+z``; it
-    shows world ray ``R · d`` at its camera ray ``d`` (use
-    :func:`~spherekit.projections.perspective.view_rotation` for yaw/pitch/roll).
+    With `R = I` the view looks at the ERP centre (`+x`), right = `+y`, up = `+z`; it
+    shows world ray `R · d` at its camera ray `d` (use
+    `view_rotation` for yaw/pitch/roll).
 
     Args:
         image: ERP image, numpy or torch.
-        fov_deg: horizontal field of view in degrees (square pixels) or ``(horizontal, vertical)``,
+        fov_deg: horizontal field of view in degrees (square pixels) or `(horizontal, vertical)`,
             across the outer pixel edges.
-        size: ``(h, w)`` or ``s`` for a square view.
-        R: camera rotation ``(3, 3)`` (default identity).
-        mode: as for :func:`erp_to_cubemap`.
-        antialias: as for :func:`erp_to_cubemap`.
+        size: `(h, w)` or `s` for a square view.
+        R: camera rotation `(3, 3)` (default identity).
+        mode: as for `erp_to_cubemap`.
+        antialias: as for `erp_to_cubemap` (`k > 1` where the view is coarser than the ERP, e.g.
+            `k = 2` for a 512-px 90° view of a 2048×4096 ERP).
 
     Examples:
         >>> import numpy as np
@@ -111,17 +117,19 @@ def erp_to_perspective(image: Any, fov_deg: float | Sequence[float], size: int |
 
 def perspective_to_erp(image: Any, fov_deg: float | Sequence[float], H: int, W: int, R: Any = None, *,
                        mode: str = "bilinear", antialias: Any = "auto", return_valid: bool = False) -> Any:
-    """A pinhole view ``(..., C, h, w)`` with rotation ``R`` → ERP image ``(..., C, H, W)``, zero outside the view.
+    """A pinhole view `(..., C, h, w)` with rotation `R` → ERP image `(..., C, H, W)`, zero outside the view.
 
     Args:
         image: the perspective image, numpy or torch.
-        fov_deg: its field of view (see :func:`erp_to_perspective`).
+        fov_deg: its field of view (see `erp_to_perspective`).
         H: ERP output height.
         W: ERP output width.
         R: the view's rotation (default identity).
-        mode: as for :func:`erp_to_cubemap`.
-        antialias: as for :func:`erp_to_cubemap`.
-        return_valid: also return the ``(H, W)`` mask of ERP pixels the view sees.
+        mode: as for `erp_to_cubemap`.
+        antialias: as for `erp_to_cubemap`. Here `k > 1` where the ERP is coarser than the view's
+            pixels, which are finer off the view's centre: e.g. `k = 2` for a 1024-px 90° view or a
+            480-px 60° view to a 1024×2048 ERP (`k²` = 4 times the samples of `antialias=None`).
+        return_valid: also return the `(H, W)` mask of ERP pixels the view sees.
 
     Examples:
         >>> import numpy as np

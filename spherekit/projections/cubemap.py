@@ -108,7 +108,7 @@ class Cubemap(TiledProjection):
     def grid_positions(self, e0: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> tuple[Any, Any, Any]:
         """Atlas positions of rays by the largest-component rule (the nearest face centre; it always images the ray).
 
-        Ties between faces go to the first in ``F R B L U D`` order, as for the nearest-centre rule.
+        Ties between faces go to the first in `F R B L U D` order, as for the nearest-centre rule.
         """
         a0, a1, a2 = np.abs(e0), np.abs(e1), np.abs(e2)
         # x faces win ties with y faces, except +y (R) against -x (B), which comes first in the face order
@@ -263,15 +263,15 @@ def check_stack(faces: Any, name: str = "faces") -> None:
 
 
 def faces_to_layout(faces: Any, layout: str) -> Any:
-    """Faces ``(..., 6, C, S, S)`` (order ``F R B L U D``) → the cubemap in ``layout``.
+    """Faces `(..., 6, C, S, S)` (order `F R B L U D`) → the cubemap in `layout`.
 
     Args:
         faces: numpy array or torch tensor.
-        layout: one of :data:`CUBE_LAYOUTS` (``"stack"`` returns ``faces`` unchanged).
+        layout: one of `CUBE_LAYOUTS` (`"stack"` returns `faces` unchanged).
 
     Returns:
-        ``"list"``: six ``(..., C, S, S)``; ``"dict"``: keyed by :data:`CUBE_FACES`;
-        ``"horizon"``: ``(..., C, S, 6S)``; ``"dice"``: ``(..., C, 3S, 4S)``.
+        `"list"`: six `(..., C, S, S)`; `"dict"`: keyed by `CUBE_FACES`;
+        `"horizon"`: `(..., C, S, 6S)`; `"dice"`: `(..., C, 3S, 4S)`.
 
     Examples:
         >>> import numpy as np
@@ -286,9 +286,9 @@ def faces_to_layout(faces: Any, layout: str) -> Any:
 
 
 def arrange_faces(faces: list[Any], layout: str) -> Any:
-    """Six faces ``(..., C, S, S)`` (order ``F R B L U D``) → the cubemap in ``layout``.
+    """Six faces `(..., C, S, S)` (order `F R B L U D`) → the cubemap in `layout`.
 
-    ``"list"`` and ``"dict"`` hold the given arrays themselves; the other layouts are new arrays.
+    `"list"` and `"dict"` hold the given arrays themselves; the other layouts are new arrays.
     """
     if layout == "list":
         return list(faces)
@@ -302,12 +302,12 @@ def arrange_faces(faces: list[Any], layout: str) -> Any:
 
 
 def faces_from_layout(cube: Any, layout: str) -> Any:
-    """A cubemap in ``layout`` → faces ``(..., 6, C, S, S)`` in the order ``F R B L U D``.
+    """A cubemap in `layout` → faces `(..., 6, C, S, S)` in the order `F R B L U D`.
 
     Args:
-        cube: ``"stack"``/``"horizon"``/``"dice"``: an array; ``"list"``: six arrays;
-            ``"dict"``: a mapping with the keys of :data:`CUBE_FACES`.
-        layout: one of :data:`CUBE_LAYOUTS`.
+        cube: `"stack"`/`"horizon"`/`"dice"`: an array; `"list"`: six arrays;
+            `"dict"`: a mapping with the keys of `CUBE_FACES`.
+        layout: one of `CUBE_LAYOUTS`.
 
     Examples:
         >>> import numpy as np
@@ -323,9 +323,9 @@ def faces_from_layout(cube: Any, layout: str) -> Any:
 
 
 def layout_faces(cube: Any, layout: str) -> list[Any]:
-    """A cubemap in ``layout`` → its six faces ``(..., C, S, S)`` (order ``F R B L U D``), as views where possible.
+    """A cubemap in `layout` → its six faces `(..., C, S, S)` (order `F R B L U D`), as views where possible.
 
-    Validates the layout's shapes like :func:`faces_from_layout`.
+    Validates the layout's shapes like `faces_from_layout`.
     """
     if layout == "stack":
         check_stack(cube, "cube")
@@ -353,7 +353,7 @@ def layout_faces(cube: Any, layout: str) -> list[Any]:
 
 
 def layout_face_size(cube: Any, layout: str) -> int:
-    """The face size ``S`` of a ``"horizon"`` or ``"dice"`` cubemap image, with a clear error for a wrong shape."""
+    """The face size `S` of a `"horizon"` or `"dice"` cubemap image, with a clear error for a wrong shape."""
     check_image(cube, "cube")
     rows, cols = _CELLS[layout][0]
     H, W = cube.shape[-2:]

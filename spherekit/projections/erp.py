@@ -16,7 +16,7 @@ __all__ = ["ERP"]
 
 
 class ERP(Projection):
-    """An ``H × W`` equirectangular image (``shared/CONVENTIONS.md``): seam-periodic, poles at the top/bottom edges.
+    """An ``H × W`` equirectangular image (``docs/conventions.md``): seam-periodic, poles at the top/bottom edges.
 
     Examples:
         >>> import numpy as np

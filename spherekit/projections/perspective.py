@@ -1,6 +1,6 @@
 """Pinhole (perspective) views as a :class:`~spherekit.projections.Projection`.
 
-Convention (``shared/CONVENTIONS.md``, "Other projections"):
+Convention (``docs/conventions.md``, "Other projections"):
     A view with rotation ``R = I`` looks along ``+x`` (the ERP image centre),
     image right is ``+y`` (longitude increases to the right, as in the ERP) and
     image up is ``+z``. The view rotated by ``R`` shows, at its pixel with
@@ -60,19 +60,19 @@ def _as_matrix(R: Any, name: str = "R") -> np.ndarray:
 
 
 def view_rotation(yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0, *, degrees: bool = True) -> np.ndarray:
-    """The rotation of a camera turned by ``yaw`` (right), ``pitch`` (up) and ``roll``, ``(3, 3)`` float64.
+    """The rotation of a camera turned by `yaw` (right), `pitch` (up) and `roll`, `(3, 3)` float64.
 
-    spherekit's angle convention for views, :func:`spherekit.yaw_pitch_roll_to_matrix`, for one
-    view and in degrees by default: ``R = R_z(yaw) · R_y(-pitch) · R_x(-roll)``. In words: the
+    spherekit's angle convention for views, `spherekit.yaw_pitch_roll_to_matrix`, for one
+    view and in degrees by default: `R = R_z(yaw) · R_y(-pitch) · R_x(-roll)`. In words: the
     camera first rolls about its own viewing axis, then pitches up, then yaws to the right about
-    the world's up axis ``+z``. Positive ``yaw`` looks towards increasing longitude (image right
-    in the ERP), positive ``pitch`` towards the north pole; positive ``roll`` turns the camera
+    the world's up axis `+z`. Positive `yaw` looks towards increasing longitude (image right
+    in the ERP), positive `pitch` towards the north pole; positive `roll` turns the camera
     clockwise about its viewing axis as seen from behind it (its right direction tilts down), so
-    the image content turns counter-clockwise. The view's centre looks at longitude ``yaw`` and
-    latitude ``pitch``.
+    the image content turns counter-clockwise. The view's centre looks at longitude `yaw` and
+    latitude `pitch`.
 
-    ``py360convert.e2p(img, fov, u_deg, v_deg, out_hw, in_rot_deg)`` looks along
-    ``view_rotation(u_deg, v_deg, in_rot_deg)`` (tested).
+    `py360convert.e2p(img, fov, u_deg, v_deg, out_hw, in_rot_deg)` looks along
+    `view_rotation(u_deg, v_deg, in_rot_deg)` (tested).
 
     Examples:
         >>> R = view_rotation(90, 0)          # looking at longitude +90°
@@ -180,13 +180,13 @@ class Perspective(Projection):
         return _apply(self.R, cam)
 
     def ray_to_pixel(self, ray: Any) -> tuple[Any, Any, Any]:
-        """World rays ``(..., 3)`` → ``(x, y, valid)``; rays behind the camera get far-away positions, invalid."""
+        """World rays `(..., 3)` → `(x, y, valid)`; rays behind the camera get far-away positions, invalid."""
         check_array(ray, "ray", last_dims=(3,))
         ray = as_float(ray)
         return self.grid_positions(ray[..., 0], ray[..., 1], ray[..., 2])
 
     def grid_positions(self, e0: Any, e1: Any, e2: Any) -> tuple[Any, Any, Any]:
-        """Pixel positions ``(x, y, valid)`` of rays given by their components (any length; numpy or torch)."""
+        """Pixel positions `(x, y, valid)` of rays given by their components (any length; numpy or torch)."""
         xp = array_namespace(e0)
         Rt = const_like(self.R, e0)
         f, right, up = (e0 * Rt[0, j] + e1 * Rt[1, j] + e2 * Rt[2, j] for j in range(3))  # R^T ray

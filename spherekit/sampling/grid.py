@@ -1,7 +1,7 @@
 """`SamplingGrid`: precomputed source positions, applied to any number of images.
 
 A grid holds, for every output pixel, the continuous source pixel position
-``(x, y)`` it reads (``shared/CONVENTIONS.md`` pixel-centre rule), already
+``(x, y)`` it reads (``docs/conventions.md`` pixel-centre rule), already
 canonicalised for the source's boundary: for ERP sources (``boundary="sphere"``)
 positions beyond a pole are reflected across it (``y → −1 − y`` or
 ``2H − 1 − y`` with ``x → x + W/2``) and columns are wrapped into ``[0, W)``.
