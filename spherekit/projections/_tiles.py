@@ -33,7 +33,7 @@ __all__ = ["TiledProjection", "TiledSamplingGrid"]
 
 PAD = 2
 _CHUNK = 1 << 22  # entries of the rays × tiles dot matrix computed at once
-_PAD_MAPS: "LRUCache[tuple[np.ndarray, np.ndarray, np.ndarray]]" = LRUCache(8)  # shared by equal projections
+_PAD_MAPS: "LRUCache[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]" = LRUCache(8)  # shared by equal projections
 
 
 def _take(table: Any, idx: Any) -> Any:
@@ -118,7 +118,10 @@ class TiledProjection(Projection):
         rows, cols = self.grid_shape
         e = edge_tol(x)
         table = _int_const(self._table, x)
-        tile = inside = cc = rr = None
+        tile: Any = None
+        inside: Any = None
+        cc: Any = None
+        rr: Any = None
         for ox, oy in ((0.0, 0.0), (e, 0.0), (0.0, e), (e, e)):
             c = xp.floor((x + 0.5 - ox) / self.S)
             r = xp.floor((y + 0.5 - oy) / self.S)
@@ -276,6 +279,12 @@ class TiledProjection(Projection):
 
     blank_position = BEHIND
 
+    @property
+    def inner_position(self) -> tuple[float, float]:
+        """The centre of the first tile in the atlas (the coordinates of :meth:`grid_positions`)."""
+        c = PAD + (self.S - 1) / 2.0
+        return (c, c)
+
     # ------------------------------------------------------------------ tiles ⇄ layout
     def to_tiles(self, image: Any) -> Any:
         """Layout image ``(..., C, H, W)`` → tiles ``(..., N, C, S, S)`` (views/slices, no resampling)."""
@@ -308,7 +317,7 @@ class TiledProjection(Projection):
             import torch
 
             make = torch.zeros if N < self.grid_shape[0] * self.grid_shape[1] else torch.empty
-            out = make(shape, dtype=first.dtype, device=first.device)
+            out: Any = make(shape, dtype=first.dtype, device=first.device)
         else:
             out = (np.zeros if N < self.grid_shape[0] * self.grid_shape[1] else np.empty)(shape, dtype=first.dtype)
         for t, (r, c) in enumerate(self.cells.tolist()):
@@ -396,7 +405,7 @@ class TiledProjection(Projection):
         if is_torch(first):
             import torch
 
-            atlas = torch.empty(lead + (N * P, P), dtype=first.dtype, device=first.device)
+            atlas: Any = torch.empty(lead + (N * P, P), dtype=first.dtype, device=first.device)
         else:
             atlas = np.empty(lead + (N * P, P), dtype=first.dtype)
         for t in range(N):
@@ -405,7 +414,7 @@ class TiledProjection(Projection):
         floating = _is_float(first)
         work = first if floating else as_float(first[..., :1, :1], _work_dtype(first))
         ww = const_like(w, work)
-        vals = None
+        vals: Any = None
         for t in range(N):   # the padding's four neighbours, read from the tile that holds them
             sel = np.flatnonzero(src == t)
             if sel.size == 0:

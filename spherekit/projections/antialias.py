@@ -19,7 +19,8 @@ import numpy as np
 from .._array import array_namespace, as_float, check_image, is_torch, round_to_dtype
 from .._cache import LRUCache
 from .any_to_any import check_projection, numpy_float, numpy_rotation, projection_grid
-from ._plan import rotation_key, resample_plan
+from ._build import supports_separable
+from ._plan import mean_of_subsamples, resample_plan, rotation_key, zero_where
 from .base import Projection, RayRegion
 
 __all__ = ["antialias_factor", "resample_antialiased", "Supersampled"]
@@ -151,18 +152,16 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
     floating = bool(image.dtype.is_floating_point) if torch_img else image.dtype.kind == "f"
     wide = (str(image.dtype) in ("float64", "torch.float64"))
     Rn = numpy_rotation(R)
-    if Rn is None and R is not None or dst.ray_factors(np.eye(3)) is None:
+    if Rn is None and R is not None or not supports_separable(dst):
         return _reference(image, src, dst, R, mode, k, floating, return_valid)
     plan = resample_plan(src, dst, Rn, np.float64 if wide else np.float32, mode, k)
     if k == 1:
-        out = plan.grid(image, mode)
-        if not plan.all_valid:
-            out = _zero(out, plan.invalid_like(out))
+        out = plan.sample(image, mode)
     else:
         fimg = image if floating else as_float(image, _work_dtype(image))
-        out = _average(plan.grid(fimg, mode), plan.sub_valid_like(fimg), k, dst.size)
+        out = plan.sample_supersampled(fimg, mode)
         if not plan.all_valid:
-            out = _zero(out, plan.invalid_like(out))
+            out = zero_where(out, plan.invalid_like(out))
         if not floating:
             out = round_to_dtype(out, image)
     return (out, plan.valid_like(out)) if return_valid else out
@@ -181,33 +180,15 @@ def _reference(image: Any, src: Projection, dst: Projection, R: Any, mode: str, 
     if k == 1:
         centre = valid
     else:
-        out = _average(out, xp.astype(valid, out.dtype), k, dst.size)
+        counts = xp.sum(xp.sum(xp.reshape(xp.astype(valid, out.dtype), tuple(valid.shape[:-2])
+                                          + (dst.size[0], k, dst.size[1], k)), axis=-1), axis=-2)
+        out = mean_of_subsamples(zero_where(out, xp.logical_not(valid)), k, 1.0 / xp.clip(counts, 1.0, None))
         centre = projection_grid(src, dst, R, like=like, dtype=dtype)[1]
     if not bool(xp.all(centre)):
-        out = xp.where(centre[..., None, :, :], out, xp.zeros_like(out))
+        out = zero_where(out, xp.logical_not(centre))
     if not floating:
         out = round_to_dtype(out, image)
     return (out, centre) if return_valid else out
-
-
-def _average(out: Any, weights: Any, k: int, size: tuple[int, int]) -> Any:
-    """Mean of the valid `k × k` sub-samples of every pixel: `(..., C, k·Ho, k·Wo)` → `(..., C, Ho, Wo)`."""
-    xp = array_namespace(out)
-    Ho, Wo = size
-    lead = tuple(out.shape[:-2])
-    acc = xp.reshape(out * weights[..., None, :, :], lead + (Ho, k, Wo, k))
-    acc = xp.sum(xp.sum(acc, axis=-1), axis=-2)
-    cnt = xp.sum(xp.sum(xp.reshape(weights, tuple(weights.shape[:-2]) + (Ho, k, Wo, k)), axis=-1), axis=-2)
-    return acc / xp.clip(cnt, 1.0, None)[..., None, :, :]
-
-
-def _zero(out: Any, invalid: Any) -> Any:
-    """`out` with 0 where `invalid` (`(*B, Ho, Wo)`, broadcast over channels); NaNs there become 0 too."""
-    mask = invalid[..., None, :, :]
-    if is_torch(out):
-        return out.masked_fill(mask, 0)
-    np.copyto(out, 0, where=mask)
-    return out
 
 
 def _work_dtype(a: Any) -> Any:

@@ -146,6 +146,12 @@ class Projection(ABC):
     #: position given to output pixels that image no ray (their samples are masked to 0)
     blank_position: float = 0.0
 
+    @property
+    def inner_position(self) -> tuple[float, float]:
+        """A position (in `grid_positions` coordinates) whose every sampling neighbour is inside the image."""
+        H, W = self.size
+        return ((W - 1) / 2.0, (H - 1) / 2.0)
+
     def _key(self) -> tuple:
         """Hashable identity of the projection (its class and attributes; arrays by value)."""
         items = []
