@@ -27,8 +27,8 @@ __all__ = ["kernels", "numba_available", "warn_numpy_fallback", "NOTICE_AFTER_S"
 NOTICE_AFTER_S = 2.0
 
 #: how much slower the numpy reference sampler is than the compiled one (orthogonal view,
-#: 1024×2048×3 float32, 2 threads; see docs/performance.md)
-NUMPY_SLOWDOWN = "~30×"
+#: 1024×2048×3 float32: 14-16× on one core, about 30× against numba's two threads; docs/performance.md)
+NUMPY_SLOWDOWN = "15-30×"
 
 _LOCK = threading.RLock()
 _MODULES: dict[str, ModuleType | None] = {}
