@@ -120,7 +120,7 @@ class Projection(ABC):
                        sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """A closed-form build of where `dst`'s (sub-)pixels read this projection, for special pairs.
 
-        Returns `(x, y, valid)` like `spherekit.projections._build.separable_positions`, or None
+        Returns `(x, y, valid)` (each `(sub·Ho, sub·Wo)`, as the separable build makes them), or None
         (the default) to use the general separable build.
         """
         return None
