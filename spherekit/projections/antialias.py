@@ -17,48 +17,56 @@ from typing import Any
 import numpy as np
 
 from .._array import array_namespace, as_float, check_image, is_torch, round_to_dtype
-from ..rotations import check_rotation
-from .any_to_any import projection_grid, rotated_rays
-from .base import Projection
+from .._cache import LRUCache
+from .any_to_any import check_projection, numpy_float, numpy_rotation, projection_grid
+from ._build import supports_separable
+from ._plan import mean_of_subsamples, resample_plan, rotation_key, zero_where
+from .base import Projection, RayRegion
 
-__all__ = ["antialias_factor", "resample_antialiased"]
+__all__ = ["antialias_factor", "resample_antialiased", "Supersampled"]
+
+_FACTORS: "LRUCache[int]" = LRUCache(256)
 
 
-def _check_proj(p: Any, name: str) -> None:
-    if not isinstance(p, Projection):
-        raise TypeError(f"{name} must be a spherekit Projection, got {type(p).__name__}")
-
-
-def _numpy_rotation(R: Any) -> np.ndarray | None:
+def _rotation_for_factor(R: Any) -> np.ndarray | None:
+    """`R` as float64 numpy (detached; the first of a batch)."""
     if R is None:
         return None
+    from ..rotations import check_rotation
+
     R = check_rotation(R)
     R = R.detach().cpu().numpy() if is_torch(R) else np.asarray(R)
-    return np.asarray(R, dtype=np.float64)
+    R = np.asarray(R, dtype=np.float64)
+    return R.reshape(-1, 3, 3)[0] if R.ndim > 2 else R
 
 
 def antialias_factor(src: Projection, dst: Projection, R: Any = None, *, max_factor: int = 8,
                      samples: int = 64) -> int:
-    """The supersampling factor ``k`` for ``dst`` pixels reading ``src`` (``1`` = no anti-aliasing needed).
+    """The supersampling factor `k` for `dst` pixels reading `src` (`1` = no anti-aliasing needed).
 
-    For a lattice of up to ``samples × samples`` destination pixels, the ratio of the
+    For a lattice of up to `samples × samples` destination pixels, the ratio of the
     destination pixel's angular size to the source pixel's angular size where it reads
-    (each measured along the pixel's coarser axis, e.g. ``π / H`` for ERP rows, so that the
-    ERP's horizontal oversampling near the poles does not inflate it); ``k`` is the 90th
-    percentile of that ratio, rounded, within ``[1, max_factor]``.
+    (each measured along the pixel's coarser axis, e.g. `π / H` for ERP rows, so that the
+    ERP's horizontal oversampling near the poles does not inflate it); `k` is the 90th
+    percentile of that ratio, rounded, within `[1, max_factor]`.
 
     Examples:
         >>> from spherekit.projections import ERP
         >>> antialias_factor(ERP(64, 128), ERP(64, 128)), antialias_factor(ERP(256, 512), ERP(32, 64))
         (1, 8)
     """
-    _check_proj(src, "src")
-    _check_proj(dst, "dst")
+    check_projection(src, "src")
+    check_projection(dst, "dst")
     if isinstance(max_factor, bool) or not isinstance(max_factor, (int, np.integer)) or max_factor < 1:
         raise ValueError(f"max_factor must be an int >= 1, got {max_factor!r}")
-    Rn = _numpy_rotation(R)
-    if Rn is not None and Rn.ndim > 2:
-        Rn = Rn.reshape(-1, 3, 3)[0]
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
+        raise ValueError(f"samples must be an int >= 2, got {samples!r}")
+    Rn = _rotation_for_factor(R)
+    key = (src, dst, rotation_key(Rn), int(max_factor), int(samples))
+    return _FACTORS.get(key, lambda: _measure_factor(src, dst, Rn, int(max_factor), int(samples)))
+
+
+def _measure_factor(src: Projection, dst: Projection, Rn: np.ndarray | None, max_factor: int, samples: int) -> int:
     H, W = dst.size
     ys = np.unique(np.linspace(0, H - 1, min(H, samples)).round())
     xs = np.unique(np.linspace(0, W - 1, min(W, samples)).round())
@@ -90,25 +98,35 @@ def antialias_factor(src: Projection, dst: Projection, R: Any = None, *, max_fac
 
 def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = None, *, mode: str = "bilinear",
                          antialias: Any = "auto", max_factor: int = 8, return_valid: bool = False) -> Any:
-    """:func:`spherekit.resample` with ``k × k`` supersampling of every destination pixel.
+    """`spherekit.resample` with `k × k` supersampling of every destination pixel.
+
+    Cost: `k = 1` samples once per output pixel; `k > 1` samples `k²` times per output
+    pixel, averages, and on its first call builds a grid `k²` times larger. `antialias="auto"`
+    (`antialias_factor`) gives `k > 1` where the destination's pixels are about 1.5× or
+    more larger, in angle, than the source pixels they read (90th percentile over the image), e.g.
+    ERP 1024×2048 → cubemap faces of 256 px (`k = 2`) or 128 px (`k = 5`), or a 90° view of
+    1024 px → ERP 1024×2048 (`k = 2`: the view's pixels off its centre are finer than the ERP's);
+    `k = 1` for ERP 1024×2048 ⇄ faces of 512 px or a 90° view of 512 px. Pass `antialias=None`
+    to sample once per pixel regardless. Grids and factors are cached, so repeated calls only
+    sample.
 
     Args:
-        image: ``(*batch, C, H, W)`` in ``src``'s layout (numpy or torch; autograd flows to
-            ``image`` and to a torch ``R``).
-        src: projections. Output ray ``d`` of ``dst`` reads ``src`` at ``R · d``.
-        dst: projections. Output ray ``d`` of ``dst`` reads ``src`` at ``R · d``.
-        R: optional rotation ``(3, 3)`` or ``(B, 3, 3)``.
-        mode: ``"nearest"``, ``"bilinear"`` or ``"bicubic"`` (for each sub-ray).
-        antialias: ``"auto"`` (:func:`antialias_factor`), ``True`` (same), ``False``/``None``/``1``
-            (plain :func:`spherekit.resample`), or an int ``k``.
-        max_factor: cap on the automatic ``k``.
-        return_valid: also return the ``(*B, Ho, Wo)`` validity mask.
+        image: `(*batch, C, H, W)` in `src`'s layout (numpy or torch; autograd flows to
+            `image` and to a torch `R`).
+        src: projections. Output ray `d` of `dst` reads `src` at `R · d`.
+        dst: projections. Output ray `d` of `dst` reads `src` at `R · d`.
+        R: optional rotation `(3, 3)` or `(B, 3, 3)`.
+        mode: `"nearest"`, `"bilinear"` or `"bicubic"` (for each sub-ray).
+        antialias: `"auto"` (`antialias_factor`), `True` (same), `False`/`None`/`1`
+            (plain `spherekit.resample`), or an int `k`.
+        max_factor: cap on the automatic `k`.
+        return_valid: also return the `(*B, Ho, Wo)` validity mask.
 
     Returns:
-        ``(*batch, C, Ho, Wo)`` (caller's array type, device, dtype; integers rounded), the mean
+        `(*batch, C, Ho, Wo)` (caller's array type, device, dtype; integers rounded), the mean
         of the valid sub-samples of each pixel and 0 where none is valid; with
-        ``return_valid``, ``(out, valid)`` where ``valid`` marks pixels whose centre ray is
-        imaged by ``src``.
+        `return_valid`, `(out, valid)` where `valid` marks pixels whose centre ray is
+        imaged by `src`.
 
     Examples:
         >>> import numpy as np
@@ -118,8 +136,8 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
         (3, 8, 16)
     """
     check_image(image)
-    _check_proj(src, "src")
-    _check_proj(dst, "dst")
+    check_projection(src, "src")
+    check_projection(dst, "dst")
     if tuple(image.shape[-2:]) != tuple(src.size):
         raise ValueError(f"image must have size (H, W) = {tuple(src.size)} of src, got shape {tuple(image.shape)}")
     if antialias is True or (isinstance(antialias, str) and antialias == "auto"):
@@ -131,44 +149,46 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
     else:
         raise ValueError(f"antialias must be 'auto', True, False, None or an int >= 1, got {antialias!r}")
     torch_img = is_torch(image)
-    like = image if torch_img else None
-    fimg = image
     floating = bool(image.dtype.is_floating_point) if torch_img else image.dtype.kind == "f"
-    if not floating:
-        fimg = as_float(image, _work_dtype(image))
-    dtype = fimg.dtype if torch_img else (np.float64 if fimg.dtype == np.float64 else np.float32)
-    grid, valid = projection_grid(src, _Supersampled(dst, k) if k > 1 else dst, R, like=like, dtype=dtype)
-    out = grid(fimg, mode)
+    wide = (str(image.dtype) in ("float64", "torch.float64"))
+    Rn = numpy_rotation(R)
+    if Rn is None and R is not None or not supports_separable(dst):
+        return _reference(image, src, dst, R, mode, k, floating, return_valid)
+    plan = resample_plan(src, dst, Rn, np.float64 if wide else np.float32, mode, k)
     if k == 1:
-        centre = valid
-        xp = array_namespace(out)
-        if not bool(xp.all(centre)):
-            out = xp.where(centre[..., None, :, :], out, xp.zeros_like(out))
+        out = plan.sample(image, mode)
+    else:
+        fimg = image if floating else as_float(image, _work_dtype(image))
+        out = plan.sample_supersampled(fimg, mode)
+        if not plan.all_valid:
+            out = zero_where(out, plan.invalid_like(out))
         if not floating:
             out = round_to_dtype(out, image)
-        return (out, centre) if return_valid else out
+    return (out, plan.valid_like(out)) if return_valid else out
+
+
+def _reference(image: Any, src: Projection, dst: Projection, R: Any, mode: str, k: int, floating: bool,
+               return_valid: bool) -> Any:
+    """`resample_antialiased` through full ray fields (uncached; differentiable with respect to a torch `R`)."""
+    torch_img = is_torch(image)
+    like = image if torch_img else None
+    fimg = image if floating else as_float(image, _work_dtype(image))
+    dtype = fimg.dtype if torch_img else numpy_float(fimg.dtype)
+    grid, valid = projection_grid(src, Supersampled(dst, k) if k > 1 else dst, R, like=like, dtype=dtype)
+    out = grid(fimg, mode)
     xp = array_namespace(out)
-    Ho, Wo = dst.size
-    vs = xp.astype(valid, out.dtype)
-    lead = tuple(out.shape[:-2])
-    acc = xp.reshape(out * vs[..., None, :, :], lead + (Ho, k, Wo, k))
-    acc = xp.sum(xp.sum(acc, axis=-1), axis=-2)
-    cnt = xp.sum(xp.sum(xp.reshape(vs, tuple(vs.shape[:-2]) + (Ho, k, Wo, k)), axis=-1), axis=-2)
-    out = acc / xp.clip(cnt, 1.0, None)[..., None, :, :]
-    centre = _centre_valid(src, dst, R, like, dtype)
+    if k == 1:
+        centre = valid
+    else:
+        counts = xp.sum(xp.sum(xp.reshape(xp.astype(valid, out.dtype), tuple(valid.shape[:-2])
+                                          + (dst.size[0], k, dst.size[1], k)), axis=-1), axis=-2)
+        out = mean_of_subsamples(zero_where(out, xp.logical_not(valid)), k, 1.0 / xp.clip(counts, 1.0, None))
+        centre = projection_grid(src, dst, R, like=like, dtype=dtype)[1]
     if not bool(xp.all(centre)):
-        out = xp.where(centre[..., None, :, :], out, xp.zeros_like(out))
+        out = zero_where(out, xp.logical_not(centre))
     if not floating:
         out = round_to_dtype(out, image)
     return (out, centre) if return_valid else out
-
-
-def _centre_valid(src: Projection, dst: Projection, R: Any, like: Any, dtype: Any) -> Any:
-    """``projection_grid``'s validity mask without building its grid."""
-    rays, valid = rotated_rays(dst, R, like=like, dtype=dtype)
-    xp = array_namespace(rays)
-    _, _, src_valid = src.ray_to_pixel(rays)
-    return xp.logical_and(src_valid, valid)
 
 
 def _work_dtype(a: Any) -> Any:
@@ -179,9 +199,9 @@ def _work_dtype(a: Any) -> Any:
     return np.float32
 
 
-class _Supersampled(Projection):
-    """``dst`` seen at ``k × k`` sub-pixel positions: pixel ``(m, n)`` of this ``(kH, kW)`` grid is at
-    ``((m + 0.5) / k − 0.5, (n + 0.5) / k − 0.5)`` of ``dst``."""
+class Supersampled(Projection):
+    """`dst` seen at `k × k` sub-pixel positions: pixel `(m, n)` of this `(kH, kW)` grid is at
+    `((m + 0.5) / k − 0.5, (n + 0.5) / k − 0.5)` of `dst`."""
 
     def __init__(self, dst: Projection, k: int) -> None:
         self.dst, self.k = dst, k
@@ -200,8 +220,11 @@ class _Supersampled(Projection):
         k = float(self.k)
         return (x + 0.5) * k - 0.5, (y + 0.5) * k - 0.5, v
 
+    def ray_factors(self, M: np.ndarray, sub: int = 1) -> list[RayRegion] | None:
+        return self.dst.ray_factors(M, sub * self.k)
+
     def __eq__(self, other: object) -> bool:
-        return isinstance(other, _Supersampled) and self.dst == other.dst and self.k == other.k
+        return isinstance(other, Supersampled) and self.dst == other.dst and self.k == other.k
 
     def __hash__(self) -> int:
-        return hash(("_Supersampled", self.dst, self.k))
+        return hash(("Supersampled", self.dst, self.k))
