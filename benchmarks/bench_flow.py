@@ -2,9 +2,10 @@
 
 Run: python benchmarks/bench_flow.py [--size 1024] [--repeats 9] [--threads N] [--device cpu|cuda]
 
-Targets: `convert_flow` and `sepe` on 1024×2048 each ≤ 3× the time of one cached
-rotation of a 2-channel image (the same grid), measured interleaved in the same
-run (each repeat runs every operation once; medians are compared).
+Targets: `convert_flow` ≤ 2.5× and `sepe` ≤ 3× the time of one cached rotation of a
+2-channel image (the same grid) on 1024×2048, measured interleaved in the same run
+(each repeat runs every operation once; medians are compared). `convert_flow`
+samples a 3-channel displacement and renormalises it with the cached start rays.
 """
 
 from __future__ import annotations
@@ -67,8 +68,9 @@ def main(argv: list[str] | None = None) -> int:
     base_o = ms["cached rotation of a 2-channel image (R_o)"]
     base_r = ms["cached rotation of a 2-channel image (random R)"]
     checks = [
-        ("flow_to_orthogonal <= 3x cached 2-channel rotation", ms["flow_to_orthogonal (cached plan)"] / base_o, 3.0),
-        ("convert_flow (random R) <= 3x cached 2-channel rotation", ms["convert_flow, random R (cached plan)"] / base_r, 3.0),
+        ("flow_to_orthogonal <= 2.5x cached 2-channel rotation", ms["flow_to_orthogonal (cached plan)"] / base_o, 2.5),
+        ("convert_flow (random R) <= 2.5x cached 2-channel rotation", ms["convert_flow, random R (cached plan)"] / base_r,
+         2.5),
         ("sepe <= 3x cached 2-channel rotation", ms["sepe per pixel"] / base_o, 3.0),
     ]
     if args.device != "cpu":

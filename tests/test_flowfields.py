@@ -142,11 +142,51 @@ def test_identity_rotation_gives_the_canonical_flow(seed, scale):
     np.testing.assert_allclose(convert_flow(f, np.eye(3)), _canonical(f), atol=1e-8)
 
 
-@given(sks.rotations())
+@given(sks.rotations(), st.sampled_from(["nearest", "bilinear", "bicubic"]))
 @settings(max_examples=10)
-def test_zero_flow_stays_zero(R):
-    out = convert_flow(np.zeros((2, 24, 48)), R)
-    assert np.abs(out).max() < 1e-9
+def test_zero_flow_stays_exactly_zero(R, mode):
+    for zero in (np.zeros((2, 24, 48)), np.zeros((2, 24, 48), np.float32), torch.zeros(2, 24, 48)):
+        out = convert_flow(zero, R, mode=mode)
+        assert float(abs(out).max()) == 0.0
+
+
+def test_start_and_end_rays_are_normalised_separately():
+    """Regression: normalising the interpolated start and end rays apart cancels the radial shrinkage.
+
+    At 256x512, R_o and a 10-degree camera rotation (seed 1), adding the interpolated displacement
+    itself was off by 5.0e-4 px; the renormalised end rays are off by 1.2e-4 px, as resample_flow.
+    """
+    H, W = 256, 512
+    Q = sk.random_rotation(max_angle=np.radians(10), seed=1)
+    want = rotation_flow(sk.R_ORTHO.T @ Q @ sk.R_ORTHO, H, W)
+    f = rotation_flow(Q, H, W)
+    e = _endpoint_error_px(convert_flow(f, sk.R_ORTHO), want).max()
+    r, valid = sk.resample_flow(f, sk.ERP(H, W), sk.ERP(H, W), sk.R_ORTHO)
+    assert e < 1.5e-4 and bool(valid.all())
+    assert abs(e - _endpoint_error_px(r, want).max()) < 1e-6
+    e_naive = _endpoint_error_px(_disp.displacement_to_flow(
+        sk.SamplingGrid.from_rotation(sk.R_ORTHO, H, W, dtype=np.float64)(_disp.displacement(f, sk.R_ORTHO.T))),
+        want).max()
+    assert e_naive > 3 * e
+
+
+@given(st.integers(0, 2**32 - 1), st.floats(1e-6, 1.5))
+@settings(max_examples=20)
+def test_renormalized_equals_the_naive_difference(seed, scale):
+    rng = np.random.default_rng(seed)
+    s = rng.normal(size=(2, 3, 4, 5))
+    s *= rng.uniform(0.9, 1.0, (2, 1, 4, 5)) / np.linalg.norm(s, axis=1, keepdims=True)
+    D = scale * rng.normal(size=(2, 3, 4, 5))
+    a = s + D
+    naive = a / np.linalg.norm(a, axis=1, keepdims=True) - s / np.linalg.norm(s, axis=1, keepdims=True)
+    got = _disp.renormalized(D, s)
+    np.testing.assert_allclose(got, naive, atol=1e-12 * (1 + scale), rtol=1e-9)
+    np.testing.assert_allclose(_disp.renormalized(torch.from_numpy(D), torch.from_numpy(s)).numpy(), got, atol=1e-15)
+    assert np.array_equal(_disp.renormalized(np.zeros_like(D), s), np.zeros_like(D))
+    # small displacements keep their relative precision (no cancellation)
+    tiny = _disp.renormalized(1e-9 * D / scale, s)
+    lin = D / scale - s * np.sum(s * D / scale, axis=1, keepdims=True) / np.sum(s * s, axis=1, keepdims=True)
+    np.testing.assert_allclose(tiny * 1e9, lin / np.linalg.norm(s, axis=1, keepdims=True), rtol=1e-6)
 
 
 def test_round_trip_orthogonal_primitive_smooth_motions():
@@ -607,6 +647,19 @@ def test_compiled_passes_match_the_array_api_passes(dtype):
     # broadcasting: one flow against three rotations, three flows against one rotation
     np.testing.assert_array_equal(_disp.displacement(f[1], Rt)[2], _disp.displacement(f[1], Rt[2]))
     np.testing.assert_array_equal(_disp.displacement(f, Rt[0])[1], _disp.displacement(f[1], Rt[0]))
+    # the renormalising pass (start rays s, one per rotation, broadcast against the displacements)
+    s = _disp.start_rays(sk.SamplingGrid.from_rotation(np.swapaxes(Rt, -1, -2), H, W, dtype=np.dtype(dtype)),
+                         "bilinear", np.zeros(1, dtype), Rt)
+    assert s.shape == (3, 3, H, W) and 0.95 < np.linalg.norm(s, axis=1).min() <= np.linalg.norm(s, axis=1).max() <= 1
+    back, back_ref = _disp.displacement_to_flow(fast, s), _disp._to_flow_xp(fast, s)
+    ok = np.isfinite(back_ref)
+    assert np.array_equal(ok, np.isfinite(back))
+    du = (back - back_ref)[:, 0]
+    du = (du + W / 2) % W - W / 2
+    np.testing.assert_allclose(du[ok[:, 0]], 0.0, atol=W * rtol)
+    np.testing.assert_allclose(back[:, 1][ok[:, 1]], back_ref[:, 1][ok[:, 1]], atol=H * rtol, rtol=rtol)
+    np.testing.assert_array_equal(_disp.displacement_to_flow(fast[1], s)[2], _disp.displacement_to_flow(fast[1], s[2]))
+    assert float(np.abs(_disp.displacement_to_flow(np.zeros_like(fast), s)).max()) == 0.0
 
 
 @needs_numba

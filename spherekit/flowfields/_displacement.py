@@ -2,9 +2,14 @@
 
 The displacement of pixel ``p`` is ``Rᵀ·(a − d)``: its endpoint ray ``a`` minus
 its own ray ``d``, expressed in the output view. It is smooth across the seam
-and the poles for a smooth motion, zero for zero flow, and linear in what the
-sampler does, so interpolating it at ``R·d_out`` and adding the output pixel's
-ray ``d_out`` gives the new endpoint ray.
+and the poles for a smooth motion and zero for zero flow. Interpolated at the
+source position of an output pixel it gives ``D``; the pixel rays interpolated
+there with the same weights give ``s`` (the start ray, a little shorter than 1).
+The new endpoint ray is the output pixel's ray ``d_out`` plus
+``(s + D)/|s + D| − s/|s|``: both interpolated rays normalised before their
+difference, so the radial shrinkage of interpolated unit vectors cancels
+instead of scaling the motion (:func:`renormalized`; this is what makes the
+conversion about 4× more accurate than adding ``D`` itself).
 
 Both directions are written without cancellation, so small flows keep their
 relative precision and zero flow gives exactly zero:
@@ -36,7 +41,7 @@ try:
 except ImportError:  # pragma: no cover - exercised only without numba
     _numba = None
 
-__all__ = ["displacement", "displacement_to_flow", "fast_path"]
+__all__ = ["displacement", "displacement_to_flow", "fast_path", "renormalized", "start_rays"]
 
 
 def fast_path(a: Any) -> bool:
@@ -125,20 +130,62 @@ def _displacement_numpy(flow: np.ndarray, Rt: np.ndarray, out: np.ndarray | None
 
 
 # ---------------------------------------------------------------------------------------- backwards
-def displacement_to_flow(d: Any, out: Any = None) -> Any:
+def displacement_to_flow(d: Any, start: Any = None, out: Any = None) -> Any:
     """Flow ``(..., 2, H, W)`` of the endpoint rays ``d_pixel + d`` from displacements ``d (..., 3, H, W)``.
 
-    ``du`` is wrapped into ``[-W/2, W/2)`` and the endpoint row lies in ``[-0.5, H - 0.5]``
-    (an endpoint across a pole is the same ray reached inside the image). The
-    displacement need not keep the endpoint on the unit sphere: only its direction counts.
+    With ``start`` (interpolated start rays, ``(*B, 3, H, W)`` broadcast against ``d``'s batch),
+    ``d`` is first :func:`renormalized`. ``du`` is wrapped into ``[-W/2, W/2)`` and the endpoint
+    row lies in ``[-0.5, H - 0.5]`` (an endpoint across a pole is the same ray reached inside the
+    image). The displacement need not keep the endpoint on the unit sphere: only its direction counts.
     """
-    if fast_path(d):
-        return _to_flow_numpy(d, out)
-    return _to_flow_xp(d)
+    if fast_path(d) and (start is None or fast_path(start)):
+        return _to_flow_numpy(d, start, out)
+    return _to_flow_xp(d, start)
 
 
-def _to_flow_xp(d: Any) -> Any:
+def renormalized(d: Any, start: Any) -> Any:
+    """``(s + D)/|s + D| − s/|s|`` for displacements ``D = d`` and start rays ``s = start`` (``(..., 3, H, W)``).
+
+    Written without cancellation: ``D/m − s·(2 s·D + D·D) / (m n (n + m))`` with ``n = |s|``
+    and ``m = |s + D|``, so that ``D = 0`` gives exactly 0 and small displacements keep their
+    relative precision. NaN stays NaN.
+    """
     xp = array_namespace(d)
+    tiny = float(np.finfo(np.float32 if "float32" in str(d.dtype) else np.float64).tiny)
+    sd = xp.sum(start * d, axis=-3, keepdims=True)
+    dd = xp.sum(d * d, axis=-3, keepdims=True)
+    n = xp.sqrt(xp.sum(start * start, axis=-3, keepdims=True))
+    n = xp.where(n < tiny, tiny, n)
+    a = start + d
+    m = xp.sqrt(xp.sum(a * a, axis=-3, keepdims=True))
+    m = xp.where(m < tiny, tiny, m)
+    den = m * n * (n + m)
+    return d / m - start * ((2.0 * sd + dd) / xp.where(den < tiny, tiny, den))
+
+
+def start_rays(grid: Any, mode: str, like: Any, Rt: Any) -> Any:
+    """``Rᵀ·`` the pixel rays interpolated by ``grid`` (``mode``): the ``s`` of :func:`renormalized`, ``(*B, 3, Ho, Wo)``.
+
+    ``like`` gives the array type, device and dtype; ``Rt`` is ``(3, 3)`` or ``(*B, 3, 3)`` of that type.
+    """
+    from ..coords import erp_rays
+
+    xp = array_namespace(like)
+    H, W = grid.src_size
+    rays = xp.moveaxis(erp_rays(H, W, like=like, dtype=like.dtype), -1, -3)  # (3, H, W)
+    if not is_torch(like):
+        rays = np.ascontiguousarray(rays)
+    s = grid(rays, mode)
+    Ho, Wo = s.shape[-2:]
+    out = Rt @ xp.reshape(s, s.shape[:-2] + (Ho * Wo,))
+    out = xp.reshape(out, out.shape[:-1] + (Ho, Wo))
+    return np.ascontiguousarray(out) if not is_torch(like) else out
+
+
+def _to_flow_xp(d: Any, start: Any = None) -> Any:
+    xp = array_namespace(d)
+    if start is not None:
+        d = renormalized(d, start)
     H, W = d.shape[-2:]
     cphi, sphi, cth, sth = _angles(H, W, d)
     cphi, sphi = cphi[:, None], sphi[:, None]
@@ -156,14 +203,23 @@ def _to_flow_xp(d: Any) -> Any:
     return xp.stack([du, dv], axis=-3)
 
 
-def _to_flow_numpy(d: np.ndarray, out: np.ndarray | None) -> np.ndarray:
+def _to_flow_numpy(d: np.ndarray, start: np.ndarray | None, out: np.ndarray | None) -> np.ndarray:
     H, W = d.shape[-2:]
     dt = d.dtype
+    bshape = tuple(d.shape[:-3])
+    if start is not None:
+        bshape = tuple(np.broadcast_shapes(bshape, tuple(start.shape[:-3])))
     if out is None:
-        out = np.empty(d.shape[:-3] + (2, H, W), dt)
+        out = np.empty(bshape + (2, H, W), dt)
+    didx = _batch_index(tuple(d.shape[:-3]), bshape)
     src = np.ascontiguousarray(d).reshape(-1, 3, H, W)
     o = out.reshape(-1, 2, H, W)
     tables = _numpy_tables(H, W, dt.str)
+    if start is None:
+        s, sidx = np.zeros((1, 3, 1, 1), dt), np.zeros(o.shape[0], np.int64)
+    else:
+        s = np.ascontiguousarray(start, dtype=dt).reshape(-1, 3, H, W)
+        sidx = _batch_index(tuple(start.shape[:-3]), bshape)
     for n in range(o.shape[0]):
-        _numba.displacement_to_flow(src[n], *tables, o[n])
+        _numba.displacement_to_flow(src[didx[n]], s[sidx[n]], start is not None, *tables, o[n])
     return out

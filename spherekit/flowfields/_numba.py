@@ -139,14 +139,17 @@ def _displacement_body(flow, cphi, sphi, cth, sth, Rt, red, cs, cc, sizes, out):
             row[3 * j + 2] = r20 * dx + r21 * dy + r22 * dz
 
 
-def _to_flow_body(d, cphi, sphi, cth, sth, lo, hi, red, ca, sizes, out):
+def _to_flow_body(d, s, renorm, cphi, sphi, cth, sth, lo, hi, red, ca, sizes, out):
     """``out (2, H, W)``: the flow of the endpoint rays ``pixel ray + d`` for displacements ``d (3, H, W)``.
 
+    With ``renorm``, ``d`` is first replaced by ``(s + d)/|s + d| − s/|s|`` for the start rays
+    ``s (3, H, W)`` (the formula of :func:`spherekit.flowfields._displacement.renormalized`).
     ``du`` wrapped into ``[-W/2, W/2)``, ``dv`` clipped to ``[lo, hi]`` per row (endpoint
-    row in ``[-0.5, H - 0.5]``); ``sizes = (W, W/2, W/2π, −H/π)`` in the data's dtype.
+    row in ``[-0.5, H - 0.5]``); ``sizes = (W, W/2, W/2π, −H/π, tiny)`` in the data's dtype.
     """
     H, W = d.shape[1], d.shape[2]
-    width, half, ku, kv = sizes[0], sizes[1], sizes[2], sizes[3]
+    width, half, ku, kv, tiny = sizes[0], sizes[1], sizes[2], sizes[3], sizes[4]
+    two = red[0] + red[0]
     for i in prange(H):
         cp = cphi[i]
         sp = sphi[i]
@@ -156,6 +159,26 @@ def _to_flow_body(d, cphi, sphi, cth, sth, lo, hi, red, ca, sizes, out):
             x = d[0, i, j]
             y = d[1, i, j]
             z = d[2, i, j]
+            if renorm:
+                sx = s[0, i, j]
+                sy = s[1, i, j]
+                sz = s[2, i, j]
+                n = math.sqrt(sx * sx + sy * sy + sz * sz)
+                if n < tiny:
+                    n = tiny
+                ax = sx + x
+                ay = sy + y
+                az = sz + z
+                m = math.sqrt(ax * ax + ay * ay + az * az)
+                if m < tiny:
+                    m = tiny
+                den = m * n * (n + m)
+                if den < tiny:
+                    den = tiny
+                k = (two * (sx * x + sy * y + sz * z) + (x * x + y * y + z * z)) / den
+                x = x / m - sx * k
+                y = y / m - sy * k
+                z = z / m - sz * k
             ct = cth[j]
             st = sth[j]
             g = x * ct + y * st                            # along the pixel's horizontal direction
@@ -205,8 +228,9 @@ def displacement(flow, cphi, sphi, cth, sth, Rt, consts, out) -> None:
                                                  consts["cos"], sizes, out)
 
 
-def displacement_to_flow(d, cphi, sphi, cth, sth, lo, hi, consts, out) -> None:
-    """Fill ``out (2, H, W)`` with the flow of the displacements ``d (3, H, W)``."""
+def displacement_to_flow(d, s, renorm, cphi, sphi, cth, sth, lo, hi, consts, out) -> None:
+    """Fill ``out (2, H, W)`` with the flow of the displacements ``d (3, H, W)``, renormalised with ``s`` if ``renorm``."""
     H, W = d.shape[1:]
-    sizes = np.array([W, W / 2, W / (2 * math.pi), -H / math.pi], d.dtype)
-    _KERNELS[d.dtype.str[1:]]["to_flow"](d, cphi, sphi, cth, sth, lo, hi, consts["red"], consts["atan"], sizes, out)
+    sizes = np.array([W, W / 2, W / (2 * math.pi), -H / math.pi, np.finfo(d.dtype).tiny], d.dtype)
+    _KERNELS[d.dtype.str[1:]]["to_flow"](d, s, bool(renorm), cphi, sphi, cth, sth, lo, hi, consts["red"],
+                                         consts["atan"], sizes, out)

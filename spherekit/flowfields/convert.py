@@ -26,28 +26,33 @@ from ..sampling import SamplingGrid
 from ..sampling._rules import check_mode
 from .._cache import LRUCache
 from ._common import axis, check_flow, wrap_centered
-from ._displacement import displacement, displacement_to_flow, fast_path
+from ._displacement import displacement, displacement_to_flow, fast_path, start_rays
 
 __all__ = ["convert_flow", "flow_to_orthogonal", "flow_to_primitive", "rotation_flow"]
 
 _R_PRIM = np.ascontiguousarray(R_ORTHO.T)
 #: sampling grids kept for conversions (positions + numba plan: about 42 MB each at 1024×2048 float32)
 _GRIDS: "LRUCache[SamplingGrid]" = LRUCache(4)
+#: the interpolated start rays of those grids, per mode, array type and device (12 bytes per pixel in float32)
+_STARTS: "LRUCache[Any]" = LRUCache(8)
 #: the two displacement buffers of the last numpy conversion are kept when they are at most this large
 _SCRATCH_MAX_BYTES = 1 << 26
 _SCRATCH_LOCK = threading.Lock()
 _SCRATCH: dict[Any, tuple[np.ndarray, np.ndarray]] = {}
 
 
-def _grid(R: Any, H: int, W: int, flow: Any) -> SamplingGrid:
-    """The rotation grid in ``flow``'s float dtype; cached unless ``R`` is a tensor that needs gradients."""
+def _grid(R: Any, H: int, W: int, flow: Any, mode: str, Rt: Any) -> tuple[SamplingGrid, Any]:
+    """The rotation grid in ``flow``'s float dtype and its start rays; cached unless ``R`` needs gradients."""
     if is_torch(R) and R.requires_grad:
-        return SamplingGrid.from_rotation(R.to(flow.dtype), H, W, dtype=flow.dtype, like=R)
+        grid = SamplingGrid.from_rotation(R.to(flow.dtype), H, W, dtype=flow.dtype, like=R)
+        return grid, start_rays(grid, mode, flow, Rt)
     Rn = R.detach().cpu().numpy() if is_torch(R) else np.asarray(R)
     Rn = np.ascontiguousarray(Rn, dtype=np.float64)
     np_dtype = np.float64 if "float64" in str(flow.dtype) else np.float32
     key = (Rn.shape, Rn.tobytes(), H, W, np.dtype(np_dtype).str)
-    return _GRIDS.get(key, lambda: SamplingGrid.from_rotation(Rn.astype(np_dtype), H, W, dtype=np_dtype))
+    grid = _GRIDS.get(key, lambda: SamplingGrid.from_rotation(Rn.astype(np_dtype), H, W, dtype=np_dtype))
+    where = str(flow.device) if is_torch(flow) else "numpy"
+    return grid, _STARTS.get(key + (mode, where), lambda: start_rays(grid, mode, flow, Rt))
 
 
 @contextmanager
@@ -88,14 +93,16 @@ def _as_rotation_like(R: Any, flow: Any, name: str = "R") -> Any:
 def convert_flow(flow: Any, R: Any, *, mode: str = "bilinear") -> Any:
     """Express a flow of one ERP view in the view rotated by ``R`` (``rotate_erp(·, R)``).
 
-    For every output pixel with ray ``d``: the frame-1 ray is ``R·d``; its
-    frame-2 ray ``a₂`` is ``R·d`` plus the *ray displacement* field of ``flow``
-    (endpoint ray minus pixel ray, smooth across the seam and the poles)
-    interpolated at ``R·d`` with the grid of :func:`spherekit.rotate_erp`; the
-    new endpoint is ``Rᵀ·a₂`` and the new flow the pixel difference, wrapped.
-    Endpoint rays are mapped exactly and only the displacement is interpolated,
-    so zero flow stays exactly zero and the error of a smooth motion scales with
-    its size (see ``docs/flows.md``).
+    For every output pixel with ray ``d``: the frame-1 ray is ``R·d``; the *ray
+    displacement* field of ``flow`` (endpoint ray minus pixel ray, smooth across
+    the seam and the poles) and the pixel rays themselves are interpolated there
+    with the grid of :func:`spherekit.rotate_erp`; both interpolated rays
+    (start and end) are normalised, and their difference, taken to the new view
+    by ``Rᵀ``, is added to ``d``; the new flow is the pixel difference, wrapped.
+    Only the displacement is interpolated, so zero flow stays exactly zero, and
+    normalising both ends cancels the shrinkage of interpolated unit vectors,
+    so the error of a smooth motion is small and scales with its size
+    (see ``docs/flows.md``).
 
     Args:
         flow: ``(..., 2, H, W)`` flow of the original view, in pixels (numpy or torch).
@@ -125,17 +132,16 @@ def convert_flow(flow: Any, R: Any, *, mode: str = "bilinear") -> Any:
         raise ValueError(f"R batch shape {tuple(R.shape[:-2])} does not broadcast with flow batch shape "
                          f"{tuple(flow.shape[:-3])}") from None
     H, W = flow.shape[-2:]
-    grid = _grid(R, H, W, flow)
+    xp = array_namespace(flow)
+    Rt = xp.matrix_transpose(R.to(flow.dtype)) if is_torch(R) else np.swapaxes(np.asarray(R, dtype=flow.dtype), -1, -2)
+    grid, start = _grid(R, H, W, flow, mode, Rt)
     if fast_path(flow):
-        Rt = np.swapaxes(np.asarray(R, dtype=flow.dtype), -1, -2)
         bshape = tuple(np.broadcast_shapes(tuple(flow.shape[:-3]), tuple(R.shape[:-2])))
         with _scratch(bshape + (3, H, W), flow.dtype) as (d, sampled):
             d = displacement(flow, Rt, out=d.reshape(bshape + (H, W, 3)))
             grid(d, mode, out=sampled)
-            return displacement_to_flow(sampled)
-    xp = array_namespace(flow)
-    Rt = xp.matrix_transpose(R.to(flow.dtype)) if is_torch(R) else np.swapaxes(np.asarray(R, dtype=flow.dtype), -1, -2)
-    return displacement_to_flow(grid(displacement(flow, Rt), mode))
+            return displacement_to_flow(sampled, start)
+    return displacement_to_flow(grid(displacement(flow, Rt), mode), start)
 
 
 def flow_to_orthogonal(flow: Any, *, mode: str = "bilinear") -> Any:

@@ -1,21 +1,22 @@
 """Optical flow across projections: ERP flow ⇄ perspective views, cubemap faces and tangent tiles.
 
 A flow field ``(..., 2, H, W)`` (``du``, ``dv`` in pixels of its own image) is
-converted exactly like the ERP flow of a rotated view
-(``shared/CONVENTIONS.md``, "Flow fields"):
+converted with the algorithm of :func:`spherekit.flowfields.convert_flow`
+(``docs/conventions.md``, "Flow fields"):
 
-1. the source flow's *endpoint ray field* ``e(p) = ray(p + flow(p))`` is built in
-   the source projection (a smooth field on the sphere, unlike pixel flows near
-   the poles or across tile edges);
-2. it is sampled bilinearly at the ray ``r`` of every target pixel (seamless and
-   pole-aware for ERP sources, across faces for cubemaps), together with the
-   start-ray field ``ray(p)``; both are normalised and their difference is added to
-   ``r`` itself: ``e' = r + ê − d̂``. Zero flow therefore stays exactly zero (as in
-   :func:`spherekit.flowfields.convert_flow`), and because both fields are normalised
-   before the difference, the radial shrinkage of interpolated unit vectors cancels
+1. the source flow's *ray displacement* ``δ(p) = ray(p + flow(p)) − ray(p)`` (a
+   smooth field on the sphere, unlike pixel flows near the poles or across tile
+   edges; for ERP sources computed without cancellation) and the start rays
+   ``ray(p)`` are built in the source projection;
+2. both are sampled bilinearly at the ray ``r`` of every target pixel (seamless and
+   pole-aware for ERP sources, across faces for cubemaps), giving ``D`` and ``s``;
+   the interpolated start and end rays are normalised before their difference:
+   the endpoint ray is ``r + (s + D)/|s + D| − s/|s|``. Zero flow therefore stays
+   exactly zero, and the radial shrinkage of interpolated unit vectors cancels
    instead of scaling the motion;
-3. the endpoint ray is projected into the target; the new flow is the pixel
-   difference (wrapped into ``[-W/2, W/2)`` for ERP targets).
+3. the endpoint ray is projected into the target; the new flow is its pixel
+   position minus the target pixel's own (for ERP targets relative to the pixel,
+   wrapped into ``[-W/2, W/2)``, exactly as ``convert_flow``).
 
 A target pixel is valid when its ray is imaged by the source (and the source
 ``valid`` mask, if given, holds at all its bilinear neighbours) and its endpoint
@@ -32,6 +33,7 @@ import numpy as np
 
 from .._array import array_namespace, as_float, check_array, check_size, is_torch
 from ..coords import pixel_grid
+from ..flowfields._displacement import displacement, displacement_to_flow, renormalized
 from ..rotations import check_rotation
 from ._tiles import TiledProjection
 from .base import Projection
@@ -56,12 +58,18 @@ def _check_valid(valid: Any, shape: tuple[int, ...], name: str = "valid") -> Non
 
 
 def _ray_fields(flow: Any, proj: Projection) -> Any:
-    """Endpoint rays and start rays, ``(..., 6, H, W)``, of a flow given in ``proj``'s pixels."""
+    """Ray displacements and start rays, ``(..., 6, H, W)``, of a flow given in ``proj``'s pixels."""
     xp = array_namespace(flow)
     x, y = pixel_grid(*proj.size, like=flow, dtype=flow.dtype)
-    e = proj.pixel_to_ray(x + flow[..., 0, :, :], y + flow[..., 1, :, :])
-    d = xp.broadcast_to(proj.pixel_to_ray(x, y), tuple(e.shape))
-    return xp.moveaxis(xp.concat([e, d], axis=-1), -1, -3)
+    d = proj.pixel_to_ray(x, y)
+    if isinstance(proj, ERP):
+        eye = xp.eye(3, dtype=flow.dtype, **({"device": flow.device} if is_torch(flow) else {}))
+        delta = displacement(flow, eye)  # (..., 3, H, W), without cancellation
+    else:
+        e = proj.pixel_to_ray(x + flow[..., 0, :, :], y + flow[..., 1, :, :])
+        delta = xp.moveaxis(e - d, -1, -3)
+    start = xp.broadcast_to(xp.moveaxis(d, -1, -3), tuple(delta.shape))
+    return xp.concat([delta, start], axis=-3)
 
 
 def _rotation_like(R: Any, like: Any) -> Any:
@@ -77,7 +85,7 @@ def _rotation_like(R: Any, like: Any) -> Any:
 
 def _sample_and_project(fields: Any, src: Projection, dst: Projection, R: Any, src_valid: Any,
                         like: Any) -> tuple[Any, Any]:
-    """Sample the ray fields ``fields`` (endpoint, start) of ``src`` at ``dst``'s pixel rays; project into ``dst``."""
+    """Sample the fields (displacement, start ray) of ``src`` at ``dst``'s pixel rays; project into ``dst``."""
     xp = array_namespace(fields)
     dtype = fields.dtype
     rays = dst.pixel_rays(like=like, dtype=dtype)  # (Ho, Wo, 3)
@@ -88,23 +96,26 @@ def _sample_and_project(fields: Any, src: Projection, dst: Projection, R: Any, s
     sx, sy, v_start = src.ray_to_pixel(world)
     grid = src.sampling_grid(sx, sy)
     both = grid(fields, "bilinear")  # (..., 6, Ho, Wo)
-    ne = xp.sqrt(xp.sum(both[..., :3, :, :] ** 2, axis=-3, keepdims=True))
-    nd = xp.sqrt(xp.sum(both[..., 3:, :, :] ** 2, axis=-3, keepdims=True))
-    good = (ne[..., 0, :, :] > 1e-6) & (nd[..., 0, :, :] > 1e-6)
-    e = (both[..., :3, :, :] / xp.clip(ne, 1e-12, None) - both[..., 3:, :, :] / xp.clip(nd, 1e-12, None)
-         + xp.moveaxis(world, -1, -3))
+    D, s = both[..., :3, :, :], both[..., 3:, :, :]
     if R is not None:
-        e = xp.sum(Rl[:, :, None, None] * e[..., :, None, :, :], axis=-4)  # R^T e
-    qx, qy, v_end = dst.ray_to_pixel(xp.moveaxis(e, -3, -1))
-    X, Y = pixel_grid(*dst.size, like=like, dtype=dtype)
-    du, dv = qx - X, qy - Y
+        D = xp.sum(Rl[:, :, None, None] * D[..., :, None, :, :], axis=-4)  # R^T D
+        s = xp.sum(Rl[:, :, None, None] * s[..., :, None, :, :], axis=-4)
+    ns = xp.sqrt(xp.sum(s * s, axis=-3))
+    ne = xp.sqrt(xp.sum((s + D) ** 2, axis=-3))
+    good = (ne > 1e-6) & (ns > 1e-6)
+    Dn = renormalized(D, s)
     if isinstance(dst, ERP):
-        du = xp.remainder(du + dst.W / 2.0, float(dst.W)) - dst.W / 2.0
+        out = displacement_to_flow(Dn)  # relative to the target pixel: zero flow gives exactly zero
+        v_end = good
+    else:
+        r = xp.moveaxis(rays, -1, -3)
+        qx, qy, v_end = dst.ray_to_pixel(xp.moveaxis(r + Dn, -3, -1))
+        px, py, _ = dst.ray_to_pixel(rays)
+        out = xp.stack([qx - px, qy - py], axis=-3)
     valid = v_start & v_end & good & dst.valid_mask(like=like)
     if src_valid is not None:
         m = grid(xp.astype(src_valid, dtype)[..., None, :, :], "bilinear")[..., 0, :, :]
         valid = valid & (m > 1.0 - 1e-6)
-    out = xp.stack([du, dv], axis=-3)
     out = xp.where(valid[..., None, :, :], out, xp.zeros_like(out))
     return out, valid
 

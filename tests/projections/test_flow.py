@@ -42,8 +42,10 @@ def test_erp_to_erp_is_the_rotated_view_flow():
     lat = np.abs(sk.row_latitudes(H))[:, None] < np.radians(60)
     err = np.abs(out - gt).max(axis=0)
     assert err[lat.repeat(W, 1)].max() < 1e-4 and err.max() < 1e-4      # measured 1.1e-5 / 1.5e-5
-    ref = convert_flow(flow, R)      # its error is 7.2e-5 / 1.2e-3 (it interpolates unnormalised rays)
-    assert np.abs(out - ref).max(axis=0)[lat.repeat(W, 1)].max() < 2e-4
+    # one algorithm: the same flow as convert_flow, to float rounding, and exactly zero for zero flow
+    np.testing.assert_allclose(out, convert_flow(flow, R), atol=1e-9)
+    zero, zvalid = resample_flow(np.zeros_like(flow), ERP(H, W), ERP(H, W), R)
+    assert bool(zvalid.all()) and float(np.abs(zero).max()) == 0.0
 
 
 @pytest.mark.parametrize("cam", [Perspective(24, 90), Perspective((20, 30), (100, 70), R=view_rotation(40, 30, 10)),
@@ -64,15 +66,15 @@ def test_erp_to_perspective_and_back(cam):
     assert np.abs(back - erp_gt)[:, bvalid].max() < 5e-3      # measured 5.2e-4 .. 2.0e-3
 
 
-def test_zero_flow_stays_zero():
+def test_zero_flow_stays_exactly_zero():
     zero = np.zeros((2, H, W))
     cam = Perspective(12, 75, R=view_rotation(-30, 15))
     out, valid = erp_flow_to_perspective(zero, cam)
-    assert bool(valid.all()) and np.abs(out).max() < 1e-9
+    assert bool(valid.all()) and float(np.abs(out).max()) == 0.0
     faces, fvalid = erp_flow_to_cubemap(zero, 8)
-    assert bool(fvalid.all()) and np.abs(faces).max() < 1e-9
+    assert bool(fvalid.all()) and float(np.abs(faces).max()) == 0.0
     back, bvalid = cubemap_flow_to_erp(np.zeros((6, 2, 8, 8)), H, W)
-    assert bool(bvalid.all()) and np.abs(back).max() < 1e-9
+    assert bool(bvalid.all()) and float(np.abs(back).max()) == 0.0
 
 
 def test_erp_to_cubemap_faces_and_back():
