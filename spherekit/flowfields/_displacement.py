@@ -214,12 +214,13 @@ def _to_flow_numpy(d: np.ndarray, start: np.ndarray | None, out: np.ndarray | No
     didx = _batch_index(tuple(d.shape[:-3]), bshape)
     src = np.ascontiguousarray(d).reshape(-1, 3, H, W)
     o = out.reshape(-1, 2, H, W)
-    tables = _numpy_tables(H, W, dt.str)
+    cphi, sphi, cth, sth, lo, hi, consts = _numpy_tables(H, W, dt.str)
     if start is None:
         s, sidx = np.zeros((1, 3, 1, 1), dt), np.zeros(o.shape[0], np.int64)
     else:
         s = np.ascontiguousarray(start, dtype=dt).reshape(-1, 3, H, W)
         sidx = _batch_index(tuple(start.shape[:-3]), bshape)
     for n in range(o.shape[0]):
-        _numba.displacement_to_flow(src[didx[n]], s[sidx[n]], start is not None, *tables, o[n])
+        _numba.displacement_to_flow(src[didx[n]], s[sidx[n]], start is not None, cphi, sphi, cth, sth, lo, hi, consts,
+                                    o[n])
     return out

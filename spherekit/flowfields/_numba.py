@@ -164,16 +164,16 @@ def _to_flow_body(d, s, renorm, cphi, sphi, cth, sth, lo, hi, red, ca, sizes, ou
                 sy = s[1, i, j]
                 sz = s[2, i, j]
                 n = math.sqrt(sx * sx + sy * sy + sz * sz)
-                if n < tiny:
+                if n < tiny:  # noqa: PLR1730 (an if, not max(): NaN must stay NaN)
                     n = tiny
                 ax = sx + x
                 ay = sy + y
                 az = sz + z
                 m = math.sqrt(ax * ax + ay * ay + az * az)
-                if m < tiny:
+                if m < tiny:  # noqa: PLR1730
                     m = tiny
                 den = m * n * (n + m)
-                if den < tiny:
+                if den < tiny:  # noqa: PLR1730
                     den = tiny
                 k = (two * (sx * x + sy * y + sz * z) + (x * x + y * y + z * z)) / den
                 x = x / m - sx * k

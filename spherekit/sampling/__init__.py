@@ -1,10 +1,14 @@
 """Sampling images at continuous positions: seamless at ±180°, pole-aware, numpy and torch.
 
-See :class:`SamplingGrid` for the reusable grid object and the kernels, and
-:func:`sample_erp` for one-off sampling of an ERP image.
+See :class:`SamplingGrid` for the reusable grid object and the kernels,
+:func:`sample_erp` for one-off sampling of an ERP image, and :class:`ERPStack`
+(torch) for stacks of maps sampled many times: one plane per query, windows,
+windows read through a rotation (the flow networks' cost lookups).
 """
 
 from ._rules import BOUNDARIES, MODES
 from .grid import KERNELS, SamplingGrid, has_numba, sample_erp
+from .stack import ERPStack, canonical_positions, pad_erp, sample_erp_stack
 
-__all__ = ["SamplingGrid", "sample_erp", "has_numba", "KERNELS", "MODES", "BOUNDARIES"]
+__all__ = ["SamplingGrid", "sample_erp", "has_numba", "KERNELS", "MODES", "BOUNDARIES", "ERPStack",
+           "canonical_positions", "pad_erp", "sample_erp_stack"]

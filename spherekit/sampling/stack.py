@@ -1,0 +1,344 @@
+"""Stacks of ERP maps sampled in torch: one plane per batch entry or per query, windows, seam and pole padding.
+
+The flow networks' cost lookups and feature warps sample many ERP maps at once:
+a cost-volume level is a stack of `N = B·h·w` one-channel maps (one per
+first-frame pixel), each read in a window around its own end point; a feature
+warp reads each of `B` maps at its own positions; a cross-view lookup reads
+the window of another view, mapped through a rotation. `ERPStack` pads such a
+stack once and samples it any number of times, differentiably (with respect
+to the maps and the positions) and on any device.
+
+Rules: those of every spherekit sampler (`SamplingGrid` with
+`boundary="sphere"`, bilinear), so that results agree with
+`spherekit.sample_erp` to float rounding:
+
+* columns wrap with period `W`;
+* row `-1 - r` beyond the north pole is row `r` shifted by `W // 2` columns,
+  likewise row `2H - 1 - r` in the south (the padding of `pad_erp`);
+* a position beyond a pole is first folded across it: `y → -1 - y` (north) or
+  `2H - 1 - y` (south) with `x → x + W/2`, then the four neighbours are read.
+
+For odd `W` the shift of the padded rows is `W // 2` columns, half a pixel short
+of the fold's `W/2` (as in the numpy and numba kernels).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .._cache import LRUCache
+
+__all__ = ["ERPStack", "canonical_positions", "pad_erp", "sample_erp_stack"]
+
+#: flat source indices (and row signs) of `pad_erp`, per size, padding and device
+_PAD_MAPS: LRUCache[tuple[Any, Any]] = LRUCache(64)
+
+
+def _torch() -> Any:
+    import torch
+
+    return torch
+
+
+def _check_maps(maps: Any, name: str = "maps", ndim: int | None = None) -> None:
+    torch = _torch()
+    if not isinstance(maps, torch.Tensor):
+        raise TypeError(f"{name} must be a torch.Tensor, got {type(maps).__name__}")
+    if ndim is not None and maps.dim() != ndim:
+        raise ValueError(f"{name} must have shape (N, C, H, W), got shape {tuple(maps.shape)}")
+    if maps.dim() < 2 or maps.shape[-1] < 1 or maps.shape[-2] < 1:
+        raise ValueError(f"{name} must have shape (..., H, W) with H, W >= 1, got shape {tuple(maps.shape)}")
+
+
+def _pads(pad: Any) -> tuple[int, int, int, int]:
+    if isinstance(pad, (int, np.integer)) and not isinstance(pad, bool):
+        pads: tuple[Any, ...] = (pad,) * 4
+    elif isinstance(pad, (tuple, list)) and len(pad) == 4:
+        pads = tuple(pad)
+    else:
+        raise TypeError(f"pad must be an int or a tuple (left, right, top, bottom), got {pad!r}")
+    for p in pads:
+        if isinstance(p, bool) or not isinstance(p, (int, np.integer)) or p < 0:
+            raise ValueError(f"pad must hold non-negative ints, got {pad!r}")
+    return int(pads[0]), int(pads[1]), int(pads[2]), int(pads[3])
+
+
+def _pad_map(H: int, W: int, pads: tuple[int, int, int, int], device: Any) -> tuple[Any, Any]:
+    """Flat index into `H·W` of every padded pixel and the `±1` sign of every padded row."""
+    torch = _torch()
+    left, right, top, bottom = pads
+    rows = torch.arange(-top, H + bottom, device=device)
+    t = torch.remainder(rows, 2 * H)
+    reflected = t >= H  # an odd number of pole crossings
+    row = torch.where(reflected, 2 * H - 1 - t, t)
+    cols = torch.arange(-left, W + right, device=device)
+    col = torch.remainder(cols[None, :] + reflected[:, None].long() * (W // 2), W)
+    sign = 1.0 - 2.0 * reflected.double()
+    return (row[:, None] * W + col).reshape(-1), sign
+
+
+def pad_erp(maps: Any, pad: int | tuple[int, int, int, int], *, vector: bool = False) -> Any:
+    """Pad ERP maps across the seam and the poles.
+
+    Args:
+        maps: `(..., H, W)` torch tensor, any dtype and device.
+        pad: pixels added on every side, or `(left, right, top, bottom)` like `torch.nn.functional.pad`.
+            Any size: rows further than `H` beyond a pole fold again (period `2H`).
+        vector: the maps are a tangent vector field in pixel units (a flow `(du, dv)`):
+            across a pole both the east and the north directions reverse, so the
+            rows reached across a pole are negated.
+
+    Returns:
+        `(..., H + top + bottom, W + left + right)`: column `c` is column `c mod W`; row
+        `-1 - r` is row `r` shifted by `W // 2` columns (and `2H - 1 - r` likewise).
+        Differentiable (a gather).
+
+    Examples:
+        >>> import torch
+        >>> row = torch.arange(4.0).view(1, 4)          # H = 1, W = 4
+        >>> pad_erp(row, 1)
+        tensor([[1., 2., 3., 0., 1., 2.],
+                [3., 0., 1., 2., 3., 0.],
+                [1., 2., 3., 0., 1., 2.]])
+    """
+    _check_maps(maps)
+    pads = _pads(pad)
+    H, W = maps.shape[-2:]
+    key = (H, W, pads, str(maps.device))
+    index, sign = _PAD_MAPS.get(key, lambda: _pad_map(H, W, pads, maps.device))
+    Hp, Wp = H + pads[2] + pads[3], W + pads[0] + pads[1]
+    flat = maps.reshape(*maps.shape[:-2], H * W)
+    out = flat.index_select(-1, index).view(*maps.shape[:-2], Hp, Wp)
+    if vector:
+        out = out * sign.to(out.dtype).view(Hp, 1)
+    return out
+
+
+def canonical_positions(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
+    """Fold positions beyond a pole across it and wrap the columns: `x ∈ [0, W]`, `y ∈ [-0.5, H - 0.5]`.
+
+    The same point of the sphere (the same ray): a row beyond the north pole becomes
+    `-1 - y` with the column moved by `W/2`, likewise in the south; rows any distance
+    away fold with period `2H`. NaN stays NaN. (`x` can round to `W` itself for tiny
+    negative inputs.)
+
+    Examples:
+        >>> import torch
+        >>> canonical_positions(torch.tensor([9.0, 1.0]), torch.tensor([0.0, -1.5]), 4, 8)
+        (tensor([1., 5.]), tensor([0.0000, 0.5000]))
+    """
+    torch = _torch()
+    t = torch.remainder(y + 0.5, 2.0 * H)
+    flip = t > H
+    y = torch.where(flip, 2.0 * H - t, t) - 0.5
+    x = torch.remainder(torch.where(flip, x + W / 2.0, x), float(W))
+    return x, y
+
+
+class ERPStack:
+    """A stack of ERP maps `(N, C, H, W)`, padded once across the seam and the poles, for repeated bilinear sampling.
+
+    Args:
+        maps: `(N, C, H, W)` floating torch tensor (any device; gradients flow back to it).
+        pad: rows and columns of padding (`pad_erp`), at least 1.
+
+    Sampling (see the module docstring for the rules):
+
+    * `sample(x, y)`: the points of plane `n` are `x[n], y[n]`;
+    * `sample(x, y, plane=p)`: each point reads its own plane `p` (any shapes that broadcast);
+    * `sample_windows(cx, cy, radius, R=None)`: a square window of integer offsets around one
+      centre per plane, optionally read through a rotation (the cross-view cost lookup).
+
+    The padded copy is `(H + 2 pad)(W + 2 pad) / (H W)` times the maps' memory.
+
+    Examples:
+        >>> import torch
+        >>> stack = ERPStack(torch.arange(8.0).view(1, 1, 1, 8))     # one row, W = 8
+        >>> stack.sample(torch.tensor([[7.5, -0.5]]), torch.tensor([[0.0, 0.0]]))
+        tensor([[[3.5000, 3.5000]]])
+    """
+
+    def __init__(self, maps: Any, *, pad: int = 1) -> None:
+        _check_maps(maps, ndim=4)
+        if not maps.is_floating_point():
+            raise TypeError(f"maps must be a floating tensor, got dtype {maps.dtype}")
+        if isinstance(pad, bool) or not isinstance(pad, (int, np.integer)) or pad < 1:
+            raise ValueError(f"pad must be an int >= 1, got {pad!r}")
+        self.num_planes, self.channels, H, W = (int(s) for s in maps.shape)
+        self.size = (H, W)
+        self.pad = int(pad)
+        self.padded = pad_erp(maps, self.pad)
+        self._flat: Any = None
+
+    def __repr__(self) -> str:
+        return (f"ERPStack(planes={self.num_planes}, channels={self.channels}, size={self.size}, pad={self.pad}, "
+                f"dtype={self.padded.dtype}, device={self.padded.device})")
+
+    @property
+    def dtype(self) -> Any:
+        """The maps' dtype."""
+        return self.padded.dtype
+
+    @property
+    def device(self) -> Any:
+        """The maps' device."""
+        return self.padded.device
+
+    # ------------------------------------------------------------------ checks
+    def _positions(self, x: Any, y: Any) -> tuple[Any, Any]:
+        torch = _torch()
+        for name, v in (("x", x), ("y", y)):
+            if not isinstance(v, torch.Tensor):
+                raise TypeError(f"{name} must be a torch.Tensor, got {type(v).__name__}")
+            if v.dtype.is_complex or v.dtype == torch.bool:
+                raise TypeError(f"{name} must be a real tensor, got dtype {v.dtype}")
+        if x.shape != y.shape:
+            raise ValueError(f"x and y must have the same shape, got {tuple(x.shape)} and {tuple(y.shape)}")
+        dt = self.dtype
+        return x.to(device=self.device, dtype=dt), y.to(device=self.device, dtype=dt)
+
+    def _grid_sample(self, x: Any, y: Any) -> Any:
+        """`grid_sample` of the padded planes at positions `(N, ...)` already inside `[-1, W] x [-1, H]`."""
+        import torch.nn.functional as F
+
+        torch = _torch()
+        H, W = self.size
+        p = self.pad
+        Hp, Wp = H + 2 * p, W + 2 * p
+        # align_corners=True: -1 and +1 are the centres of the first and last padded pixels
+        gx = (x + p) * (2.0 / (Wp - 1)) - 1.0
+        gy = (y + p) * (2.0 / (Hp - 1)) - 1.0
+        N = x.shape[0]
+        grid = torch.stack([gx, gy], dim=-1).reshape(N, 1, -1, 2)
+        out = F.grid_sample(self.padded, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+        return out.reshape(N, self.channels, *x.shape[1:])
+
+    # ------------------------------------------------------------------ sampling
+    def sample(self, x: Any, y: Any, *, plane: Any = None) -> Any:
+        """Bilinear samples at continuous pixel positions (pixel centres at integers).
+
+        Args:
+            x: source columns, any real values. Without `plane`: shape `(N, *S)` (or `(1, *S)`,
+                shared by every plane), the points of plane `n` in `x[n]`. With `plane`: any shape.
+            y: source rows, same shape as `x`; rows beyond a pole continue across it.
+            plane: optional integer tensor broadcastable with `x`: the plane (`0 .. N-1`) each point reads.
+
+        Returns:
+            `(N, C, *S)` without `plane`; `(C, *broadcast(x, plane))` with it. Differentiable with
+            respect to the maps and the positions.
+        """
+        x, y = self._positions(x, y)
+        H, W = self.size
+        if plane is None:
+            if x.dim() == 0 or x.shape[0] not in (1, self.num_planes):
+                raise ValueError(f"x must have leading dimension N={self.num_planes} (or 1) without `plane`, "
+                                 f"got shape {tuple(x.shape)}")
+            if x.shape[0] != self.num_planes:
+                x = x.expand(self.num_planes, *x.shape[1:])
+                y = y.expand(self.num_planes, *y.shape[1:])
+            return self._grid_sample(*canonical_positions(x, y, H, W))
+        return self._gather(*canonical_positions(x, y, H, W), plane)
+
+    def _gather(self, x: Any, y: Any, plane: Any) -> Any:
+        torch = _torch()
+        if not isinstance(plane, torch.Tensor) or plane.is_floating_point() or plane.dtype.is_complex \
+                or plane.dtype == torch.bool:
+            raise TypeError(f"plane must be an integer torch.Tensor, got "
+                            f"{getattr(plane, 'dtype', type(plane).__name__)}")
+        plane = plane.to(self.device)
+        if plane.numel() and (int(plane.min()) < 0 or int(plane.max()) >= self.num_planes):
+            raise ValueError(f"plane must lie in [0, {self.num_planes - 1}], got values in "
+                             f"[{int(plane.min())}, {int(plane.max())}]")
+        try:
+            shape = torch.broadcast_shapes(x.shape, plane.shape)
+        except RuntimeError:
+            raise ValueError(f"plane shape {tuple(plane.shape)} does not broadcast with x shape "
+                             f"{tuple(x.shape)}") from None
+        x, y, plane = x.expand(shape), y.expand(shape), plane.expand(shape)
+        H, W = self.size
+        p = self.pad
+        Hp, Wp = H + 2 * p, W + 2 * p
+        if self._flat is None:
+            self._flat = self.padded.transpose(0, 1).reshape(self.channels, -1)
+        x0 = torch.floor(x)
+        y0 = torch.floor(y)
+        # NaN positions read pixel 0 with NaN weights (NaN out); x == W reads columns W-1, W with weights 0, 1
+        x0 = torch.nan_to_num(x0, nan=0.0).clamp_(-1.0, W - 1.0)
+        y0 = torch.nan_to_num(y0, nan=0.0).clamp_(-1.0, H - 1.0)
+        fx, fy = x - x0, y - y0
+        base = (plane.long() * Hp + (y0.long() + p)) * Wp + (x0.long() + p)
+        idx = torch.stack([base, base + 1, base + Wp, base + Wp + 1], dim=-1)
+        v = self._flat.index_select(1, idx.reshape(-1)).view(self.channels, *shape, 4)
+        top = v[..., 0] + fx * (v[..., 1] - v[..., 0])
+        bottom = v[..., 2] + fx * (v[..., 3] - v[..., 2])
+        return top + fy * (bottom - top)
+
+    def sample_windows(self, cx: Any, cy: Any, radius: int, *, R: Any = None) -> Any:
+        """Bilinear samples of a `(2r+1) x (2r+1)` window of integer offsets around one centre per plane.
+
+        Args:
+            cx: `(N,)` centre columns, one per plane (continuous pixel coordinates).
+            cy: `(N,)` centre rows.
+            radius: `r`; offsets `-r .. r` in both directions.
+            R: optional `(3, 3)` rotation: the centres and the window are positions in another
+                ERP grid of the same size, and the point with ray `d` there is read here at the
+                ray `R · d` (every window point mapped exactly, not only the centre).
+
+        Returns:
+            `(N, C, 2r+1, 2r+1)`: entry `[n, :, i, j]` is the sample at offset `(dx, dy) = (i - r, j - r)`
+            (x offset first, the RAFT layout). Differentiable with respect to the maps.
+        """
+        torch = _torch()
+        if isinstance(radius, bool) or not isinstance(radius, (int, np.integer)) or radius < 0:
+            raise ValueError(f"radius must be an int >= 0, got {radius!r}")
+        cx, cy = self._positions(cx, cy)
+        if cx.shape != (self.num_planes,):
+            raise ValueError(f"cx must have shape ({self.num_planes},), one centre per plane, got {tuple(cx.shape)}")
+        H, W = self.size
+        d = torch.arange(-radius, radius + 1, device=self.device, dtype=self.dtype)
+        if R is None:
+            x, y = torch.broadcast_tensors(cx[:, None, None] + d[:, None], cy[:, None, None] + d[None, :])
+            return self._grid_sample(*canonical_positions(x, y, H, W))
+        return self._grid_sample(*self._rotated_window(cx, cy, d, R))
+
+    def _rotated_window(self, cx: Any, cy: Any, d: Any, R: Any) -> tuple[Any, Any]:
+        """Pixel positions here of the rays `R · ray(c + (dx, dy))`, `(N, K, K)` each (canonical by construction).
+
+        Separable: with `θ = θ_c + dx·2π/W` and `φ = φ_c - dy·π/H`, component `k` of `R · ray`
+        is `cos φ · (R_k0 cos θ + R_k1 sin θ) + R_k2 sin φ`, so the only per-point work is one
+        multiply-add per component and the two `atan2` back to pixels.
+        """
+        from ..coords import lonlat_to_pixel, pixel_to_lonlat
+        from ..rotations import check_rotation
+
+        torch = _torch()
+        H, W = self.size
+        Rm = check_rotation(R, batch=False)
+        r = (Rm.detach().cpu().double() if isinstance(Rm, torch.Tensor) else np.asarray(Rm, np.float64)).tolist()
+        lon, lat = pixel_to_lonlat(cx, cy, H, W)
+        step_lon, step_lat = 2.0 * math.pi / W, math.pi / H  # per pixel (rows grow southwards)
+        cdx, sdx = torch.cos(d * step_lon), torch.sin(d * step_lon)
+        cdy, sdy = torch.cos(d * step_lat), torch.sin(d * step_lat)
+        ct, st = torch.cos(lon)[:, None], torch.sin(lon)[:, None]
+        cp, sp = torch.cos(lat)[:, None], torch.sin(lat)[:, None]
+        cos_t, sin_t = ct * cdx - st * sdx, st * cdx + ct * sdx          # (N, K) over dx
+        cos_p, sin_p = (cp * cdy + sp * sdy)[:, None, :], (sp * cdy - cp * sdy)[:, None, :]  # (N, 1, K) over dy
+        e = [(r[k][0] * cos_t + r[k][1] * sin_t)[:, :, None] * cos_p + r[k][2] * sin_p for k in range(3)]
+        lon2 = torch.atan2(e[1], e[0])
+        lat2 = torch.atan2(e[2], torch.sqrt(e[0] * e[0] + e[1] * e[1]))
+        return lonlat_to_pixel(lon2, lat2, H, W)
+
+
+def sample_erp_stack(maps: Any, x: Any, y: Any, *, plane: Any = None) -> Any:
+    """Sample a stack of ERP maps `(N, C, H, W)` bilinearly, seamlessly, once (see `ERPStack.sample`).
+
+    Examples:
+        >>> import torch
+        >>> maps = torch.arange(3.0).view(3, 1, 1, 1).expand(3, 1, 2, 4)   # plane n holds n
+        >>> sample_erp_stack(maps, torch.zeros(1, 3), torch.zeros(1, 3), plane=torch.tensor([[2, 0, 1]]))
+        tensor([[[2., 0., 1.]]])
+    """
+    return ERPStack(maps).sample(x, y, plane=plane)
