@@ -1,28 +1,43 @@
-"""Optical-flow networks for ERP panoramas: PriOr-RAFT and RAFT (official-checkpoint compatible).
+"""Optical-flow networks for ERP panoramas: PriOr-RAFT and RAFT (official-checkpoint compatible), by name.
 
 Public API:
-    * :class:`PriorRAFT` — dual-view PriOr-RAFT, ``geometry="spherical" | "official"``;
-    * :class:`RAFT` — the RAFT baseline, same geometry switch;
-    * :class:`DCCL`, :class:`ODDC` — PriOr-RAFT's cost lookup and update cell;
-    * :func:`load_checkpoint` — official / RAFT checkpoints into either model;
-    * :func:`sequence_loss`, :func:`prior_sequence_loss` — the training losses (Eq. 17–18);
-    * :func:`estimate_flow` (any panorama size), :func:`evaluate` (spherekit metrics),
-      :func:`train` / :class:`TrainConfig` (the official recipe); command-line entry points
-      ``spherekit flow`` / ``evaluate`` / ``train`` (``infer.main``, ``evaluate.main``, ``train.main``).
+    * `get_model(name, geometry=..., **options)`, `list_models()`, `register_model(name)` — the
+      model registry (`"raft"`, `"prior-raft"`);
+    * `PriorRAFT` — dual-view PriOr-RAFT, `geometry="spherical" | "official"`, `view="x90" | "x45" | "y90"`;
+    * `RAFT` — the RAFT baseline, same geometry switch;
+    * `FlowModel`, `IterativeFlowModel`, `DualViewFlowModel`, `FlowOutput` — the model interface and
+      the two drivers new models are built on (see `docs/models.md`);
+    * `Geometry`, `SphericalGeometry`, `OfficialRAFTGeometry`, `OfficialPriorGeometry`, `View` — the geometries;
+    * `DCCL`, `ODDC` — PriOr-RAFT's cost lookup and update cell;
+    * `load_checkpoint` — official checkpoints, planar → dual-view transfer;
+    * `sequence_loss`, `prior_sequence_loss`, `orthogonal_ground_truth` — the training losses (Eq. 17–18);
+    * `estimate_flow` (any panorama size), `evaluate` (spherekit metrics), `train` / `TrainConfig` (the
+      official recipe); command-line entry points `spherekit flow` / `evaluate` / `train`
+      (`infer.main`, `evaluate.main`, `train.main`), each with `--model NAME`.
 """
 
 from .checkpoint import LoadReport, load_checkpoint
-from .dccl import DCCL, OfficialCrossView
+from .dccl import DCCL, DCCLPyramids
+from .dual_view import DualViewFlowModel
+from .geometry import GEOMETRIES, VIEWS, Geometry, View, resolve_geometry, resolve_view
 from .infer import estimate_flow
-from .loss import orthogonal_ground_truth, pixel_weights, prior_sequence_loss, sequence_loss
+from .iterative import IterativeFlowModel
+from .loss import orthogonal_ground_truth, prior_sequence_loss, sequence_loss
+from .model import FlowModel, FlowOutput
 from .oddc import ODDC, ODDCMotionEncoder
+from .official_geometry import OfficialPriorGeometry, OfficialRAFTGeometry
 from .prior_raft import PriorRAFT, PriorRAFTOutput
 from .raft import RAFT
+from .registry import ModelSpec, get_model, list_models, model_spec, register_model
+from .spherical import SphericalGeometry
 
 __all__ = [
-    "PriorRAFT", "PriorRAFTOutput", "RAFT", "DCCL", "OfficialCrossView", "ODDC", "ODDCMotionEncoder",
+    "get_model", "list_models", "register_model", "model_spec", "ModelSpec",
+    "PriorRAFT", "PriorRAFTOutput", "RAFT", "FlowModel", "FlowOutput", "IterativeFlowModel", "DualViewFlowModel",
+    "Geometry", "SphericalGeometry", "OfficialRAFTGeometry", "OfficialPriorGeometry", "View", "GEOMETRIES", "VIEWS",
+    "resolve_geometry", "resolve_view", "DCCL", "DCCLPyramids", "ODDC", "ODDCMotionEncoder",
     "load_checkpoint", "LoadReport", "sequence_loss", "prior_sequence_loss", "orthogonal_ground_truth",
-    "pixel_weights", "estimate_flow", "evaluate", "train", "TrainConfig",
+    "estimate_flow", "evaluate", "train", "TrainConfig",
 ]
 
 # The entry-point modules load on first use, so that ``python -m spherekit.flow.train`` (and ``evaluate``)

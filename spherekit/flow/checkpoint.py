@@ -1,15 +1,16 @@
-"""Load official PriOr-RAFT / RAFT checkpoints into :class:`PriorRAFT` and :class:`RAFT`.
+"""Load official checkpoints (PriOr-RAFT, RAFT, ...) into spherekit's flow models.
 
 Accepted sources: a path (``torch.load`` with ``weights_only=True``) or an
 in-memory mapping; a bare state dict or a training checkpoint holding it under
 ``"state_dict"``, ``"model"`` or ``"model_state_dict"``; keys with any number of
 ``module.`` (DataParallel) or ``_orig_mod.`` (``torch.compile``) prefixes.
 
-RAFT → PriOr-RAFT (the official ``load_things_ckpt`` used to start training
-from FlyingThings weights): ``fnet``, ``cnet`` and ``update_block`` load
-directly, and ODDC's ``gru``, ``flow_head`` and ``mask`` are copied from RAFT's
-``update_block``; ODDC's dual-view motion encoder keeps its initialisation
-(reported in ``missing``, which is the expected outcome, not an error).
+Planar → dual-view (RAFT → PriOr-RAFT, the official ``load_things_ckpt`` used to
+start training from FlyingThings weights): the model declares it
+(``FlowModel.planar_transfer``): the encoders and ``update_block`` load directly,
+and the primitive branch (``ODDC``) is copied from the planar ``update_block``
+except its dual-view motion encoder, which keeps its initialisation (reported
+in ``missing``, the expected outcome, not an error).
 """
 
 from __future__ import annotations
@@ -22,11 +23,12 @@ from typing import Any
 import torch
 import torch.nn as nn
 
+from .dual_view import DualViewFlowModel
+
 __all__ = ["LoadReport", "load_checkpoint", "unwrap_state_dict"]
 
 _WRAPPER_KEYS = ("state_dict", "model", "model_state_dict")
 _PREFIXES = ("module.", "_orig_mod.")
-_ODDC_COPY = (".gru.", ".flow_head.", ".mask.")
 
 
 @dataclass
@@ -35,11 +37,11 @@ class LoadReport:
 
     Attributes:
         loaded: model keys taken from the checkpoint under the same name.
-        copied: ``{model_key: checkpoint_key}`` taken from another name (RAFT → ODDC).
+        copied: ``{model_key: checkpoint_key}`` taken from another name (planar → dual-view).
         missing: model keys left at their current values.
         unexpected: checkpoint keys not used.
         mismatched: ``{key: (checkpoint_shape, model_shape)}`` skipped for their shape.
-        source: ``"prior_raft"`` or ``"raft"`` (what the checkpoint looks like).
+        source: ``"dual-view"`` or ``"planar"`` (what the checkpoint looks like).
     """
 
     loaded: list[str] = field(default_factory=list)
@@ -47,7 +49,7 @@ class LoadReport:
     missing: list[str] = field(default_factory=list)
     unexpected: list[str] = field(default_factory=list)
     mismatched: dict[str, tuple[tuple[int, ...], tuple[int, ...]]] = field(default_factory=dict)
-    source: str = "prior_raft"
+    source: str = "planar"
 
 
 def unwrap_state_dict(obj: Any) -> dict[str, torch.Tensor]:
@@ -84,13 +86,14 @@ def load_checkpoint(
     map_location: str | torch.device = "cpu",
     weights_only: bool = True,
 ) -> LoadReport:
-    """Load official weights into ``model`` (a :class:`PriorRAFT` or :class:`RAFT`).
+    """Load official weights into ``model`` (any ``nn.Module``; a ``FlowModel`` may declare a planar transfer).
 
     Args:
         model: the model to fill in place.
         path_or_state_dict: a checkpoint file or an already loaded mapping.
         strict: raise ``KeyError`` on missing / unexpected keys and ``ValueError`` on
-            shape mismatches (for RAFT → PriOr-RAFT, ODDC's motion encoder may be missing).
+            shape mismatches (for a planar checkpoint in a dual-view model, the primitive
+            branch's motion encoder may be missing).
         map_location: passed to ``torch.load``.
         weights_only: passed to ``torch.load``; set ``False`` only for trusted files
             whose training state holds arbitrary Python objects.
@@ -111,16 +114,17 @@ def load_checkpoint(
         obj = path_or_state_dict
     ckpt = unwrap_state_dict(obj)
     own = model.state_dict()
-    is_prior = any(k.startswith("ODDC.") for k in own)
-    from_raft = is_prior and not any(k.startswith("ODDC.") for k in ckpt) and any(
-        k.startswith("update_block.") for k in ckpt)
-    report = LoadReport(source="prior_raft" if any(k.startswith("ODDC.") for k in ckpt) else "raft")
+    transfer = getattr(model, "planar_transfer", None)  # (model prefix, checkpoint prefix, kept prefix)
+    primitive = (transfer or DualViewFlowModel.planar_transfer or ("ODDC.",))[0]
+    dual_ckpt = any(k.startswith(primitive) for k in ckpt)
+    from_planar = transfer is not None and not dual_ckpt and any(k.startswith(transfer[1]) for k in ckpt)
+    report = LoadReport(source="dual-view" if dual_ckpt else "planar")
     new_state: dict[str, torch.Tensor] = {}
     used: set[str] = set()
     for key, cur in own.items():
         src = key
-        if key not in ckpt and from_raft and key.startswith("ODDC.") and any(s in key for s in _ODDC_COPY):
-            src = "update_block." + key[len("ODDC."):]
+        if from_planar and key not in ckpt and key.startswith(transfer[0]) and not key.startswith(transfer[2]):
+            src = transfer[1] + key[len(transfer[0]):]
         if src not in ckpt:
             report.missing.append(key)
             continue
@@ -140,7 +144,7 @@ def load_checkpoint(
             k, (a, b) = next(iter(report.mismatched.items()))
             raise ValueError(f"checkpoint shape mismatch for {len(report.mismatched)} key(s), e.g. {k!r}: "
                              f"checkpoint {a}, model {b}")
-        missing = [k for k in report.missing if not (from_raft and k.startswith("ODDC.encoder."))]
+        missing = [k for k in report.missing if not (from_planar and k.startswith(transfer[2]))]
         if missing or report.unexpected:
             raise KeyError(f"checkpoint does not match the model: missing {missing[:5]}"
                            f"{' ...' if len(missing) > 5 else ''} ({len(missing)}), unexpected "

@@ -1,4 +1,4 @@
-"""Evaluate PriOr-RAFT / RAFT on flow datasets with spherekit's metrics (``spherekit evaluate``).
+"""Evaluate any registered flow model on flow datasets with spherekit's metrics (``spherekit evaluate``).
 
 :func:`evaluate` runs a model over sample dicts (the :mod:`spherekit.data`
 format: ``image1``, ``image2`` ``([B,] 3, H, W)``, ``flow`` ``([B,] 2, H, W)``,
@@ -21,10 +21,8 @@ import torch
 from torch import nn
 
 from .checkpoint import load_checkpoint
+from .cli_args import add_model_arguments, build_model
 from .infer import estimate_flow
-from .loss import orthogonal_ground_truth
-from .prior_raft import PriorRAFT
-from .raft import RAFT
 
 __all__ = ["build_dataset", "evaluate", "main"]
 
@@ -52,7 +50,7 @@ def evaluate(
     """Summarise a model's flow errors over ``samples``.
 
     Args:
-        model: :class:`PriorRAFT` or :class:`RAFT` (evaluated in eval mode on its own device).
+        model: a ``FlowModel`` (e.g. ``get_model("prior-raft")``; evaluated in eval mode on its own device).
         samples: iterable of sample dicts, single or batched (e.g. a dataset or a DataLoader).
         iters: refinement iterations (12 in the official evaluation).
         protocol: :mod:`spherekit.metrics` protocol name or object.
@@ -60,9 +58,9 @@ def evaluate(
             built with the default ``image_scale=1``).
         use_valid: pass the samples' ``valid`` masks to the metrics; default: not for
             ``"prior"`` (the official evaluation ignores them), yes otherwise.
-        orthogonal: also score PriOr-RAFT's orthogonal branch against the ground truth
-            in view B (``flow_orthogonal`` if the samples have it, else the exact
-            conversion of ``flow``).
+        orthogonal: also score a dual-view model's second branch against the ground truth
+            in view B (``flow_orthogonal`` if the samples have it, else ``flow`` converted
+            with the model's geometry and view).
         limit: stop after this many images.
         per_image: if a list, receives one :class:`~spherekit.metrics.FlowMetrics` per image
             of the primitive branch (same protocol, valid masks as above), in order.
@@ -75,8 +73,8 @@ def evaluate(
 
     if use_valid is None:
         use_valid = protocol != "prior"
-    if orthogonal and not isinstance(model, PriorRAFT):
-        raise ValueError("orthogonal=True needs a PriorRAFT model")
+    if orthogonal and not getattr(model, "dual_view", False):
+        raise ValueError(f"orthogonal=True needs a dual-view model (e.g. prior-raft), got {type(model).__name__}")
     acc = FlowMetricAccumulator(protocol)
     acc_b = FlowMetricAccumulator(protocol) if orthogonal else None
     seen = 0
@@ -113,7 +111,7 @@ def evaluate(
                 vb = sample.get("valid_orthogonal") if use_valid else None
                 vb = None if vb is None else _batched(vb, 2, "valid_orthogonal")[: gt.shape[0]].cpu()
             else:
-                gt_b, vb = orthogonal_ground_truth(gt, None if valid is None else valid.float())
+                gt_b, vb = model.orthogonal_ground_truth(gt, None if valid is None else valid.float())
                 vb = vb.cpu() if use_valid else None
             acc_b.update(pred_b.cpu(), gt_b.cpu(), vb)
         seen += gt.shape[0]
@@ -164,7 +162,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``spherekit evaluate --checkpoint CKPT --dataset mpf --root DIR``: print (and save) the metrics."""
     parser = argparse.ArgumentParser(
         prog="spherekit evaluate", formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="Evaluate a PriOr-RAFT (or RAFT) checkpoint on a panoramic flow dataset.",
+        description="Evaluate a flow model's checkpoint (PriOr-RAFT by default; see --model) on a panoramic flow "
+                    "dataset.",
         epilog="example:\n  spherekit evaluate --checkpoint city.pth --dataset mpf --root data/MPF --scene City")
     parser.add_argument("--checkpoint", required=True)
     parser.add_argument("--dataset", choices=("mpf", "flowscape", "synthetic"), required=True)
@@ -174,8 +173,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=54321, help="synthetic: dataset seed")
     parser.add_argument("--scene", default=None, help="MPF: City/EFT/all; FlowScape: cloud/fog/rain/sunny/all")
     parser.add_argument("--split", default="test")
-    parser.add_argument("--model", choices=("prior-raft", "raft"), default="prior-raft")
-    parser.add_argument("--geometry", choices=("spherical", "official"), default="spherical")
+    add_model_arguments(parser)
     parser.add_argument("--protocol", default="prior")
     parser.add_argument("--iters", type=int, default=12)
     parser.add_argument("--limit", type=int, default=None, help="evaluate only the first N pairs")
@@ -190,7 +188,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for out in (args.json, args.csv):
         if out and Path(out).exists() and not args.force:
             raise FileExistsError(f"{out} exists (use --force to overwrite)")
-    model = (PriorRAFT if args.model == "prior-raft" else RAFT)(geometry=args.geometry)
+    model = build_model(parser, args)
     load_checkpoint(model, args.checkpoint)
     model.to(args.device)
     ds = build_dataset(args.dataset, args.root, args.split, args.scene, orthogonal=args.orthogonal,

@@ -1,4 +1,4 @@
-"""Flow estimation with a trained PriOr-RAFT / RAFT, for panoramas of any size (``spherekit flow``).
+"""Flow estimation with a trained flow model, for panoramas of any size (``spherekit flow``).
 
 :func:`estimate_flow` brings the pair to a size the network accepts (multiples
 of 8, at least the model's minimum) in one of two ways:
@@ -25,19 +25,24 @@ import numpy as np
 import torch
 from torch import nn
 
+from ..sampling import pad_erp, sample_erp
 from .checkpoint import load_checkpoint
-from .prior_raft import PriorRAFT
-from .raft import RAFT, min_image_size
-from .sampler import sample_bilinear_erp
+from .cli_args import add_model_arguments, build_model
+from .geometry import Geometry, resolve_geometry
+from .official_geometry import OfficialRAFTGeometry
 
 __all__ = ["estimate_flow", "main", "pad_erp_to_multiple", "resize_erp", "resize_flow", "valid_size"]
 
 FITS = ("resize", "pad")
 
 
-def valid_size(H: int, W: int, geometry: str) -> tuple[int, int]:
-    """The nearest ``(H', W')`` a model accepts: multiples of 8, at least ``min_image_size(geometry)``."""
-    m = min_image_size(geometry)
+def _geometry(geometry: str | Geometry) -> Geometry:
+    return resolve_geometry(geometry, official=OfficialRAFTGeometry)
+
+
+def valid_size(H: int, W: int, geometry: str | Geometry) -> tuple[int, int]:
+    """The nearest `(H', W')` a model accepts: multiples of 8, at least the geometry's `min_size` (64 or 128)."""
+    m = _geometry(geometry).min_size
     return max(m, 8 * max(1, int(H / 8 + 0.5))), max(m, 8 * max(1, int(W / 8 + 0.5)))  # halves round up
 
 
@@ -48,44 +53,33 @@ def _grid(Ho: int, Wo: int, H: int, W: int, device: torch.device) -> tuple[torch
 
 
 def resize_erp(image: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """Resize ERP maps ``(B, C, H, W)`` to ``size`` bilinearly (same longitudes/latitudes, seam wrap, pole rule)."""
-    B, _, H, W = image.shape
+    """Resize ERP maps `(B, C, H, W)` to `size` bilinearly (same longitudes/latitudes, seam wrap, pole rule)."""
+    H, W = image.shape[-2:]
     if (H, W) == tuple(size):
         return image
     x, y = _grid(size[0], size[1], H, W, image.device)
-    return sample_bilinear_erp(image, x.expand(B, -1, -1), y.expand(B, -1, -1))
+    return sample_erp(image, x, y)
 
 
 def pad_erp_to_multiple(image: torch.Tensor, multiple: int = 8) -> tuple[torch.Tensor, tuple[int, int]]:
-    """Pad ``(B, C, H, W)`` to multiples of ``multiple``: columns circularly, rows across the poles.
+    """Pad `(B, C, H, W)` to multiples of `multiple`: columns circularly, rows across the poles (`pad_erp`).
 
     Returns:
-        The padded tensor and the ``(top, left)`` offsets of the original image in it.
+        The padded tensor and the `(top, left)` offsets of the original image in it.
     """
     H, W = image.shape[-2:]
     Hp, Wp = -(-H // multiple) * multiple, -(-W // multiple) * multiple
     top, left = (Hp - H) // 2, (Wp - W) // 2
-    dev = image.device
-    rows = torch.arange(-top, Hp - top, device=dev)
-    beyond = (rows < 0) | (rows >= H)
-    rows_in = torch.where(rows < 0, -1 - rows, torch.where(rows >= H, 2 * H - 1 - rows, rows)).clamp(0, H - 1)
-    cols = torch.arange(-left, Wp - left, device=dev)
-    out = image.index_select(-2, rows_in)
-    plain = out.index_select(-1, cols % W)
-    if bool(beyond.any()):
-        shifted = out.index_select(-1, (cols + W // 2) % W)
-        plain = torch.where(beyond[:, None], shifted, plain)
-    return plain, (top, left)
+    return pad_erp(image, (left, Wp - W - left, top, Hp - H - top)), (top, left)
 
 
 def resize_flow(flow: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """Resize a flow ``(B, 2, H, W)`` to ``size``: resampled (rows clamped at the poles) and rescaled to new pixels."""
-    B, _, H, W = flow.shape
+    """Resize a flow `(B, 2, H, W)` to `size`: resampled (rows clamped at the poles) and rescaled to new pixels."""
+    H, W = flow.shape[-2:]
     if (H, W) == tuple(size):
         return flow
     x, y = _grid(size[0], size[1], H, W, flow.device)
-    y = y.clamp(0, H - 1)
-    out = sample_bilinear_erp(flow, x.expand(B, -1, -1), y.expand(B, -1, -1))
+    out = sample_erp(flow, x, y.clamp(0, H - 1))
     scale = torch.tensor([size[1] / W, size[0] / H], dtype=out.dtype, device=out.device).view(1, 2, 1, 1)
     return out * scale
 
@@ -102,11 +96,11 @@ def estimate_flow(
     """Estimate the flow from ``image1`` to ``image2`` (ERP, values 0..255) at the input size.
 
     Args:
-        model: a :class:`PriorRAFT` or :class:`RAFT` (run in eval mode, restored afterwards).
+        model: a ``FlowModel`` (e.g. ``get_model("prior-raft")``; run in eval mode, restored afterwards).
         image1: first frame, ``(3, H, W)`` or ``(B, 3, H, W)`` tensor (any size, any real dtype).
         image2: second frame, same shape.
         iters: refinement iterations.
-        orthogonal: also return PriOr-RAFT's orthogonal-branch flow (view-B pixels).
+        orthogonal: also return a dual-view model's second-branch flow (view-B pixels).
         fit: ``"resize"`` or ``"pad"`` (see the module docstring); default ``"resize"`` for the
             spherical geometry and ``"pad"`` for the official one. ``"pad"`` falls back to
             ``"resize"`` below the model's minimum size.
@@ -120,15 +114,17 @@ def estimate_flow(
     if image1.dim() != 4 or image1.shape[1] != 3 or image1.shape != image2.shape:
         raise ValueError(f"images must both be (3, H, W) or (B, 3, H, W) with equal shapes, got "
                          f"{tuple(image1.shape)} and {tuple(image2.shape)}")
+    if orthogonal and not getattr(model, "dual_view", False):
+        raise ValueError(f"orthogonal=True needs a dual-view model (e.g. prior-raft), got {type(model).__name__}")
     device = next(model.parameters()).device
     image1, image2 = image1.to(device).float(), image2.to(device).float()
     H, W = image1.shape[-2:]
-    geometry = getattr(model, "geometry", "spherical")
+    geometry = model.geometry
     if fit is None:
-        fit = "resize" if geometry == "spherical" else "pad"
+        fit = "resize" if geometry.name == "spherical" else "pad"
     if fit not in FITS:
         raise ValueError(f"fit must be one of {FITS}, got {fit!r}")
-    m = min_image_size(geometry)
+    m = geometry.min_size
     if fit == "pad" and (-(-H // 8) * 8 < m or -(-W // 8) * 8 < m):
         fit = "resize"
     size = valid_size(H, W, geometry)
@@ -139,11 +135,8 @@ def estimate_flow(
             (a, (top, left)), (b, _) = pad_erp_to_multiple(image1), pad_erp_to_multiple(image2)
         else:
             a, b = resize_erp(image1, size), resize_erp(image2, size)
-        if isinstance(model, PriorRAFT):
-            out = model.forward_all(a, b, iters=iters)
-            flows = [out.flows_primitive[-1], out.flows_orthogonal[-1]]
-        else:
-            flows = [model(a, b, iters=iters, test_mode=True)[1]]
+        out = model.forward_all(a, b, iters=iters, upsample="last")
+        flows = [out.flows_primitive[-1]] + ([out.flows_orthogonal[-1]] if orthogonal else [])
     finally:
         model.train(was_training)
     if fit == "pad":
@@ -153,8 +146,6 @@ def estimate_flow(
     if single:
         flows = [f[0] for f in flows]
     if orthogonal:
-        if len(flows) < 2:
-            raise ValueError("orthogonal=True needs a PriorRAFT model")
         return flows[0], flows[1]
     return flows[0]
 
@@ -180,7 +171,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = argparse.ArgumentParser(
         prog="spherekit flow", formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="Estimate optical flow between two ERP panoramas with PriOr-RAFT (or RAFT).",
+        description="Estimate optical flow between two ERP panoramas with a flow model (PriOr-RAFT by default; "
+                    "see --model).",
         epilog="example:\n  spherekit flow frame1.png frame2.png flow.flo --checkpoint prior_raft_city.pth")
     parser.add_argument("image1")
     parser.add_argument("image2")
@@ -190,11 +182,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--fit", choices=FITS, default=None,
                         help="bring the images to a valid size by resizing (default, spherical geometry) or by "
                              "padding to multiples of 8 (default for --geometry official)")
-    parser.add_argument("--model", choices=("prior-raft", "raft"), default="prior-raft")
-    parser.add_argument("--geometry", choices=("spherical", "official"), default="spherical")
+    add_model_arguments(parser)
     parser.add_argument("--iters", type=int, default=12)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
-    parser.add_argument("--orthogonal", metavar="OUT_B", help="also write the orthogonal-branch flow (view-B pixels)")
+    parser.add_argument("--orthogonal", metavar="OUT_B",
+                        help="also write the second-branch flow of a dual-view model (view-B pixels)")
     parser.add_argument("--png", metavar="OUT_PNG", help="also write the colour coding of the flow (spherekit.viz)")
     parser.add_argument("--force", action="store_true", help="overwrite existing output files")
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
@@ -204,9 +196,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     for p in outputs + ([Path(args.png)] if args.png else []):
         if p.exists() and not args.force:
             raise FileExistsError(f"{p} exists (use --force to overwrite)")
-    if args.orthogonal and args.model == "raft":
-        raise ValueError("--orthogonal needs --model prior-raft")
-    model = (PriorRAFT if args.model == "prior-raft" else RAFT)(geometry=args.geometry)
+    model = build_model(parser, args)
+    if args.orthogonal and not model.dual_view:
+        parser.error(f"--orthogonal needs a dual-view model; {args.model!r} has a single view")
     if args.checkpoint:
         load_checkpoint(model, args.checkpoint)
     else:

@@ -1,11 +1,11 @@
-"""Convolutions and padding that know the ERP seam.
+"""Convolutions that know the ERP seam, and RAFT's convex upsampling.
 
-:class:`ERPConv2d` is a drop-in ``nn.Conv2d`` (same parameters, same
-``state_dict`` keys) whose horizontal padding can be switched from zeros (the
-official networks) to circular (the sphere is periodic in longitude). Vertical
-padding stays zero in both modes: the trained weights expect it, and the rows
-beyond a pole are handled exactly where it matters geometrically (sampling and
-flow upsampling, see :func:`pad_erp`).
+`ERPConv2d` is a drop-in `nn.Conv2d` (same parameters, same `state_dict` keys)
+whose horizontal padding can be switched from zeros (the official networks) to
+circular (the sphere is periodic in longitude; `set_circular`). Vertical padding
+stays zero in both modes: the trained weights expect it, and the rows beyond a
+pole are handled exactly where it matters geometrically (sampling and flow
+upsampling, `spherekit.sampling.pad_erp`).
 """
 
 from __future__ import annotations
@@ -14,96 +14,76 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from .sampler import fold_rows
-
-__all__ = ["ERPConv2d", "set_circular", "pad_erp"]
+__all__ = ["ERPConv2d", "set_circular", "convex_upsample"]
 
 
 class ERPConv2d(nn.Conv2d):
-    """``nn.Conv2d`` with optional circular horizontal padding (``circular`` attribute, default off).
+    """`nn.Conv2d` with optional circular horizontal padding (`circular` attribute, default off).
 
-    With ``circular=True`` the input ``(N, C, H, W)`` is padded by ``padding[1]``
-    columns wrapped from the other side of the seam and by ``padding[0]`` zero
-    rows, then convolved without padding; otherwise it is exactly ``nn.Conv2d``.
+    With `circular=True` the columns beyond the seam are the columns on its other side
+    (rows are still zero padded). The convolution runs once with zero padding and the
+    few output columns that read across the seam are recomputed from a strip of
+    `2 padding + kernel` columns around it, so no padded copy of the input is made (the
+    copy costs 10-15% of a full-resolution convolution and as much memory as its input).
+    Otherwise it is exactly `nn.Conv2d`.
     """
 
     circular: bool = False
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:  # noqa: D102
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
         ph, pw = self.padding if isinstance(self.padding, tuple) else (self.padding, self.padding)
+        out = super().forward(x)
         if not self.circular or pw == 0:
-            return super().forward(x)
-        if pw > x.shape[-1]:
-            raise ValueError(f"circular padding of {pw} columns needs width >= {pw}, got {x.shape[-1]}")
-        x = torch.cat([x[..., -pw:], x, x[..., :pw]], dim=-1)
-        if ph:
-            x = F.pad(x, (0, 0, ph, ph))
-        return F.conv2d(x, self.weight, self.bias, self.stride, 0, self.dilation, self.groups)
+            return out
+        W = x.shape[-1]
+        if pw > W:
+            raise ValueError(f"circular padding of {pw} columns needs width >= {pw}, got {W}")
+        s, k, dil = self.stride[1], self.kernel_size[1], self.dilation[1]
+        Wo = out.shape[-1]
+        reach = dil * (k - 1) - pw  # output j reads input columns s*j - pw .. s*j + reach
+        left = min(Wo, -(-pw // s))  # outputs 0 .. left-1 read columns < 0
+        right = min(Wo, max(left, -(-(W - reach) // s)))  # outputs right .. Wo-1 read columns >= W
+
+        def strip(j0: int, j1: int) -> torch.Tensor:
+            """Outputs j0 .. j1-1 from the input columns they read, taken modulo W."""
+            cols = torch.arange(s * j0 - pw, s * (j1 - 1) + reach + 1, device=x.device) % W
+            return F.conv2d(x.index_select(-1, cols), self.weight, self.bias, self.stride, (ph, 0), self.dilation,
+                            self.groups)
+
+        n_right = Wo - right
+        if n_right and left and s * Wo == W:  # output j + Wo reads the columns of j shifted by W: one strip
+            both = strip(right, Wo + left)
+            out[..., right:] = both[..., :n_right]
+            out[..., :left] = both[..., n_right:]
+            return out
+        if n_right:
+            out[..., right:] = strip(right, Wo)
+        if left:
+            out[..., :left] = strip(0, left)
+        return out
 
 
 def set_circular(module: nn.Module, circular: bool) -> None:
-    """Switch circular horizontal padding on or off for every :class:`ERPConv2d` in ``module``."""
+    """Switch circular horizontal padding on or off for every `ERPConv2d` in `module`."""
     for m in module.modules():
         if isinstance(m, ERPConv2d):
             m.circular = circular
 
 
-#: the two geometry modes of the flow networks
-GEOMETRIES = ("spherical", "official")
+def convex_upsample(flow: torch.Tensor, mask: torch.Tensor, neighbours: torch.Tensor | None = None) -> torch.Tensor:
+    """Upsample a 1/8-resolution flow `(B, 2, h, w)` to `(B, 2, 8h, 8w)` by RAFT's learned convex combination.
 
-
-class GeometrySwitch:
-    """Mixin of the flow networks: the ``geometry`` switch and frozen BatchNorm, shared by RAFT and PriOr-RAFT.
-
-    Subclasses set ``GEOMETRIES`` and may extend :meth:`_geometry_changed`.
+    Args:
+        flow: flow in 1/8-resolution pixels (the result is in full-resolution pixels, x8).
+        mask: `(B, 9*64, h, w)` logits.
+        neighbours: `8 * flow` padded by one pixel on every side, `(B, 2, h+2, w+2)`; default
+            zero padding (RAFT). A sphere geometry pads across the seam and the poles.
     """
-
-    GEOMETRIES: tuple[str, ...] = GEOMETRIES
-    geometry: str
-
-    def set_geometry(self, geometry: str) -> None:
-        """Switch between ``"spherical"`` and ``"official"`` geometry (parameters unchanged)."""
-        if geometry not in self.GEOMETRIES:
-            raise ValueError(f"geometry must be one of {self.GEOMETRIES}, got {geometry!r}")
-        self.geometry = geometry
-        self._geometry_changed()
-        set_circular(self, geometry == "spherical")  # type: ignore[arg-type]
-
-    def _geometry_changed(self) -> None:
-        """Hook for geometry-dependent submodules (called before the padding switch)."""
-
-    def freeze_bn(self) -> None:
-        """Put every BatchNorm in eval mode (as the official fine-tuning does)."""
-        for m in self.modules():  # type: ignore[attr-defined]
-            if isinstance(m, (nn.BatchNorm2d, nn.SyncBatchNorm)):
-                m.eval()
-
-
-def pad_erp(x: torch.Tensor, pad: int, vector: bool = False) -> torch.Tensor:
-    """Pad ERP maps ``(N, C, H, W)`` by ``pad`` pixels on every side, across the seam and the poles.
-
-    Columns wrap; the ``k``-th row beyond a pole is the ``k``-th row inside it
-    shifted by ``W / 2`` (interpolated for odd ``W``). With ``vector=True`` the
-    map is a tangent vector field in pixel units (a flow ``(du, dv)``): crossing
-    a pole reverses both the east and the north directions, so the padded rows
-    are negated.
-    """
-    N, C, H, W = x.shape
-    dev = x.device
-    rows = torch.arange(-pad, H + pad, device=dev)
-    row, shift = fold_rows(rows, H, W)
-    cols = torch.arange(-pad, W + pad, device=dev, dtype=torch.float32)
-    xs = cols[None, :] + shift[:, None]  # (Hp, Wp)
-    x0 = torch.floor(xs)
-    fx = (xs - x0).to(x.dtype)
-    x0 = x0.long()
-    c0 = torch.remainder(x0, W)
-    c1 = torch.remainder(x0 + 1, W)
-    sel = x[:, :, row, :]  # (N, C, Hp, W)
-    v0 = torch.gather(sel, 3, c0.expand(N, C, -1, -1))
-    v1 = torch.gather(sel, 3, c1.expand(N, C, -1, -1))
-    out = v0 * (1 - fx) + v1 * fx
-    if vector:
-        sign = torch.where(shift > 0, -1.0, 1.0).to(x.dtype).view(1, 1, -1, 1)
-        out = out * sign
-    return out
+    N, _, H, W = flow.shape
+    mask = torch.softmax(mask.float().view(N, 1, 9, 8, 8, H, W), dim=2)
+    if neighbours is None:
+        up = F.unfold(8 * flow, [3, 3], padding=1)
+    else:
+        up = F.unfold(neighbours, [3, 3], padding=0)
+    up = torch.sum(mask * up.view(N, 2, 9, 1, 1, H, W), dim=2)
+    return up.permute(0, 1, 4, 2, 5, 3).reshape(N, 2, 8 * H, 8 * W)

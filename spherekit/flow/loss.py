@@ -4,13 +4,14 @@ Per iteration ``i`` of ``N`` the L1 flow error ``|du| + |dv|`` (pixels) is
 weighted per pixel and the iterations by ``gamma ** (N - i - 1)``. Pixel
 weights (``weighting``):
 
-* ``"area"`` (spherekit): each pixel's solid angle (exact row integral
-  ``sin φ_top − sin φ_bottom``), normalised to sum 1 over the *valid* pixels of
-  each image; the loss is the batch mean (so it is an area-weighted mean error
-  per image, independent of batch size and of the number of valid pixels);
-* ``"official"``: ``cos(latitude)`` at pixel centres normalised to sum 1 over the
-  whole image, invalid pixels dropped without renormalising, summed over the
-  batch (the official ``uniform_loss``);
+* ``"area"`` (spherekit): each pixel's solid angle (`spherekit.pixel_weights`),
+  normalised to sum 1 over the *valid* pixels of each image; the loss is the
+  batch mean (so it is an area-weighted mean error per image, independent of
+  batch size and of the number of valid pixels);
+* ``"official"``: the same weights normalised to sum 1 over the whole image (they
+  equal the official ``cos(latitude)`` mask to float32 rounding), invalid pixels
+  dropped without renormalising, summed over the batch (the official
+  ``uniform_loss``);
 * ``"uniform"``: RAFT's plain mean over all valid pixels and both components.
 
 Pixels are valid where ``valid >= 0.5`` and ``|flow_gt| < max_flow``.
@@ -18,37 +19,26 @@ Pixels are valid where ``valid >= 0.5`` and ``|flow_gt| < max_flow``.
 
 from __future__ import annotations
 
-import math
+from typing import Any
 
 import torch
 
-from .geometry import ortho_rotation, rotate_erp_torch, rotate_flow_torch
-from .official_geometry import official_flo_rotate, official_rotation_x, official_samplegrid
+from .._cache import LRUCache
+from ..area import pixel_weights
+from .geometry import Geometry, resolve_geometry
+from .official_geometry import OfficialPriorGeometry
 
-__all__ = ["pixel_weights", "sequence_loss", "prior_sequence_loss", "orthogonal_ground_truth"]
+__all__ = ["sequence_loss", "prior_sequence_loss", "orthogonal_ground_truth", "WEIGHTINGS"]
 
 WEIGHTINGS = ("area", "official", "uniform")
 
+#: pixel weights per size, device and dtype
+_WEIGHTS: LRUCache[torch.Tensor] = LRUCache(8)
 
-def pixel_weights(H: int, W: int, weighting: str, device: torch.device | str = "cpu") -> torch.Tensor:
-    """Per-pixel weights ``(H, W)`` float32.
 
-    ``"area"``: solid angles (sum 4π); ``"official"``: cos(latitude) / sum (sum 1);
-    ``"uniform"``: ones.
-    """
-    if weighting == "uniform":
-        return torch.ones(H, W, device=device)
-    n = torch.arange(H, dtype=torch.float64, device=device)
-    if weighting == "area":
-        top = math.pi / 2 - math.pi * n / H
-        bottom = math.pi / 2 - math.pi * (n + 1) / H
-        row = (2 * math.pi / W) * (torch.sin(top) - torch.sin(bottom))
-        return row[:, None].expand(H, W).float().contiguous()
-    if weighting == "official":
-        lat = math.pi / 2 - math.pi * (n + 0.5) / H
-        m = torch.cos(lat)[:, None].expand(H, W)
-        return (m / m.sum()).float().contiguous()
-    raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
+def _pixel_weights(H: int, W: int, like: torch.Tensor) -> torch.Tensor:
+    key = (H, W, str(like.device), like.dtype)
+    return _WEIGHTS.get(key, lambda: pixel_weights(H, W, like=like, dtype=like.dtype))
 
 
 def _check_flow(t: object, name: str) -> torch.Tensor:
@@ -94,6 +84,8 @@ def sequence_loss(
     for i, p in enumerate(flow_preds):
         if _check_flow(p, f"flow_preds[{i}]").shape != flow_gt.shape:
             raise ValueError(f"flow_preds[{i}] has shape {tuple(p.shape)}, flow_gt {tuple(flow_gt.shape)}")
+    if weighting not in WEIGHTINGS:
+        raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
     B, _, H, W = flow_gt.shape
     if valid is None:
         valid = torch.ones(B, H, W, device=flow_gt.device)
@@ -101,14 +93,12 @@ def sequence_loss(
         raise ValueError(f"valid must have shape {(B, H, W)}, got {tuple(valid.shape)}")
     mag = torch.sum(flow_gt**2, dim=1).sqrt()
     mask = ((valid >= 0.5) & (mag < max_flow)).to(flow_gt.dtype)
-    wpix = pixel_weights(H, W, weighting, flow_gt.device).to(flow_gt.dtype)
-    if weighting == "area":
-        wm = mask * wpix
-        wm = wm / wm.sum(dim=(1, 2), keepdim=True).clamp_min(torch.finfo(wm.dtype).tiny)
-    elif weighting == "official":
-        wm = mask * wpix
-    else:
+    if weighting == "uniform":
         wm = mask
+    else:
+        wm = mask * _pixel_weights(H, W, flow_gt)
+        if weighting == "area":
+            wm = wm / wm.sum(dim=(1, 2), keepdim=True).clamp_min(torch.finfo(wm.dtype).tiny)
     n = len(flow_preds)
     loss = flow_gt.new_zeros(())
     for i, pred in enumerate(flow_preds):
@@ -132,34 +122,25 @@ def sequence_loss(
 
 
 def orthogonal_ground_truth(
-    flow_gt: torch.Tensor, valid: torch.Tensor | None = None, geometry: str = "spherical"
+    flow_gt: torch.Tensor, valid: torch.Tensor | None = None, geometry: str | Geometry = "spherical",
+    view: Any = "x90",
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Ground truth of the orthogonal branch: the primitive flow expressed in view B.
+    """Ground truth of a dual-view model's second branch: the primitive flow expressed in view B.
 
     Args:
         flow_gt: ``(B, 2, H, W)`` primitive-view flow (pixels).
         valid: ``(B, H, W)`` primitive-view mask, or ``None``.
-        geometry: ``"spherical"``: exact conversion; valid where the rotated mask is
-            (bilinearly) fully valid. ``"official"``: the official ``flo_A2B`` and
-            ``valid_B = |du|, |dv| < 1000`` (the primitive mask is ignored, as there).
+        geometry: ``"spherical"``: exact conversion (``spherekit.convert_flow``); valid where the
+            rotated mask is (bilinearly) fully valid. ``"official"``: the official ``flo_A2B`` and
+            ``valid_B = |du|, |dv| < 1000`` (the primitive mask is ignored, as there). Or a ``Geometry``.
+        view: the second view (``"x90"``, ``"x45"``, ``"y90"`` or a ``(3, 3)`` rotation).
 
     Returns:
         ``(flow_gt_B, valid_B)``, ``(B, 2, H, W)`` and ``(B, H, W)`` float.
     """
     flow_gt = _check_flow(flow_gt, "flow_gt")
-    B, _, H, W = flow_gt.shape
-    if geometry == "official":
-        r = official_rotation_x(-math.pi / 2, flow_gt.device)
-        fb = official_flo_rotate(flow_gt.float(), official_samplegrid(B, H, W, r.T), official_samplegrid(B, H, W, r))
-        return fb, ((fb[:, 0].abs() < 1000) & (fb[:, 1].abs() < 1000)).float()
-    if geometry != "spherical":
-        raise ValueError(f"geometry must be 'spherical' or 'official', got {geometry!r}")
-    r_o = ortho_rotation(flow_gt.device)
-    fb = rotate_flow_torch(flow_gt, r_o)
-    ok = torch.isfinite(fb).all(1)
-    if valid is not None:
-        ok = ok & (rotate_erp_torch(valid[:, None].to(flow_gt.dtype), r_o)[:, 0] > 0.999)
-    return torch.nan_to_num(fb), ok.float()
+    g = resolve_geometry(geometry, official=OfficialPriorGeometry)
+    return g.second_view_ground_truth(flow_gt, valid, g.check_view(view))
 
 
 def prior_sequence_loss(
@@ -172,16 +153,17 @@ def prior_sequence_loss(
     gamma: float = 0.8,
     max_flow: float = 400.0,
     weighting: str = "area",
-    geometry: str = "spherical",
+    geometry: str | Geometry = "spherical",
+    view: Any = "x90",
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """PriOr-RAFT's loss: :func:`sequence_loss` of both branches, summed (metrics prefixed ``A-`` / ``B-``).
 
     The orthogonal ground truth and mask are derived with
-    :func:`orthogonal_ground_truth` (``geometry``) unless given.
+    :func:`orthogonal_ground_truth` (``geometry``, ``view``) unless given.
     """
     if flow_gt_orthogonal is None:
         with torch.no_grad():
-            flow_gt_orthogonal, vb = orthogonal_ground_truth(flow_gt, valid, geometry)
+            flow_gt_orthogonal, vb = orthogonal_ground_truth(flow_gt, valid, geometry, view)
         if valid_orthogonal is None:
             valid_orthogonal = vb
     loss_a, m_a = sequence_loss(preds_primitive, flow_gt, valid, gamma, max_flow, weighting)

@@ -1,12 +1,13 @@
-"""Train PriOr-RAFT (or RAFT) with the official recipe (``spherekit train``).
+"""Train any registered flow model with the official recipe (``spherekit train --model NAME``).
 
 The recipe of the official ``train_flow.py``: AdamW (lr 2e-5, weight decay
 5e-5, eps 1e-8), one-cycle linear schedule over ``steps + 100`` with 5 % warm-up,
 gradient clipping at 1.0, 12 iterations, ``gamma = 0.8``, both branches' losses
-summed, BatchNorm frozen when fine-tuning, optional image noise and CUDA mixed
-precision. Batches are :mod:`spherekit.data` sample dicts; the orthogonal
-ground truth is taken from the batch (``flow_orthogonal``) or converted with the
-model's geometry (:func:`~spherekit.flow.loss.orthogonal_ground_truth`).
+summed (dual-view models), BatchNorm frozen when fine-tuning, optional image noise
+and CUDA mixed precision. Batches are :mod:`spherekit.data` sample dicts; the loss
+is the model's (``FlowModel.loss``): for dual-view models the orthogonal ground
+truth is taken from the batch (``flow_orthogonal``) or converted with the model's
+geometry and view (:func:`~spherekit.flow.loss.orthogonal_ground_truth`).
 
 Multi-GPU: the same script under ``torchrun`` (``torchrun --nproc_per_node=N -m
 spherekit.flow.train ...``) wraps the model in ``DistributedDataParallel`` (NCCL on
@@ -32,14 +33,8 @@ from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 
 from .checkpoint import load_checkpoint
-from .loss import (
-    WEIGHTINGS,
-    orthogonal_ground_truth,
-    prior_sequence_loss,
-    sequence_loss,
-)
-from .prior_raft import PriorRAFT
-from .raft import RAFT
+from .cli_args import add_model_arguments, build_model
+from .loss import WEIGHTINGS
 
 __all__ = ["TrainConfig", "fetch_optimizer", "main", "train", "train_step"]
 
@@ -134,20 +129,12 @@ def train_step(
         std = float(rng.uniform(0.0, 5.0))
         im1 = (im1 + std * torch.randn_like(im1)).clamp(0.0, 255.0)
         im2 = (im2 + std * torch.randn_like(im2)).clamp(0.0, 255.0)
+    gt_b = _batch(batch["flow_orthogonal"], 3, device).float() if "flow_orthogonal" in batch else None
+    vb = _batch(batch["valid_orthogonal"], 2, device).float() if "valid_orthogonal" in batch else None
     optimizer.zero_grad(set_to_none=True)
-    if isinstance(core, PriorRAFT):
-        if "flow_orthogonal" in batch:
-            gt_b = _batch(batch["flow_orthogonal"], 3, device).float()
-            vb = _batch(batch["valid_orthogonal"], 2, device).float() if "valid_orthogonal" in batch else None
-        else:
-            with torch.no_grad():
-                gt_b, vb = orthogonal_ground_truth(gt, valid, core.geometry)
-        preds_a, preds_b = model(im1, im2, iters=cfg.iters)
-        loss, metrics = prior_sequence_loss(preds_a, preds_b, gt, valid, gt_b, vb, gamma=cfg.gamma,
-                                            weighting=cfg.weighting)
-    else:
-        loss, metrics = sequence_loss(model(im1, im2, iters=cfg.iters), gt, valid, gamma=cfg.gamma,
-                                      weighting=cfg.weighting)
+    outputs = model(im1, im2, iters=cfg.iters)  # through the DDP wrapper, if any
+    loss, metrics = core.loss(outputs, gt, valid, gamma=cfg.gamma, weighting=cfg.weighting,
+                              flow_gt_orthogonal=gt_b, valid_orthogonal=vb)
     if not torch.isfinite(loss):
         raise FloatingPointError(f"non-finite training loss {loss.item()}")
     scaler.scale(loss).backward()
@@ -174,7 +161,7 @@ def train(
     the next step with the same schedule (the loader starts a new pass).
 
     Args:
-        model: :class:`PriorRAFT` or :class:`RAFT` on its target device, or one wrapped in
+        model: a ``FlowModel`` (e.g. ``get_model("prior-raft")``) on its target device, or one wrapped in
             ``DistributedDataParallel`` (then only rank 0 writes checkpoints, which hold the
             bare network's state dict).
         loader: batches of sample dicts (re-iterated until ``cfg.steps`` steps ran; a
@@ -271,7 +258,7 @@ def _init_distributed(device: str) -> tuple[int, int, str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``spherekit train --dataset mpf --root DIR --save-dir checkpoints [--restore-ckpt raft-things.pth]``.
+    """``spherekit train --dataset mpf --root DIR --save-dir checkpoints [--model NAME] [--restore-ckpt raft-things.pth]``.
 
     Under ``torchrun --nproc_per_node=N -m spherekit.flow.train ...`` every process trains
     a ``DistributedDataParallel`` replica on its shard of the data (``--batch-size`` per
@@ -279,7 +266,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = argparse.ArgumentParser(
         prog="spherekit train", formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="Train PriOr-RAFT (or RAFT) on a panoramic flow dataset with the official recipe.",
+        description="Train a flow model (PriOr-RAFT by default; see --model) on a panoramic flow dataset with the "
+                    "official recipe.",
         epilog="examples:\n  spherekit train --dataset mpf --root data/MPF --scene City "
                "--restore-ckpt raft-things.pth --save-dir ckpt/city\n"
                "  torchrun --nproc_per_node=4 -m spherekit.flow.train --dataset mpf --root data/MPF "
@@ -292,8 +280,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--split", default="train")
     parser.add_argument("--size", type=int, default=256, help="synthetic: ERP height (width 2H, a multiple of 8)")
     parser.add_argument("--synthetic-length", type=int, default=10_000, help="synthetic: number of distinct pairs")
-    parser.add_argument("--model", choices=("prior-raft", "raft"), default="prior-raft")
-    parser.add_argument("--geometry", choices=("spherical", "official"), default="spherical")
+    add_model_arguments(parser)
     parser.add_argument("--restore-ckpt", default=None, help="PriOr-RAFT checkpoint or RAFT FlyingThings weights")
     parser.add_argument("--save-dir", required=True)
     parser.add_argument("--resume", default=None, help="continue from a training state (SAVE_DIR/state.pth)")
@@ -336,8 +323,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     loader = torch.utils.data.DataLoader(ds, batch_size=args.batch_size, shuffle=sampler is None, sampler=sampler,
                                          drop_last=True, num_workers=args.num_workers,
                                          persistent_workers=args.num_workers > 0)
-    model = (PriorRAFT if args.model == "prior-raft" else RAFT)(geometry=args.geometry,
-                                                                 mixed_precision=args.mixed_precision)
+    model = build_model(parser, args, mixed_precision=args.mixed_precision)
     if args.restore_ckpt:
         report = load_checkpoint(model, args.restore_ckpt)
         if main_rank:
@@ -358,7 +344,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from tqdm.auto import tqdm
 
     bar = tqdm(total=args.steps, disable=not main_rank, desc="train", dynamic_ncols=True)
-    csv_file = open(args.csv, "a", newline="") if args.csv and main_rank else None  # noqa: SIM115
+    csv_file = open(args.csv, "a", newline="") if args.csv and main_rank else None
     writer: Any = None
 
     def log(step: int, m: dict[str, float]) -> None:

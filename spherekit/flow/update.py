@@ -1,8 +1,17 @@
-"""RAFT update block: motion encoder, separable ConvGRU, flow and mask heads.
+"""RAFT's update block and its parts: motion encoder, separable ConvGRU, flow and mask heads.
 
-Shapes at 1/8 resolution ``(B, ., h, w)``; parameter layout equals the official
-``core/update.py`` (``BasicUpdateBlock``), which PriOr-RAFT uses unchanged for
-its orthogonal branch (``update_block``) and RAFT for its only branch.
+Shapes at 1/8 resolution `(B, ., h, w)`; parameter layout equals the official
+`core/update.py` (`BasicUpdateBlock`), which PriOr-RAFT uses unchanged for its
+orthogonal branch (`update_block`) and, with ODDC's dual-view motion encoder,
+for its primitive branch (`ODDC`).
+
+`UpdateBlock` is the interface the iterative drivers use: an `encoder` (the
+motion encoder, `encoder(flow, corr)` → motion features) and `update(net, inp,
+motion, attention)` (everything after it). Block constructors take
+`encoder=None`: a dual-branch model builds its primitive branch as a copy of
+the base block with ODDC's dual-view motion encoder
+(`spherekit.flow.oddc.ODDCMotionEncoder`). Blocks that use an attention map
+computed once from the context features (GMA, SKFlow) read it from `attention`.
 """
 
 from __future__ import annotations
@@ -13,11 +22,11 @@ import torch.nn.functional as F
 
 from .layers import ERPConv2d
 
-__all__ = ["FlowHead", "SepConvGRU", "BasicMotionEncoder", "BasicUpdateBlock", "mask_head"]
+__all__ = ["FlowHead", "SepConvGRU", "BasicMotionEncoder", "UpdateBlock", "BasicUpdateBlock", "mask_head"]
 
 
 class FlowHead(nn.Module):
-    """Two 3x3 convolutions: hidden state ``(B, input_dim, h, w)`` → flow update ``(B, 2, h, w)`` (1/8-res px)."""
+    """Two 3x3 convolutions: hidden state `(B, input_dim, h, w)` → flow update `(B, 2, h, w)` (1/8-res px)."""
 
     def __init__(self, input_dim: int = 128, hidden_dim: int = 256) -> None:
         super().__init__()
@@ -25,7 +34,7 @@ class FlowHead(nn.Module):
         self.conv2 = ERPConv2d(hidden_dim, 2, 3, padding=1)
         self.relu = nn.ReLU(inplace=True)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:  # noqa: D102
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.conv2(self.relu(self.conv1(x)))
 
 
@@ -33,8 +42,8 @@ class SepConvGRU(nn.Module):
     """ConvGRU with a horizontal (1x5) then a vertical (5x1) pass.
 
     Args:
-        hidden_dim: channels of the hidden state ``h``.
-        input_dim: channels of the input ``x``.
+        hidden_dim: channels of the hidden state `h`.
+        input_dim: channels of the input `x`.
     """
 
     def __init__(self, hidden_dim: int = 128, input_dim: int = 192 + 128) -> None:
@@ -56,13 +65,13 @@ class SepConvGRU(nn.Module):
         return (1 - z) * h + z * q
 
     def forward(self, h: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-        """Update hidden state ``h (B, hidden, h, w)`` with input ``x (B, input, h, w)``."""
+        """Update hidden state `h (B, hidden, h, w)` with input `x (B, input, h, w)`."""
         h = self._step(h, x, self.convz1, self.convr1, self.convq1)
         return self._step(h, x, self.convz2, self.convr2, self.convq2)
 
 
 class BasicMotionEncoder(nn.Module):
-    """Encode cost-volume lookups ``(B, levels*(2r+1)^2, h, w)`` and flow ``(B, 2, h, w)`` into 128 channels.
+    """Encode cost-volume lookups `(B, levels*(2r+1)^2, h, w)` and flow `(B, 2, h, w)` into 128 channels.
 
     The last two output channels are the flow itself.
     """
@@ -76,7 +85,7 @@ class BasicMotionEncoder(nn.Module):
         self.convf2 = ERPConv2d(128, 64, 3, padding=1)
         self.conv = ERPConv2d(64 + 192, 128 - 2, 3, padding=1)
 
-    def forward(self, flow: torch.Tensor, corr: torch.Tensor) -> torch.Tensor:  # noqa: D102
+    def forward(self, flow: torch.Tensor, corr: torch.Tensor) -> torch.Tensor:
         cor = F.relu(self.convc2(F.relu(self.convc1(corr))))
         flo = F.relu(self.convf2(F.relu(self.convf1(flow))))
         out = F.relu(self.conv(torch.cat([cor, flo], dim=1)))
@@ -84,7 +93,7 @@ class BasicMotionEncoder(nn.Module):
 
 
 def mask_head(hidden_dim: int = 128) -> nn.Sequential:
-    """Convex-upsampling mask head: ``(B, hidden, h, w)`` → ``(B, 9*64, h, w)`` logits (scaled by 0.25 by callers)."""
+    """Convex-upsampling mask head: `(B, hidden, h, w)` → `(B, 9*64, h, w)` logits (scaled by 0.25 by callers)."""
     return nn.Sequential(
         ERPConv2d(hidden_dim, 256, 3, padding=1),
         nn.ReLU(inplace=True),
@@ -92,25 +101,59 @@ def mask_head(hidden_dim: int = 128) -> nn.Sequential:
     )
 
 
-class BasicUpdateBlock(nn.Module):
-    """RAFT's update block.
+class UpdateBlock(nn.Module):
+    """The update-block interface of the iterative drivers.
 
-    ``forward(net, inp, corr, flow)`` → ``(net, mask, delta_flow)``: new hidden state
-    ``(B, 128, h, w)``, upsampling mask logits ``(B, 576, h, w)`` (x0.25) and flow
-    update ``(B, 2, h, w)`` in 1/8-resolution pixels.
+    Subclasses register `encoder` (the motion encoder) and implement `update`. Calling the
+    block runs `update(net, inp, encoder(flow, corr), attention)`.
     """
 
-    def __init__(self, hidden_dim: int = 128, corr_levels: int = 4, corr_radius: int = 4) -> None:
+    encoder: nn.Module
+
+    def forward(
+        self, net: torch.Tensor, inp: torch.Tensor, corr: torch.Tensor, flow: torch.Tensor,
+        attention: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """`(net, mask, delta_flow)` from the hidden state, the context, the cost lookup and the current flow."""
+        return self.update(net, inp, self.encoder(flow, corr), attention)
+
+    def update(
+        self, net: torch.Tensor, inp: torch.Tensor, motion: torch.Tensor, attention: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Everything after the motion encoder: new hidden state, mask logits (x0.25) and flow update."""
+        raise NotImplementedError
+
+
+class BasicUpdateBlock(UpdateBlock):
+    """RAFT's update block.
+
+    `forward(net, inp, corr, flow)` → `(net, mask, delta_flow)`: new hidden state
+    `(B, 128, h, w)`, upsampling mask logits `(B, 576, h, w)` (x0.25) and flow update
+    `(B, 2, h, w)` in 1/8-resolution pixels. It takes no attention map.
+
+    Args:
+        hidden_dim: channels of the hidden state.
+        corr_levels: pyramid levels of the cost lookup.
+        corr_radius: window radius of the cost lookup.
+        context_dim: channels of the context features (default `hidden_dim`).
+        encoder: the motion encoder (default RAFT's `BasicMotionEncoder`; any module whose
+            output has 128 channels, e.g. ODDC's dual-view encoder).
+    """
+
+    def __init__(self, hidden_dim: int = 128, corr_levels: int = 4, corr_radius: int = 4,
+                 context_dim: int | None = None, encoder: nn.Module | None = None) -> None:
         super().__init__()
-        self.encoder = BasicMotionEncoder(corr_levels, corr_radius)
-        self.gru = SepConvGRU(hidden_dim=hidden_dim, input_dim=128 + hidden_dim)
+        self.encoder = encoder if encoder is not None else BasicMotionEncoder(corr_levels, corr_radius)
+        cdim = hidden_dim if context_dim is None else context_dim
+        self.gru = SepConvGRU(hidden_dim=hidden_dim, input_dim=128 + cdim)
         self.flow_head = FlowHead(hidden_dim, hidden_dim=256)
         self.mask = mask_head(hidden_dim)
 
-    def forward(
-        self, net: torch.Tensor, inp: torch.Tensor, corr: torch.Tensor, flow: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:  # noqa: D102
-        motion = self.encoder(flow, corr)
+    def update(
+        self, net: torch.Tensor, inp: torch.Tensor, motion: torch.Tensor, attention: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        if attention is not None:
+            raise ValueError("BasicUpdateBlock takes no attention map (a GMA-style block does)")
         net = self.gru(net, torch.cat([inp, motion], dim=1))
         delta_flow = self.flow_head(net)
         mask = 0.25 * self.mask(net)

@@ -6,8 +6,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from spherekit.flow import RAFT, PriorRAFT, load_checkpoint  # noqa: E402
-from spherekit.flow.checkpoint import unwrap_state_dict  # noqa: E402
+from spherekit.flow import RAFT, PriorRAFT, load_checkpoint
+from spherekit.flow.checkpoint import unwrap_state_dict
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +40,7 @@ def test_prior_raft_checkpoint_variants(tmp_path, source: PriorRAFT, wrap: str) 
     target = PriorRAFT(geometry="official")
     report = load_checkpoint(target, path)
     assert len(report.loaded) == 217 and not report.missing and not report.unexpected and not report.copied
-    assert report.source == "prior_raft"
+    assert report.source == "dual-view"
     assert _same(source, target)
 
 
@@ -61,7 +61,7 @@ def test_raft_things_into_prior_raft(tmp_path) -> None:
     prior = PriorRAFT()
     enc_before = {k: v.clone() for k, v in prior.ODDC.encoder.state_dict().items()}
     report = load_checkpoint(prior, path)
-    assert report.source == "raft" and not report.unexpected
+    assert report.source == "planar" and not report.unexpected
     assert set(report.missing) == {"ODDC.encoder." + k for k in enc_before}
     assert set(report.copied) == {k for k in prior.state_dict()
                                   if k.startswith(("ODDC.gru.", "ODDC.flow_head.", "ODDC.mask."))}
@@ -78,6 +78,7 @@ def test_prior_checkpoint_into_raft(source: PriorRAFT) -> None:
     with pytest.raises(KeyError, match="unexpected"):
         load_checkpoint(raft, source.state_dict())
     report = load_checkpoint(raft, source.state_dict(), strict=False)
+    assert report.source == "dual-view"
     assert report.unexpected and all(k.startswith("ODDC.") for k in report.unexpected)
     assert not report.missing
     torch.testing.assert_close(raft.update_block.gru.convq2.weight, source.update_block.gru.convq2.weight)

@@ -7,8 +7,14 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from spherekit.flow import RAFT, PriorRAFT  # noqa: E402
-from spherekit.flow.infer import estimate_flow, main, resize_erp, resize_flow, valid_size  # noqa: E402
+from spherekit.flow import RAFT, PriorRAFT
+from spherekit.flow.infer import (
+    estimate_flow,
+    main,
+    resize_erp,
+    resize_flow,
+    valid_size,
+)
 
 
 def test_valid_size() -> None:
@@ -39,7 +45,7 @@ def test_estimate_flow_any_size(cls) -> None:
         a, b = estimate_flow(model, im1[None], im2[None], iters=1, orthogonal=True)
         assert a.shape == b.shape == (1, 2, 60, 124)
     else:
-        with pytest.raises(ValueError, match="PriorRAFT"):
+        with pytest.raises(ValueError, match="dual-view model"):
             estimate_flow(model, im1, im2, iters=1, orthogonal=True)
 
 

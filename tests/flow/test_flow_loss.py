@@ -2,25 +2,31 @@
 
 from __future__ import annotations
 
-import math
-
 import pytest
 
 torch = pytest.importorskip("torch")
 
-from spherekit.flow import pixel_weights, prior_sequence_loss, sequence_loss  # noqa: E402
-from spherekit.flow.loss import orthogonal_ground_truth  # noqa: E402
+import spherekit as sk
+from spherekit.flow import prior_sequence_loss, sequence_loss
+from spherekit.flow.loss import orthogonal_ground_truth
 
 
-def test_pixel_weights() -> None:
-    area = pixel_weights(16, 32, "area")
-    assert area.sum().item() == pytest.approx(4 * math.pi, rel=1e-5)
-    assert torch.allclose(area[0], area[-1]) and area[8, 0] > area[0, 0]
-    off = pixel_weights(16, 32, "official")
-    assert off.sum().item() == pytest.approx(1.0, rel=1e-5)
-    torch.testing.assert_close(off / off.sum(), area / area.sum(), atol=2e-5, rtol=2e-3)
+def test_pixel_weights_are_the_librarys() -> None:
+    """Per-pixel L1 errors weighted by spherekit.pixel_weights: "official" sums them, "area" renormalises per image."""
+    H, W = 16, 32
+    gt = torch.zeros(1, 2, H, W)
+    err = torch.rand(1, 2, H, W, generator=torch.Generator().manual_seed(0))
+    w = torch.from_numpy(sk.pixel_weights(H, W)).float()
+    assert w.sum().item() == pytest.approx(1.0, rel=1e-5)
+    off, _ = sequence_loss([err], gt, weighting="official")
+    assert off.item() == pytest.approx((w * err[0].sum(0)).sum().item(), rel=1e-5)
+    valid = torch.zeros(1, H, W)
+    valid[:, 2:9] = 1
+    area, _ = sequence_loss([err], gt, valid, weighting="area")
+    wm = w * valid[0]
+    assert area.item() == pytest.approx((wm * err[0].sum(0)).sum().item() / wm.sum().item(), rel=1e-5)
     with pytest.raises(ValueError, match="weighting"):
-        pixel_weights(4, 8, "cos")
+        sequence_loss([err], gt, weighting="cos")
 
 
 def test_area_loss_is_weighted_mean_error() -> None:

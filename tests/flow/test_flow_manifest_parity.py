@@ -11,9 +11,9 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from spherekit.flow import RAFT, PriorRAFT  # noqa: E402
-from spherekit.flow.loss import pixel_weights  # noqa: E402
-from spherekit.flow.official_geometry import (  # noqa: E402
+import spherekit as sk
+from spherekit.flow import RAFT, PriorRAFT
+from spherekit.flow.official_geometry import (
     flow2endpoint,
     official_flo_rotate,
     official_img_rotate,
@@ -51,6 +51,7 @@ def test_geometry_switch_keeps_state_dict() -> None:
     assert list(a) == list(b)
     raft_keys = list(RAFT().state_dict())
     assert raft_keys == [k for k in a if not k.startswith("ODDC.")]
+    assert list(PriorRAFT(view="y90").state_dict()) == list(a)
 
 
 @pytest.fixture(scope="module")
@@ -111,4 +112,5 @@ def test_official_geometry_vectors() -> None:
     fb2a = official_flo_rotate(flow, official_samplegrid(1, 32, 64, rb.T), official_samplegrid(1, 32, 64, rb))
     np.testing.assert_allclose(fb2a.numpy(), g["flo_B2A"], atol=1e-4)
     np.testing.assert_allclose(flow2endpoint(plane_grid(1, 32, 64, "cpu"), flow).numpy(), g["flow2endpoint"], atol=1e-5)
-    np.testing.assert_allclose(pixel_weights(32, 64, "official").numpy(), g["spherical_mask"], rtol=1e-5)
+    # the losses' "official" weights are spherekit's pixel weights (equal to the official mask)
+    np.testing.assert_allclose(sk.pixel_weights(32, 64), g["spherical_mask"], rtol=1e-5)

@@ -1,4 +1,4 @@
-"""PriorRAFT / RAFT: sizes, batches, errors, gradients, init flow, test mode, seam equivariance."""
+"""PriorRAFT / RAFT: sizes, batches, errors, gradients, init flow, test mode, views, seam and pole behaviour."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ from hypothesis import strategies as st
 
 torch = pytest.importorskip("torch")
 
-from spherekit.flow import RAFT, PriorRAFT  # noqa: E402
+import spherekit as sk
+from spherekit.flow import RAFT, OfficialPriorGeometry, PriorRAFT, SphericalGeometry
 
 CUDA = torch.cuda.is_available()
 
@@ -39,13 +40,20 @@ def test_spherical_runs_finite_at_many_sizes(prior_models, h: int, w: int, b: in
         assert f.shape == (b, 2, h, w) and torch.isfinite(f).all()
 
 
-def test_official_runs_and_test_mode(prior_models) -> None:
+@pytest.mark.parametrize("geometry", ["official", "spherical"])
+def test_test_mode_upsamples_only_the_last_iteration(prior_models, geometry: str) -> None:
     im1, im2 = _pair(1, 128, 256)
+    model = prior_models[geometry]
     with torch.no_grad():
-        fa, fb = prior_models["official"](im1, im2, iters=2)
-        t = prior_models["official"](im1, im2, iters=2, test_mode=True)
+        fa, fb = model(im1, im2, iters=2)
+        t = model(im1, im2, iters=2, test_mode=True)
+        last = model.forward_all(im1, im2, iters=2, upsample="last")
     assert isinstance(t, torch.Tensor)
-    torch.testing.assert_close(t, fa[-1])
+    torch.testing.assert_close(t, fa[-1], atol=0, rtol=0)
+    assert len(last.flows_primitive) == len(last.flows_orthogonal) == 1 and len(last.low_primitive) == 2
+    torch.testing.assert_close(last.flows_orthogonal[0], fb[-1], atol=0, rtol=0)
+    with pytest.raises(ValueError, match="upsample must be one of"):
+        model.forward_all(im1, im2, iters=1, upsample="first")
 
 
 def test_size_limits_named(prior_models) -> None:
@@ -109,7 +117,7 @@ def test_gradients_reach_every_parameter() -> None:
 
 
 def test_raft_spherical_is_seam_equivariant() -> None:
-    """Rolling both panoramas by 64 columns rolls the spherical RAFT flow exactly (no seam); not officially."""
+    """A half-turn yaw (rolling both panoramas by 64 of 128 columns) rolls the spherical RAFT flow (~3e-6 px)."""
     torch.manual_seed(2)
     sph = RAFT().eval()
     off = RAFT(geometry="official").eval()
@@ -120,7 +128,7 @@ def test_raft_spherical_is_seam_equivariant() -> None:
             f = model(im1, im2, iters=2)[-1]
             fr = model(im1.roll(64, -1), im2.roll(64, -1), iters=2)[-1]
             diff = (fr - f.roll(64, -1)).abs().max().item()
-            assert (diff < 1e-3) if equivariant else (diff > 1e-2), diff
+            assert (diff < 1e-4) if equivariant else (diff > 1e-2), diff
 
 
 def test_raft_outputs() -> None:
@@ -133,8 +141,73 @@ def test_raft_outputs() -> None:
     assert len(preds) == 2 and preds[-1].shape == (1, 2, 128, 128)
     assert low.shape == (1, 2, 16, 16)
     torch.testing.assert_close(up, preds[-1])
-    with pytest.raises(ValueError, match="geometry"):
+    with pytest.raises(ValueError, match="geometry must be one of"):
         RAFT(geometry="planar")
+    with pytest.raises(ValueError, match="geometry must be one of"):
+        RAFT(geometry="raft")
+
+
+@pytest.mark.parametrize("view", ["x45", "y90", "matrix"])
+def test_other_second_views(prior_models, view: str) -> None:
+    """The second view is a parameter (the paper's Table 4): same weights, other rotation, its own ground truth."""
+    R = sk.random_rotation(seed=7)
+    model = PriorRAFT(view=R if view == "matrix" else view).eval()
+    model.load_state_dict(prior_models["spherical"].state_dict())
+    assert model.view.name == (None if view == "matrix" else view)
+    im1, im2 = _pair(1, 64, 128)
+    with torch.no_grad():
+        fa, fb = model(im1, im2, iters=1)
+        _, ref_b = prior_models["spherical"](im1, im2, iters=1)
+    assert torch.isfinite(fa[-1]).all() and torch.isfinite(fb[-1]).all()
+    assert (fb[-1] - ref_b[-1]).abs().max() > 1e-3  # another second view
+    gt = torch.zeros(1, 2, 64, 128)
+    gt[:, 0] = 1.5
+    gt_b, valid_b = model.orthogonal_ground_truth(gt)
+    torch.testing.assert_close(gt_b, sk.convert_flow(gt, model.view.matrix))
+    assert bool(valid_b.all())
+    if view != "matrix":
+        off = PriorRAFT(geometry="official", view=view)
+        assert isinstance(off.geometry, OfficialPriorGeometry) and off.view == model.view
+    else:
+        with pytest.raises(ValueError, match="angle lists"):
+            PriorRAFT(geometry="official", view=R)
+
+
+def test_set_geometry_keeps_parameters_and_view() -> None:
+    torch.manual_seed(4)
+    model = PriorRAFT(view="x45")
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    model.set_geometry("official")
+    assert model.geometry == "official" and model.view.name == "x45" and model.dccl.geometry == "official"
+    assert not model.fnet.conv1.circular
+    model.set_geometry(SphericalGeometry())
+    assert model.fnet.conv1.circular and model.dccl.geometry == "spherical"
+    assert all(torch.equal(before[k], v) for k, v in model.state_dict().items())
+    model.set_geometry("official")
+    model.view = sk.random_rotation(seed=1)  # type: ignore[assignment]
+    with pytest.raises(ValueError, match="angle lists"):
+        model.set_geometry("official")
+
+
+def test_spherical_models_continue_across_the_poles(prior_models) -> None:
+    """An initial flow that crosses the north pole is followed across it (the official geometry clamps)."""
+    im1, im2 = _pair(1, 64, 128, seed=5)
+    init = torch.zeros(1, 2, 8, 16)
+    init[:, 1, 0] = -1.5  # the top row's end points 1.5 rows beyond the pole
+    with torch.no_grad():
+        out = prior_models["spherical"].forward_all(im1, im2, iters=1, init_flow=init)
+    assert torch.isfinite(out.low_primitive[0]).all() and torch.isfinite(out.low_orthogonal[0]).all()
+    g = SphericalGeometry()
+    fmap = torch.rand(1, 4, 8, 16, generator=torch.Generator().manual_seed(0))
+    pyr = g.cost_pyramid(fmap, fmap, 1)
+    c0 = torch.stack(torch.meshgrid(torch.arange(16.0), torch.arange(8.0), indexing="xy"))[None]
+    beyond = c0.clone()
+    beyond[:, 1, 0] = -1.5          # 1.5 rows beyond the north pole ...
+    across = c0.clone()
+    across[:, 0, 0] += 8            # ... is the same point as 0.5 rows inside, half a turn away
+    across[:, 1, 0] = 0.5
+    a, b = g.lookup(pyr, beyond, 0), g.lookup(pyr, across, 0)
+    torch.testing.assert_close(a[:, :, 0], b[:, :, 0])
 
 
 def test_cpu_autocast_does_not_break_geometry(prior_models) -> None:

@@ -12,6 +12,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+from spherekit.flow import get_model
+
 # the submodule (``spherekit.flow.train`` the attribute is the function ``train``)
 train_mod = importlib.import_module("spherekit.flow.train")
 
@@ -59,7 +61,7 @@ def test_resume_continues_exactly(tmp_path) -> None:
     """4 steps in one go == a run stopped after step 3 resumed from its step-2 state.pth (weights, lr, AdamW)."""
     cfg = {"steps": 4, "iters": 1, "lr": 1e-3, "freeze_bn": False}
     torch.manual_seed(0)
-    ref = train_mod.RAFT()
+    ref = get_model("raft")
     init = {k: v.clone() for k, v in ref.state_dict().items()}
     ref_log: dict = {}
     train_mod.train(ref, [_batch()], train_mod.TrainConfig(**cfg), callback=lambda s, m: ref_log.update({s: m}))
@@ -68,14 +70,14 @@ def test_resume_continues_exactly(tmp_path) -> None:
         if step == 3:
             raise _Stop
 
-    first = train_mod.RAFT()
+    first = get_model("raft")
     first.load_state_dict(init)
     with pytest.raises(_Stop):
         train_mod.train(first, [_batch()], train_mod.TrainConfig(**cfg, save_dir=str(tmp_path / "a"), save_every=2),
                         callback=stop_at_3)
     state = torch.load(tmp_path / "a" / "state.pth", weights_only=True)
     assert state["step"] == 2
-    resumed, log = train_mod.RAFT(), {}
+    resumed, log = get_model("raft"), {}
     train_mod.train(resumed, [_batch()], train_mod.TrainConfig(**cfg, save_dir=str(tmp_path / "b"), save_every=2),
                     callback=lambda s, m: log.update({s: m}), resume=tmp_path / "a" / "state.pth")
     assert sorted(log) == [3, 4]
@@ -85,9 +87,9 @@ def test_resume_continues_exactly(tmp_path) -> None:
         torch.testing.assert_close(resumed.state_dict()[k], v, rtol=1e-5, atol=1e-6, msg=k)
     assert torch.load(tmp_path / "b" / "state.pth", weights_only=True)["step"] == 4
     with pytest.raises(ValueError, match="step 4"):
-        train_mod.train(train_mod.RAFT(), [_batch()], train_mod.TrainConfig(**cfg), resume=tmp_path / "b" / "state.pth")
+        train_mod.train(get_model("raft"), [_batch()], train_mod.TrainConfig(**cfg), resume=tmp_path / "b" / "state.pth")
     with pytest.raises(ValueError, match="missing"):
-        train_mod.train(train_mod.RAFT(), [_batch()], train_mod.TrainConfig(**cfg), resume={"model": init})
+        train_mod.train(get_model("raft"), [_batch()], train_mod.TrainConfig(**cfg), resume={"model": init})
 
 
 def _free_port() -> int:
@@ -125,5 +127,5 @@ def test_main_distributed_gloo_two_processes(tmp_path) -> None:
         assert torch.equal(v, r1["state"][k]), k  # gradients were averaged: replicas stayed equal
     final = torch.load(tmp_path / "ck" / "final.pth", weights_only=True)  # written by rank 0 only
     assert all(torch.equal(final[k], v) for k, v in r0["state"].items())
-    fresh = train_mod.PriorRAFT().state_dict()
+    fresh = get_model("prior-raft").state_dict()
     assert final.keys() == fresh.keys()

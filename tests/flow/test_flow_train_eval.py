@@ -8,8 +8,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from spherekit.flow import RAFT, PriorRAFT  # noqa: E402
-from spherekit.flow.train import TrainConfig, fetch_optimizer, train  # noqa: E402
+from spherekit.flow import RAFT, PriorRAFT
+from spherekit.flow.train import TrainConfig, fetch_optimizer, train
 
 
 def _samples(n: int, H: int = 64, W: int = 128, batch: bool = True) -> list[dict]:
@@ -70,7 +70,7 @@ def test_evaluate_in_memory() -> None:
     assert a.counts["all"]["images"] == 2 and b.counts["all"]["images"] == 2
     with pytest.raises(ValueError, match="no samples"):
         evaluate(model, [], iters=1)
-    with pytest.raises(ValueError, match="PriorRAFT"):
+    with pytest.raises(ValueError, match="dual-view model"):
         evaluate(RAFT(), _samples(1), iters=1, orthogonal=True)
 
 
