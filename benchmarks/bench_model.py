@@ -1,33 +1,42 @@
-"""Forward-pass speed and peak memory: PriOr-RAFT official vs spherical geometry vs RAFT (issue 5).
+"""Forward-pass speed and peak memory of the flow models: spherical vs official geometry, in one run.
 
-Run: python benchmarks/bench_model.py [--sizes 128x256 256x512] [--iters 12] [--batch 1]
-                                      [--repeats 3] [--warmup 1] [--threads 1] [--device cpu|cuda]
-                                      [--models prior-official prior-spherical raft-official raft-spherical]
+Run: python benchmarks/bench_model.py [--sizes 128x256 256x512] [--iters 12] [--batch 1] [--repeats 5]
+                                      [--threads 1] [--device cpu|cuda] [--models prior-raft raft] [--no-memory]
 
-Each (model, size) configuration runs in a fresh Python subprocess, so that its peak
-memory is its own: the models are built with random weights, put in eval mode and
-called as ``model(image1, image2, iters=..., test_mode=True)`` under ``torch.no_grad()``
-on ``(batch, 3, H, W)`` images in 0..255; the wall time is the median of ``--repeats``
-calls after ``--warmup`` calls (CUDA: synchronised). Peak memory is the rise of the
-process's peak resident set (``resource.getrusage(...).ru_maxrss``) over its level
-just before the first forward on CPU (tracemalloc does not see torch's allocations),
-and ``torch.cuda.max_memory_allocated`` minus the memory allocated before the first
-forward on CUDA. ``--device cuda`` without a GPU prints a note and exits with 0.
+Time: for each model and size, both geometries are built in one process with the
+same random weights and called as `model(image1, image2, iters=..., test_mode=True)`
+under `torch.no_grad()` on the same `(batch, 3, H, W)` images in 0..255; the
+repeats are interleaved (each repeat runs every geometry once, the order
+alternating), after one warm-up call each, and the medians are compared (CUDA:
+synchronised). `--threads` sets torch's and numba's CPU threads.
 
-The table gives one row per configuration and the ratios spherical / official (same
-model) and PriOr-RAFT / RAFT (same geometry).
+Peak memory (CPU): each configuration runs in a fresh subprocess with glibc told to
+give memory back at once (`MALLOC_MMAP_THRESHOLD_=65536`, `MALLOC_TRIM_THRESHOLD_=0`),
+so that the resident set follows the live tensors; after a warm-up forward (grids
+and caches built, kernels compiled) the high-water mark is reset
+(`/proc/self/clear_refs`) and the peak rise of one forward over the level before
+it is read (`VmHWM`). The process level before the first forward is reported too
+(what the imports, compiled kernels and caches hold). CUDA: `torch.cuda.max_memory_allocated`
+minus the memory allocated before the measured forward. `--device cuda` without a
+GPU prints a note and exits with 0.
+
+Targets: spherical / official <= 1.1 in time and in peak memory, per model and size.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-MODELS = ("prior-official", "prior-spherical", "raft-official", "raft-spherical")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _timing import report_checks, table  # noqa: E402
+
+GEOMETRIES = ("official", "spherical")
 
 
 def _parse_size(text: str) -> tuple[int, int]:
@@ -35,66 +44,125 @@ def _parse_size(text: str) -> tuple[int, int]:
         h, w = (int(v) for v in text.lower().split("x"))
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"size must look like 128x256, got {text!r}") from exc
-    if h % 8 or w % 8 or h < 64 or w < 64:
-        raise argparse.ArgumentTypeError(f"size must be multiples of 8 and at least 64x64, got {text!r}")
+    if h % 8 or w % 8 or h < 128 or w < 128:
+        raise argparse.ArgumentTypeError(f"size must be multiples of 8 and at least 128x128 (official geometry), "
+                                         f"got {text!r}")
     return h, w
 
 
-def _build(name: str):
-    from spherekit.flow import RAFT, PriorRAFT
-
-    kind, geometry = name.split("-")
-    return (PriorRAFT if kind == "prior" else RAFT)(geometry=geometry).eval()
-
-
-def worker(cfg: dict) -> dict:
-    """Measure one configuration in this process (called in a fresh subprocess)."""
-    import resource
-
+def _setup(threads: int) -> None:
     import torch
 
-    torch.set_num_threads(cfg["threads"])
+    torch.set_num_threads(threads)
+    try:
+        import numba
+
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    except ImportError:  # pragma: no cover - numba is optional
+        pass
+
+
+def _models(name: str, device: str) -> dict:
+    import torch
+
+    from spherekit.flow import get_model
+
     torch.manual_seed(0)
-    device = torch.device(cfg["device"])
-    model = _build(cfg["model"]).to(device)
-    H, W = cfg["size"]
+    models = {g: get_model(name, geometry=g).eval().to(device) for g in GEOMETRIES}
+    models["spherical"].load_state_dict(models["official"].state_dict())
+    return models
+
+
+def _images(batch: int, H: int, W: int, device: str) -> tuple:
+    import torch
+
     g = torch.Generator().manual_seed(0)
-    im1 = (torch.rand(cfg["batch"], 3, H, W, generator=g) * 255).to(device)
-    im2 = torch.roll(im1, 3, dims=-1)
-    cuda = device.type == "cuda"
+    im1 = (torch.rand(batch, 3, H, W, generator=g) * 255).to(device)
+    return im1, torch.roll(im1, 3, dims=-1)
+
+
+def time_models(name: str, size: tuple[int, int], args: argparse.Namespace) -> dict[str, dict[str, float]]:
+    """Interleaved medians (ms) of both geometries' forwards."""
+    import torch
+
+    models = _models(name, args.device)
+    im1, im2 = _images(args.batch, *size, args.device)
+    cuda = args.device.startswith("cuda")
+
+    def run(g: str) -> float:
+        if cuda:
+            torch.cuda.synchronize()
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            models[g](im1, im2, iters=args.iters, test_mode=True)
+        if cuda:
+            torch.cuda.synchronize()
+        return time.perf_counter() - t0
+
+    for g in GEOMETRIES:
+        run(g)
+    times: dict[str, list[float]] = {g: [] for g in GEOMETRIES}
+    for r in range(args.repeats):
+        for g in (GEOMETRIES if r % 2 == 0 else GEOMETRIES[::-1]):
+            times[g].append(run(g))
+    out = {}
+    for g, t in times.items():
+        t.sort()
+        out[g] = {"ms": 1e3 * t[len(t) // 2], "min_ms": 1e3 * t[0]}
+    return out
+
+
+def _status(key: str) -> int:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(key):
+                return int(line.split()[1]) * 1024
+    raise KeyError(key)
+
+
+def memory_worker(cfg: dict) -> dict:
+    """Peak memory of one forward of one configuration (run in a fresh subprocess)."""
+    import torch
+
+    _setup(cfg["threads"])
+    device = cfg["device"]
+    cuda = device.startswith("cuda")
+    start = 0 if cuda else _status("VmRSS:")
+    from spherekit.flow import get_model
+
+    torch.manual_seed(0)
+    model = get_model(cfg["model"], geometry=cfg["geometry"]).eval().to(device)
+    im1, im2 = _images(cfg["batch"], *cfg["size"], device)
 
     def run() -> None:
         with torch.no_grad():
             model(im1, im2, iters=cfg["iters"], test_mode=True)
         if cuda:
-            torch.cuda.synchronize(device)
+            torch.cuda.synchronize()
 
+    run()  # warm-up: kernels compiled, grids and plans cached
     if cuda:
-        torch.cuda.synchronize(device)
-        torch.cuda.reset_peak_memory_stats(device)
-        base = torch.cuda.memory_allocated(device)
-    else:
-        base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: KiB
-    for _ in range(cfg["warmup"]):
+        torch.cuda.reset_peak_memory_stats()
+        base = torch.cuda.memory_allocated()
         run()
-    times = []
-    for _ in range(cfg["repeats"]):
-        t0 = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - t0)
-    if cuda:
-        peak = torch.cuda.max_memory_allocated(device) - base
-    else:
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - base
-    times.sort()
-    return {**cfg, "ms": 1e3 * times[len(times) // 2], "min_ms": 1e3 * times[0], "peak_mb": peak / 2**20}
+        return {"peak_mb": (torch.cuda.max_memory_allocated() - base) / 2**20, "process_mb": base / 2**20}
+    with open("/proc/self/clear_refs", "w") as f:
+        f.write("5")  # reset the high-water mark
+    base = _status("VmRSS:")
+    run()
+    return {"peak_mb": (_status("VmHWM:") - base) / 2**20, "process_mb": (base - start) / 2**20}
 
 
-def _table(rows: list[tuple[str, ...]], header: tuple[str, ...]) -> str:
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from _timing import table
-
-    return table(rows, header)
+def memory(name: str, geometry: str, size: tuple[int, int], args: argparse.Namespace) -> dict:
+    cfg = {"model": name, "geometry": geometry, "size": list(size), "iters": args.iters, "batch": args.batch,
+           "threads": args.threads, "device": args.device}
+    env = dict(os.environ, MALLOC_MMAP_THRESHOLD_="65536", MALLOC_TRIM_THRESHOLD_="0")
+    proc = subprocess.run([sys.executable, __file__, "--worker", json.dumps(cfg)], capture_output=True, text=True,
+                          check=False, env=env)
+    if proc.returncode != 0:
+        print(proc.stderr, file=sys.stderr)
+        raise RuntimeError(f"memory worker failed for {name} {geometry} at {size[0]}x{size[1]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -102,64 +170,62 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sizes", type=_parse_size, nargs="+", default=[(128, 256), (256, 512)], help="HxW, e.g. 128x256")
     p.add_argument("--iters", type=int, default=12)
     p.add_argument("--batch", type=int, default=1)
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--warmup", type=int, default=1)
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--threads", type=int, default=1, help="torch and numba CPU threads")
     p.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
-    p.add_argument("--models", nargs="+", choices=MODELS, default=list(MODELS))
+    p.add_argument("--models", nargs="+", default=["prior-raft", "raft"], help="registered model names")
+    p.add_argument("--no-memory", action="store_true", help="time only")
     p.add_argument("--json", metavar="OUT", help="also write the measurements as JSON")
     p.add_argument("--worker", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.worker:
-        print(json.dumps(worker(json.loads(args.worker))))
+        print(json.dumps(memory_worker(json.loads(args.worker))))
         return 0
-    if min(args.iters, args.batch, args.repeats) < 1 or args.warmup < 0 or args.threads < 1:
-        p.error("iters, batch, repeats and threads must be >= 1, warmup >= 0")
+    if min(args.iters, args.batch, args.repeats, args.threads) < 1:
+        p.error("iters, batch, repeats and threads must be >= 1")
     import torch
 
+    from spherekit.flow import list_models
+
+    unknown = sorted(set(args.models) - set(list_models()))
+    if unknown:
+        p.error(f"unknown models {unknown}; registered: {list_models()}")
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         print(f"--device {args.device}: CUDA is not available here; nothing to benchmark (skipped).")
         return 0
-    for h, w in args.sizes:
-        if any(m.endswith("official") for m in args.models) and (h // 64 < 2 or w // 64 < 2):
-            p.error(f"official geometry needs H, W >= 128 (H//64 >= 2 and W//64 >= 2), got {h}x{w}")
+    _setup(args.threads)
     device_name = torch.cuda.get_device_name(args.device) if args.device.startswith("cuda") else "cpu"
     print(f"device {device_name}, torch {torch.__version__}, threads {args.threads}, batch {args.batch}, "
-          f"iters {args.iters}, median of {args.repeats} after {args.warmup} warm-up, no_grad, test_mode")
-    results: dict[tuple[str, tuple[int, int]], dict] = {}
+          f"iters {args.iters}, median of {args.repeats} interleaved repeats after 1 warm-up, no_grad, test_mode; "
+          f"load average {os.getloadavg()[0]:.2f}")
+    rows, ratios, checks, results = [], [], [], []
     for size in args.sizes:
-        for model in args.models:
-            cfg = {"model": model, "size": list(size), "iters": args.iters, "batch": args.batch,
-                   "repeats": args.repeats, "warmup": args.warmup, "threads": args.threads, "device": args.device}
-            proc = subprocess.run([sys.executable, __file__, "--worker", json.dumps(cfg)], capture_output=True,
-                                  text=True, check=False)
-            if proc.returncode != 0:
-                print(proc.stderr, file=sys.stderr)
-                raise RuntimeError(f"benchmark worker failed for {model} at {size[0]}x{size[1]}")
-            results[(model, size)] = json.loads(proc.stdout.strip().splitlines()[-1])
-            r = results[(model, size)]
-            print(f"  {model:16s} {size[0]}x{size[1]}: {r['ms']:9.1f} ms  peak +{r['peak_mb']:7.1f} MiB", flush=True)
-    rows = [(f"{s[0]}x{s[1]}", m, f"{results[(m, s)]['ms']:.1f}", f"{results[(m, s)]['min_ms']:.1f}",
-             f"{results[(m, s)]['peak_mb']:.1f}") for s in args.sizes for m in args.models]
+        s = f"{size[0]}x{size[1]}"
+        for name in args.models:
+            t = time_models(name, size, args)
+            mem = {g: memory(name, g, size, args) for g in GEOMETRIES} if not args.no_memory else {}
+            for g in GEOMETRIES:
+                m = mem.get(g, {})
+                rows.append((s, name, g, f"{t[g]['ms']:.1f}", f"{t[g]['min_ms']:.1f}",
+                             f"{m['peak_mb']:.1f}" if m else "-", f"{m['process_mb']:.1f}" if m else "-"))
+                results.append({"size": s, "model": name, "geometry": g, **t[g], **m})
+            rt = t["spherical"]["ms"] / t["official"]["ms"]
+            rm = mem["spherical"]["peak_mb"] / mem["official"]["peak_mb"] if mem else float("nan")
+            ratios.append((s, name, f"{rt:.2f}", f"{rm:.2f}" if mem else "-"))
+            checks.append((f"{name} {s}: spherical / official time <= 1.1", rt, 1.1))
+            if mem:
+                checks.append((f"{name} {s}: spherical / official peak memory <= 1.1", rm, 1.1))
+            print(f"  {s} {name}: official {t['official']['ms']:.0f} ms, spherical {t['spherical']['ms']:.0f} ms",
+                  flush=True)
     print()
-    print(_table(rows, ("size", "model", "median ms", "min ms", "peak MiB")))
-    ratios = []
-    pairs = [("prior-spherical", "prior-official", "PriOr-RAFT spherical / official"),
-             ("raft-spherical", "raft-official", "RAFT spherical / official"),
-             ("prior-official", "raft-official", "PriOr-RAFT / RAFT (official)"),
-             ("prior-spherical", "raft-spherical", "PriOr-RAFT / RAFT (spherical)")]
-    for s in args.sizes:
-        for a, b, label in pairs:
-            if (a, s) in results and (b, s) in results:
-                ra, rb = results[(a, s)], results[(b, s)]
-                mem = f"{ra['peak_mb'] / rb['peak_mb']:.2f}" if rb["peak_mb"] > 0 else "n/a"
-                ratios.append((f"{s[0]}x{s[1]}", label, f"{ra['ms'] / rb['ms']:.2f}", mem))
-    if ratios:
-        print()
-        print(_table(ratios, ("size", "ratio", "time", "peak memory")))
+    print(table(rows, ("size", "model", "geometry", "median ms", "min ms", "peak MiB", "process MiB")))
+    print()
+    print(table(ratios, ("size", "model", "time spherical/official", "peak memory spherical/official")))
+    print()
+    ok = report_checks(checks)
     if args.json:
-        Path(args.json).write_text(json.dumps([results[k] for k in results], indent=2))
-    return 0
+        Path(args.json).write_text(json.dumps(results, indent=2))
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

@@ -56,23 +56,29 @@ def test_canonical_positions_are_the_same_points():
     assert torch.isnan(nan[0][0]) and torch.isnan(nan[1][1])
 
 
-def test_pad_erp_rules():
-    H, W = 3, 5
-    maps = torch.arange(2 * H * W, dtype=torch.float64).view(2, H, W)
-    out = pad_erp(maps, (2, 1, 4, 7))
-    assert out.shape == (2, H + 11, W + 3)
-    rows, cols = torch.arange(-4, H + 7), torch.arange(-2, W + 1)
+@pytest.mark.parametrize(("H", "W", "pads"), [
+    (3, 5, (2, 1, 4, 7)),   # more than one period: folded again
+    (6, 7, (2, 3, 4, 1)),   # within one period, odd W
+    (4, 8, (1, 1, 1, 1)),
+    (5, 6, (6, 0, 0, 5)),
+])
+def test_pad_erp_rules(H, W, pads):
+    maps = torch.arange(2 * 3 * H * W, dtype=torch.float64).view(2, 3, H, W)
+    left, right, top, bottom = pads
+    out = pad_erp(maps, pads)
+    assert out.shape == (2, 3, H + top + bottom, W + left + right)
+    rows, cols = torch.arange(-top, H + bottom), torch.arange(-left, W + right)
     for i, r in enumerate(rows.tolist()):
         t = r % (2 * H)
         src_row, shift = (t, 0) if t < H else (2 * H - 1 - t, W // 2)        # odd W: W // 2 columns
         for j, c in enumerate(cols.tolist()):
-            assert torch.equal(out[:, i, j], maps[:, src_row, (c + shift) % W])
-    vec = pad_erp(maps, 4, vector=True)
-    plain = pad_erp(maps, 4)
-    beyond = ((torch.arange(-4, H + 4) % (2 * H)) >= H)
-    torch.testing.assert_close(vec[:, beyond], -plain[:, beyond])
-    torch.testing.assert_close(vec[:, ~beyond], plain[:, ~beyond])
+            assert torch.equal(out[..., i, j], maps[..., src_row, (c + shift) % W])
+    vec = pad_erp(maps, pads, vector=True)
+    beyond = (rows % (2 * H)) >= H
+    torch.testing.assert_close(vec[..., beyond, :], -out[..., beyond, :])
+    torch.testing.assert_close(vec[..., ~beyond, :], out[..., ~beyond, :])
     assert torch.equal(pad_erp(maps, 0), maps)
+    assert torch.equal(pad_erp(maps[0, 0], pads), out[0, 0])  # 2-D maps
 
 
 @pytest.mark.parametrize("W", [8, 9])

@@ -14,30 +14,46 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-__all__ = ["ERPConv2d", "set_circular", "convex_upsample"]
+__all__ = ["CIRCULAR_COPY_MAX_ELEMENTS", "ERPConv2d", "convex_upsample", "set_circular"]
+
+#: circular `ERPConv2d` inputs up to this many elements are padded by a copy; larger ones get their
+#: seam columns recomputed instead (no copy; see `ERPConv2d` and `set_circular`)
+CIRCULAR_COPY_MAX_ELEMENTS = 1 << 22
 
 
 class ERPConv2d(nn.Conv2d):
     """`nn.Conv2d` with optional circular horizontal padding (`circular` attribute, default off).
 
     With `circular=True` the columns beyond the seam are the columns on its other side
-    (rows are still zero padded). The convolution runs once with zero padding and the
-    few output columns that read across the seam are recomputed from a strip of
-    `2 padding + kernel` columns around it, so no padded copy of the input is made (the
-    copy costs 10-15% of a full-resolution convolution and as much memory as its input).
+    (rows are still zero padded), in one of two ways chosen per input size
+    (`copy_max_elements`, set by `set_circular`):
+
+    * up to `copy_max_elements` elements, a padded copy of the input is convolved (fastest
+      for small maps: the 1/8-resolution maps of the update blocks, +5% over zero padding);
+    * above it, the convolution runs once with zero padding and the few output columns
+      that read across the seam are recomputed from a strip of `2 padding + kernel`
+      columns around it: no copy of the input is made. The encoders run this way at every
+      size (`FlowModel.set_geometry`), so that spherical mode needs no more memory than
+      zero padding; the copy would hold a second full-resolution activation, the strip's
+      narrow convolution costs a fixed ~1-2 ms.
+
     Otherwise it is exactly `nn.Conv2d`.
     """
 
     circular: bool = False
+    copy_max_elements: int = CIRCULAR_COPY_MAX_ELEMENTS
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         ph, pw = self.padding if isinstance(self.padding, tuple) else (self.padding, self.padding)
-        out = super().forward(x)
         if not self.circular or pw == 0:
-            return out
+            return super().forward(x)
         W = x.shape[-1]
         if pw > W:
             raise ValueError(f"circular padding of {pw} columns needs width >= {pw}, got {W}")
+        if x.numel() <= self.copy_max_elements:  # small maps: a padded copy costs less than a second convolution call
+            return F.conv2d(F.pad(x, (pw, pw, 0, 0), mode="circular"), self.weight, self.bias, self.stride, (ph, 0),
+                            self.dilation, self.groups)
+        out = super().forward(x)
         s, k, dil = self.stride[1], self.kernel_size[1], self.dilation[1]
         Wo = out.shape[-1]
         reach = dil * (k - 1) - pw  # output j reads input columns s*j - pw .. s*j + reach
@@ -46,9 +62,15 @@ class ERPConv2d(nn.Conv2d):
 
         def strip(j0: int, j1: int) -> torch.Tensor:
             """Outputs j0 .. j1-1 from the input columns they read, taken modulo W."""
-            cols = torch.arange(s * j0 - pw, s * (j1 - 1) + reach + 1, device=x.device) % W
-            return F.conv2d(x.index_select(-1, cols), self.weight, self.bias, self.stride, (ph, 0), self.dilation,
-                            self.groups)
+            a, n = s * j0 - pw, s * (j1 - j0 - 1) + reach + pw + 1  # first column, number of columns
+            a0 = a % W
+            if a0 + n <= W:
+                cols = x[..., a0:a0 + n]
+            elif n <= W:  # one wrap: two slices (faster than a gather)
+                cols = torch.cat([x[..., a0:], x[..., :a0 + n - W]], dim=-1)
+            else:
+                cols = x.index_select(-1, torch.arange(a, a + n, device=x.device) % W)
+            return F.conv2d(cols, self.weight, self.bias, self.stride, (ph, 0), self.dilation, self.groups)
 
         n_right = Wo - right
         if n_right and left and s * Wo == W:  # output j + Wo reads the columns of j shifted by W: one strip
@@ -63,11 +85,16 @@ class ERPConv2d(nn.Conv2d):
         return out
 
 
-def set_circular(module: nn.Module, circular: bool) -> None:
-    """Switch circular horizontal padding on or off for every `ERPConv2d` in `module`."""
+def set_circular(module: nn.Module, circular: bool, *, copy_max_elements: int | None = None) -> None:
+    """Switch circular horizontal padding on or off for every `ERPConv2d` in `module`.
+
+    `copy_max_elements`: the largest input padded by a copy (default `CIRCULAR_COPY_MAX_ELEMENTS`;
+    0: never copy, always recompute the seam columns).
+    """
     for m in module.modules():
         if isinstance(m, ERPConv2d):
             m.circular = circular
+            m.copy_max_elements = CIRCULAR_COPY_MAX_ELEMENTS if copy_max_elements is None else copy_max_elements
 
 
 def convex_upsample(flow: torch.Tensor, mask: torch.Tensor, neighbours: torch.Tensor | None = None) -> torch.Tensor:

@@ -49,12 +49,15 @@ __all__ = ["SphericalGeometry"]
 _GRIDS: LRUCache[SamplingGrid] = LRUCache(16)
 
 
-def _grid(R: np.ndarray, like: torch.Tensor) -> SamplingGrid:
-    """The cached `rotation_grid(R, H, W)` for tensors like `like` (`(..., H, W)`)."""
-    H, W = like.shape[-2:]
-    dtype = np.float64 if like.dtype == torch.float64 else np.float32
+def _rotate(R: np.ndarray, maps: torch.Tensor) -> torch.Tensor:
+    """`maps (..., H, W)` rotated by `R` with the cached `rotation_grid(R, H, W)`.
+
+    The torch kernel: it follows torch's device, threads and autograd like the rest of the network.
+    """
+    H, W = maps.shape[-2:]
+    dtype = np.float64 if maps.dtype == torch.float64 else np.float32
     key = (np.ascontiguousarray(R, dtype=np.float64).tobytes(), H, W, np.dtype(dtype).str)
-    return _GRIDS.get(key, lambda: rotation_grid(R, H, W, dtype=dtype).prepare())
+    return _GRIDS.get(key, lambda: rotation_grid(R, H, W, dtype=dtype))(maps, kernel="torch")
 
 
 class SphericalGeometry(Geometry):
@@ -97,7 +100,7 @@ class SphericalGeometry(Geometry):
 
     # ------------------------------------------------------------------ dual-branch models
     def rotate_images(self, images: torch.Tensor, view: View) -> torch.Tensor:
-        return _grid(view.matrix, images)(images)
+        return _rotate(view.matrix, images)
 
     def flow_to_second(self, flow: torch.Tensor, view: View) -> torch.Tensor:
         return convert_flow(flow, view.matrix)
@@ -123,8 +126,8 @@ class SphericalGeometry(Geometry):
         """
         f1a, f2a, f1b, f2b = fmaps
         R = view.matrix
-        cross_a = self.cost_pyramid(_grid(R.T, f1b)(f1b), f2b, num_levels)  # A pixel d shows B's ray R^T d
-        cross_b = self.cost_pyramid(_grid(R, f1a)(f1a), f2a, num_levels)    # B pixel d shows A's ray R d
+        cross_a = self.cost_pyramid(_rotate(R.T, f1b), f2b, num_levels)  # A pixel d shows B's ray R^T d
+        cross_b = self.cost_pyramid(_rotate(R, f1a), f2a, num_levels)    # B pixel d shows A's ray R d
         return cross_a, cross_b
 
     def cross_lookup(self, coords: torch.Tensor, cross: Any, radius: int, view: View,
@@ -139,5 +142,5 @@ class SphericalGeometry(Geometry):
         ok = torch.isfinite(fb).all(1)
         if valid is not None:
             v = valid[:, None].to(flow.dtype)
-            ok = ok & (_grid(view.matrix, v)(v)[:, 0] > 0.999)
+            ok = ok & (_rotate(view.matrix, v)[:, 0] > 0.999)
         return torch.nan_to_num(fb), ok.float()

@@ -41,7 +41,10 @@ try:
 except ImportError:  # pragma: no cover - exercised only without numba
     _numba = None
 
-__all__ = ["displacement", "displacement_to_flow", "fast_path", "renormalized", "start_rays"]
+#: maps with fewer pixels are converted by serial passes (see `spherekit.flowfields._numba.SERIAL_PIXELS`)
+SERIAL_PIXELS = 1 << 16 if _numba is None else _numba.SERIAL_PIXELS
+
+__all__ = ["SERIAL_PIXELS", "displacement", "displacement_to_flow", "fast_path", "renormalized", "start_rays"]
 
 
 def fast_path(a: Any) -> bool:

@@ -219,12 +219,21 @@ def _build() -> dict[str, dict[str, object]]:
 
 _KERNELS = _build()
 
+#: maps with fewer pixels run the serial builds: waking a thread pool costs more than the work
+#: (and, on a machine whose cores are busy, up to a scheduler time slice)
+SERIAL_PIXELS = 1 << 16
+
+
+def _pick(kernel, pixels: int):
+    """The parallel/serial twin `kernel` (`spherekit._parallel.twin_kernels`), serial for small maps."""
+    return kernel.builds[1] if pixels < SERIAL_PIXELS else kernel
+
 
 def displacement(flow, cphi, sphi, cth, sth, Rt, consts, out) -> None:
     """Fill ``out (H, 3W)`` (channels last) with the displacements of ``flow (2, H, W)`` (float32 or float64)."""
     H, W = flow.shape[1:]
     sizes = np.array([W, 2 * H, math.pi / W, -math.pi / (2 * H)], flow.dtype)
-    _KERNELS[flow.dtype.str[1:]]["displacement"](flow, cphi, sphi, cth, sth, Rt, consts["red"], consts["sin"],
+    _pick(_KERNELS[flow.dtype.str[1:]]["displacement"], H * W)(flow, cphi, sphi, cth, sth, Rt, consts["red"], consts["sin"],
                                                  consts["cos"], sizes, out)
 
 
@@ -232,5 +241,5 @@ def displacement_to_flow(d, s, renorm, cphi, sphi, cth, sth, lo, hi, consts, out
     """Fill ``out (2, H, W)`` with the flow of the displacements ``d (3, H, W)``, renormalised with ``s`` if ``renorm``."""
     H, W = d.shape[1:]
     sizes = np.array([W, W / 2, W / (2 * math.pi), -H / math.pi, np.finfo(d.dtype).tiny], d.dtype)
-    _KERNELS[d.dtype.str[1:]]["to_flow"](d, s, bool(renorm), cphi, sphi, cth, sth, lo, hi, consts["red"],
+    _pick(_KERNELS[d.dtype.str[1:]]["to_flow"], H * W)(d, s, bool(renorm), cphi, sphi, cth, sth, lo, hi, consts["red"],
                                          consts["atan"], sizes, out)

@@ -26,7 +26,7 @@ from ..sampling import SamplingGrid
 from ..sampling._rules import check_mode
 from .._cache import LRUCache
 from ._common import axis, check_flow, wrap_centered
-from ._displacement import displacement, displacement_to_flow, fast_path, start_rays
+from ._displacement import SERIAL_PIXELS, displacement, displacement_to_flow, fast_path, start_rays
 
 __all__ = ["convert_flow", "flow_to_orthogonal", "flow_to_primitive", "rotation_flow"]
 
@@ -132,6 +132,12 @@ def convert_flow(flow: Any, R: Any, *, mode: str = "bilinear") -> Any:
         raise ValueError(f"R batch shape {tuple(R.shape[:-2])} does not broadcast with flow batch shape "
                          f"{tuple(flow.shape[:-3])}") from None
     H, W = flow.shape[-2:]
+    if is_torch(flow) and flow.device.type == "cpu" and not flow.requires_grad and not R.requires_grad \
+            and fast_path(np.empty(0, str(flow.dtype).replace("torch.", ""))):
+        import torch
+
+        # no autograd needed: the compiled numpy passes on the tensor's memory (5-10x faster for small maps)
+        return torch.from_numpy(convert_flow(flow.numpy(), R.detach().numpy(), mode=mode))
     xp = array_namespace(flow)
     Rt = xp.matrix_transpose(R.to(flow.dtype)) if is_torch(R) else np.swapaxes(np.asarray(R, dtype=flow.dtype), -1, -2)
     grid, start = _grid(R, H, W, flow, mode, Rt)
@@ -139,7 +145,8 @@ def convert_flow(flow: Any, R: Any, *, mode: str = "bilinear") -> Any:
         bshape = tuple(np.broadcast_shapes(tuple(flow.shape[:-3]), tuple(R.shape[:-2])))
         with _scratch(bshape + (3, H, W), flow.dtype) as (d, sampled):
             d = displacement(flow, Rt, out=d.reshape(bshape + (H, W, 3)))
-            grid(d, mode, out=sampled)
+            # small maps: the reference kernel (the compiled one's thread pool costs more than the work)
+            grid(d, mode, out=sampled, kernel="numpy" if H * W < SERIAL_PIXELS else "auto")
             return displacement_to_flow(sampled, start)
     return displacement_to_flow(grid(displacement(flow, Rt), mode), start)
 

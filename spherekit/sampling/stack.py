@@ -25,7 +25,7 @@ of the fold's `W/2` (as in the numpy and numba kernels).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -107,6 +107,9 @@ def pad_erp(maps: Any, pad: int | tuple[int, int, int, int], *, vector: bool = F
     _check_maps(maps)
     pads = _pads(pad)
     H, W = maps.shape[-2:]
+    left, right, top, bottom = pads
+    if left <= W and right <= W and top <= H and bottom <= H and maps.dim() >= 3:
+        return _pad_by_slices(maps, pads, vector)
     key = (H, W, pads, str(maps.device))
     index, sign = _PAD_MAPS.get(key, lambda: _pad_map(H, W, pads, maps.device))
     Hp, Wp = H + pads[2] + pads[3], W + pads[0] + pads[1]
@@ -115,6 +118,29 @@ def pad_erp(maps: Any, pad: int | tuple[int, int, int, int], *, vector: bool = F
     if vector:
         out = out * sign.to(out.dtype).view(Hp, 1)
     return out
+
+
+def _pad_by_slices(maps: Any, pads: tuple[int, int, int, int], vector: bool) -> Any:
+    """`pad_erp` for pads within one period (contiguous copies only, no gather): the common case, ~10x faster."""
+    import torch.nn.functional as F
+
+    torch = _torch()
+    left, right, top, bottom = pads
+    H, W = maps.shape[-2:]
+    flat = maps.reshape(-1, 1, H, W) if maps.dim() != 4 else maps  # F.pad's circular mode wants (N, C, H, W)
+
+    def across(rows: Any) -> Any:  # rows reached across a pole: mirrored, half a turn (W // 2 columns) away
+        out = torch.roll(rows.flip(-2), -(W // 2), dims=-1)
+        return -out if vector else out
+
+    parts = [across(flat[..., :top, :])] if top else []
+    parts.append(flat)
+    if bottom:
+        parts.append(across(flat[..., H - bottom:, :]))
+    out = torch.cat(parts, dim=-2) if len(parts) > 1 else flat
+    if left or right:
+        out = F.pad(out, (left, right, 0, 0), mode="circular")
+    return out.reshape(*maps.shape[:-2], H + top + bottom, W + left + right)
 
 
 def canonical_positions(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
@@ -200,21 +226,29 @@ class ERPStack:
         dt = self.dtype
         return x.to(device=self.device, dtype=dt), y.to(device=self.device, dtype=dt)
 
+    def _grid_coefficients(self) -> tuple[float, float, float, float]:
+        """`(sx, bx, sy, by)`: `grid_sample`'s normalised coordinates are `x * sx + bx`, `y * sy + by`."""
+        H, W = self.size
+        p = self.pad
+        # align_corners=True: -1 and +1 are the centres of the first and last padded pixels
+        sx, sy = 2.0 / (W + 2 * p - 1), 2.0 / (H + 2 * p - 1)
+        return sx, p * sx - 1.0, sy, p * sy - 1.0
+
     def _grid_sample(self, x: Any, y: Any) -> Any:
         """`grid_sample` of the padded planes at positions `(N, ...)` already inside `[-1, W] x [-1, H]`."""
+        sx, bx, sy, by = self._grid_coefficients()
+        return self._sample_normalised(x * sx + bx, y * sy + by)
+
+    def _sample_normalised(self, gx: Any, gy: Any) -> Any:
+        """`grid_sample` at normalised coordinates `(N, ...)` (broadcast against each other)."""
         import torch.nn.functional as F
 
         torch = _torch()
-        H, W = self.size
-        p = self.pad
-        Hp, Wp = H + 2 * p, W + 2 * p
-        # align_corners=True: -1 and +1 are the centres of the first and last padded pixels
-        gx = (x + p) * (2.0 / (Wp - 1)) - 1.0
-        gy = (y + p) * (2.0 / (Hp - 1)) - 1.0
-        N = x.shape[0]
+        gx, gy = torch.broadcast_tensors(gx, gy)
+        N = gx.shape[0]
         grid = torch.stack([gx, gy], dim=-1).reshape(N, 1, -1, 2)
         out = F.grid_sample(self.padded, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
-        return out.reshape(N, self.channels, *x.shape[1:])
+        return out.reshape(N, self.channels, *gx.shape[1:])
 
     # ------------------------------------------------------------------ sampling
     def sample(self, x: Any, y: Any, *, plane: Any = None) -> Any:
@@ -300,36 +334,100 @@ class ERPStack:
         H, W = self.size
         d = torch.arange(-radius, radius + 1, device=self.device, dtype=self.dtype)
         if R is None:
-            x, y = torch.broadcast_tensors(cx[:, None, None] + d[:, None], cy[:, None, None] + d[None, :])
-            return self._grid_sample(*canonical_positions(x, y, H, W))
-        return self._grid_sample(*self._rotated_window(cx, cy, d, R))
+            return self._sample_normalised(*self._window(cx, cy, d))
+        return self._sample_normalised(*self._rotated_window(cx, cy, d, R))
+
+    def _window(self, cx: Any, cy: Any, d: Any) -> tuple[Any, Any]:
+        """Normalised grid coordinates of the windows, `(N, K, K)` and `(N, 1, K)`.
+
+        Canonicalised separably: whether a point is folded across a pole depends on its row
+        only, so the rows `cy + dy` are folded once per centre, and each column `cx + dx` is
+        wrapped twice (as is, and moved by `W/2` for the folded rows): one selection per point.
+        The same positions as `canonical_positions` of every point, exactly.
+        """
+        torch = _torch()
+        H, W = self.size
+        sx, bx, sy, by = self._grid_coefficients()
+        t = torch.remainder(cy[:, None] + d + 0.5, 2.0 * H)  # (N, K) over dy
+        flip = t > H
+        gy = (torch.where(flip, 2.0 * H - t, t) - 0.5) * sy + by
+        xs = cx[:, None] + d  # (N, K) over dx
+        gx_plain = torch.remainder(xs, float(W)) * sx + bx
+        gx_moved = torch.remainder(xs + W / 2.0, float(W)) * sx + bx
+        gx = torch.where(flip[:, None, :], gx_moved[:, :, None], gx_plain[:, :, None])
+        return gx, gy[:, None, :]
 
     def _rotated_window(self, cx: Any, cy: Any, d: Any, R: Any) -> tuple[Any, Any]:
-        """Pixel positions here of the rays `R · ray(c + (dx, dy))`, `(N, K, K)` each (canonical by construction).
+        """Normalised grid coordinates here of the rays `R · ray(c + (dx, dy))`, `(N, K, K)` each.
 
         Separable: with `θ = θ_c + dx·2π/W` and `φ = φ_c - dy·π/H`, component `k` of `R · ray`
-        is `cos φ · (R_k0 cos θ + R_k1 sin θ) + R_k2 sin φ`, so the only per-point work is one
-        multiply-add per component and the two `atan2` back to pixels.
+        is `(R_k0 cos θ + R_k1 sin θ) · cos φ + R_k2 · sin φ`: one fused multiply-add per point and
+        component, then the two `atan2` back to pixels (`lonlat_to_pixel`, canonical by
+        construction, folded with the grid normalisation into one multiply-add).
         """
-        from ..coords import lonlat_to_pixel, pixel_to_lonlat
-        from ..rotations import check_rotation
+        from ..coords import pixel_to_lonlat
 
         torch = _torch()
         H, W = self.size
-        Rm = check_rotation(R, batch=False)
-        r = (Rm.detach().cpu().double() if isinstance(Rm, torch.Tensor) else np.asarray(Rm, np.float64)).tolist()
+        k = _window_constants(R, self, d)
         lon, lat = pixel_to_lonlat(cx, cy, H, W)
-        step_lon, step_lat = 2.0 * math.pi / W, math.pi / H  # per pixel (rows grow southwards)
-        cdx, sdx = torch.cos(d * step_lon), torch.sin(d * step_lon)
-        cdy, sdy = torch.cos(d * step_lat), torch.sin(d * step_lat)
         ct, st = torch.cos(lon)[:, None], torch.sin(lon)[:, None]
         cp, sp = torch.cos(lat)[:, None], torch.sin(lat)[:, None]
-        cos_t, sin_t = ct * cdx - st * sdx, st * cdx + ct * sdx          # (N, K) over dx
-        cos_p, sin_p = (cp * cdy + sp * sdy)[:, None, :], (sp * cdy - cp * sdy)[:, None, :]  # (N, 1, K) over dy
-        e = [(r[k][0] * cos_t + r[k][1] * sin_t)[:, :, None] * cos_p + r[k][2] * sin_p for k in range(3)]
-        lon2 = torch.atan2(e[1], e[0])
-        lat2 = torch.atan2(e[2], torch.sqrt(e[0] * e[0] + e[1] * e[1]))
-        return lonlat_to_pixel(lon2, lat2, H, W)
+        cos_t, sin_t = ct * k.cdx - st * k.sdx, st * k.cdx + ct * k.sdx   # (N, K) over dx
+        cos_p, sin_p = cp * k.cdy + sp * k.sdy, sp * k.cdy - cp * k.sdy   # (N, K) over dy
+        r = k.rows
+        # component j at (dx, dy): (R_j0 cos θ + R_j1 sin θ)[dx] * cos φ[dy] + R_j2 sin φ[dy], one fused pass each
+        e0, e1, e2 = (torch.addcmul((r[j][2] * sin_p)[:, None, :], (r[j][0] * cos_t + r[j][1] * sin_t)[:, :, None],
+                                    cos_p[:, None, :]) for j in range(3))
+        lon2 = torch.atan2(e1, e0)
+        lat2 = torch.atan2(e2, torch.hypot(e0, e1))
+        return lon2 * k.ax + k.bx, lat2 * k.ay + k.by
+
+
+class _WindowConstants(NamedTuple):
+    """What a rotated window needs besides its centres: the rotation's rows, the offsets' cosines and sines
+    (`(K,)`), and the affine maps from longitude / latitude to normalised grid coordinates."""
+
+    rows: list[list[float]]
+    cdx: Any
+    sdx: Any
+    cdy: Any
+    sdy: Any
+    ax: float
+    bx: float
+    ay: float
+    by: float
+
+
+#: the constants of rotated windows per rotation, stack size, padding, radius, dtype and device
+_WINDOWS: LRUCache[_WindowConstants] = LRUCache(64)
+
+
+def _window_constants(R: Any, stack: ERPStack, d: Any) -> _WindowConstants:
+    torch = _torch()
+    if isinstance(R, torch.Tensor):
+        R = R.detach().cpu().double().numpy()
+    Rn = np.ascontiguousarray(np.asarray(R, dtype=np.float64) if not isinstance(R, np.ndarray) else R,
+                              dtype=np.float64)
+    key = (Rn.tobytes(), Rn.shape, stack.size, stack.pad, int(d.shape[0]), str(stack.dtype), str(stack.device))
+    return _WINDOWS.get(key, lambda: _build_window_constants(Rn, stack, d))
+
+
+def _build_window_constants(R: np.ndarray, stack: ERPStack, d: Any) -> _WindowConstants:
+    from ..coords import lonlat_to_pixel
+    from ..rotations import check_rotation
+
+    torch = _torch()
+    rows = np.asarray(check_rotation(R, batch=False), dtype=np.float64).tolist()
+    H, W = stack.size
+    step_lon, step_lat = 2.0 * math.pi / W, math.pi / H  # per pixel (rows grow southwards)
+    sx, bx, sy, by = stack._grid_coefficients()
+    # lonlat_to_pixel is affine: x = a_x lon + b_x, y = a_y lat + b_y
+    x0, y0 = lonlat_to_pixel(np.zeros(2), np.array([0.0, 1.0]), H, W)
+    x1, _ = lonlat_to_pixel(np.ones(1), np.zeros(1), H, W)
+    return _WindowConstants(rows, torch.cos(d * step_lon), torch.sin(d * step_lon), torch.cos(d * step_lat),
+                            torch.sin(d * step_lat), float(x1[0] - x0[0]) * sx, float(x0[0]) * sx + bx,
+                            float(y0[1] - y0[0]) * sy, float(y0[0]) * sy + by)
 
 
 def sample_erp_stack(maps: Any, x: Any, y: Any, *, plane: Any = None) -> Any:

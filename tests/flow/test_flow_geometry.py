@@ -25,6 +25,7 @@ from spherekit.flow import (
     resolve_geometry,
     resolve_view,
 )
+from spherekit.flow import layers
 from spherekit.flow.layers import ERPConv2d
 from spherekit.flow.model import coords_grid
 from spherekit.flow.official_geometry import official_rotation
@@ -89,23 +90,24 @@ def _circular_reference(conv: ERPConv2d, x: torch.Tensor) -> torch.Tensor:
 
 
 @given(k=st.sampled_from([1, 3, 5, 7]), s=st.sampled_from([1, 2]), dil=st.sampled_from([1, 2]),
-       W=st.integers(1, 19), pw=st.integers(0, 3))
-@settings(max_examples=40, deadline=None)
-def test_erp_conv_circular_equals_wrapped_padding(k: int, s: int, dil: int, W: int, pw: int) -> None:
-    """The strip that recomputes the seam columns gives the convolution of the circularly padded input."""
+       W=st.integers(1, 19), pw=st.integers(0, 3), copy=st.booleans())
+@settings(max_examples=60, deadline=None)
+def test_erp_conv_circular_equals_wrapped_padding(k: int, s: int, dil: int, W: int, pw: int, copy: bool) -> None:
+    """Both ways (a padded copy; recomputing the seam columns from a strip) convolve the circularly padded input."""
     if pw > W or W + 2 * pw < dil * (k - 1) + 1:
         return
     torch.manual_seed(k + 10 * W)
-    conv = ERPConv2d(2, 3, (3, k), stride=(1, s), padding=(1, pw), dilation=(1, dil))
+    conv = ERPConv2d(2, 3, (3, k), stride=(1, s), padding=(1, pw), dilation=(1, dil)).double()
     conv.circular = True
     x = torch.randn(2, 2, 5, W, dtype=torch.float64)
-    conv = conv.double()
+    layers.set_circular(conv, True, copy_max_elements=x.numel() if copy else 0)
     torch.testing.assert_close(conv(x), _circular_reference(conv, x), atol=1e-12, rtol=0)
 
 
-def test_erp_conv_circular_is_roll_equivariant_and_differentiable() -> None:
+@pytest.mark.parametrize("copy", [True, False])  # a padded copy / the seam strip
+def test_erp_conv_circular_is_roll_equivariant_and_differentiable(copy: bool) -> None:
     conv = ERPConv2d(3, 4, 3, padding=1)
-    conv.circular = True
+    layers.set_circular(conv, True, copy_max_elements=None if copy else 0)
     x = torch.rand(1, 3, 6, 10, requires_grad=True)
     torch.testing.assert_close(conv(x.roll(3, -1)), conv(x).roll(3, -1))
     conv(x).square().sum().backward()
@@ -210,6 +212,16 @@ def test_no_sampler_rotation_or_flow_conversion_is_defined_inside_spherekit_flow
                     and node.func.attr in _SPHERE_OPS - allowed:
                 offenders.append(f"{path.name}:{node.lineno} {node.func.attr}")
     assert offenders == []
+
+
+def test_encoders_never_copy_their_input() -> None:
+    from spherekit.flow import PriorRAFT
+
+    model = PriorRAFT()
+    assert all(m.copy_max_elements == 0 for m in model.fnet.modules() if isinstance(m, ERPConv2d))
+    assert all(m.copy_max_elements == layers.CIRCULAR_COPY_MAX_ELEMENTS
+               for m in model.update_block.modules() if isinstance(m, ERPConv2d))
+    assert all(m.circular for m in model.modules() if isinstance(m, ERPConv2d))
 
 
 def test_every_geometry_implements_the_interface() -> None:
