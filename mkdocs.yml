@@ -16,6 +16,7 @@ nav:
   - IO and visualization: api/io.md
   - Data: data.md
   - PriOr-RAFT: prior-raft.md
+  - Flow models: models.md
   - Command line: cli.md
   - Hypothesis strategies: api/strategies.md
   - Performance: performance.md

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import torch
 import torch.nn as nn
 
-from .layers import ERPConv2d
+from .layers import ERPConv2d, set_circular
 
 __all__ = ["ResidualBlock", "BasicEncoder"]
 
@@ -72,6 +72,9 @@ class BasicEncoder(nn.Module):
         self.relu1 = nn.ReLU(inplace=True)
         self.in_planes = 64
         self.layer1 = self._make_layer(64, stride=1)
+        # the largest activations (64 channels at half resolution, where a forward's memory peaks):
+        # their circular padding recomputes the seam columns instead of copying the input
+        set_circular(self.layer1, False, copy_max_elements=0)
         self.layer2 = self._make_layer(96, stride=2)
         self.layer3 = self._make_layer(128, stride=2)
         self.conv2 = ERPConv2d(128, output_dim, kernel_size=1)

@@ -32,10 +32,11 @@ class ERPConv2d(nn.Conv2d):
       for small maps: the 1/8-resolution maps of the update blocks, +5% over zero padding);
     * above it, the convolution runs once with zero padding and the few output columns
       that read across the seam are recomputed from a strip of `2 padding + kernel`
-      columns around it: no copy of the input is made. The encoders run this way at every
-      size (`FlowModel.set_geometry`), so that spherical mode needs no more memory than
-      zero padding; the copy would hold a second full-resolution activation, the strip's
-      narrow convolution costs a fixed ~1-2 ms.
+      columns around it: no copy of the input is made. The encoders' first stage (the
+      largest activations, where a forward's memory peaks) runs this way at every size
+      (`spherekit.flow.extractor.BasicEncoder`), so that spherical mode needs no more memory
+      than zero padding; the strip's narrow convolution costs a fixed ~1-2 ms, which is
+      why small maps are copied instead.
 
     Otherwise it is exactly `nn.Conv2d`.
     """
@@ -88,13 +89,14 @@ class ERPConv2d(nn.Conv2d):
 def set_circular(module: nn.Module, circular: bool, *, copy_max_elements: int | None = None) -> None:
     """Switch circular horizontal padding on or off for every `ERPConv2d` in `module`.
 
-    `copy_max_elements`: the largest input padded by a copy (default `CIRCULAR_COPY_MAX_ELEMENTS`;
-    0: never copy, always recompute the seam columns).
+    `copy_max_elements`: if given, the largest input these convolutions pad by a copy (0: never
+    copy, always recompute the seam columns); default: leave each convolution's setting.
     """
     for m in module.modules():
         if isinstance(m, ERPConv2d):
             m.circular = circular
-            m.copy_max_elements = CIRCULAR_COPY_MAX_ELEMENTS if copy_max_elements is None else copy_max_elements
+            if copy_max_elements is not None:
+                m.copy_max_elements = copy_max_elements
 
 
 def convex_upsample(flow: torch.Tensor, mask: torch.Tensor, neighbours: torch.Tensor | None = None) -> torch.Tensor:

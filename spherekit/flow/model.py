@@ -99,8 +99,6 @@ class FlowModel(nn.Module):
     planar_transfer: ClassVar[tuple[str, str, str] | None] = None
     #: the second view of a dual-view model (`None` for planar ones)
     view: Any = None
-    #: the parts that read full-resolution images (their circular convolutions never copy their input)
-    encoders: ClassVar[tuple[str, ...]] = ("fnet", "cnet")
     hidden_dim: int = 128
     context_dim: int = 128
     corr_levels: int = 4
@@ -117,10 +115,6 @@ class FlowModel(nn.Module):
         self.geometry = resolve_geometry(geometry, official=type(self).official_geometry)
         self._geometry_changed()
         set_circular(self, self.geometry.circular)
-        for name in self.encoders:  # full-resolution inputs: no padded copies (memory)
-            part = getattr(self, name, None)
-            if part is not None:
-                set_circular(part, self.geometry.circular, copy_max_elements=0)
 
     def _geometry_changed(self) -> None:
         """Hook for what depends on the geometry (called before the padding switch)."""

@@ -214,14 +214,19 @@ def test_no_sampler_rotation_or_flow_conversion_is_defined_inside_spherekit_flow
     assert offenders == []
 
 
-def test_encoders_never_copy_their_input() -> None:
+def test_the_largest_activations_are_never_copied() -> None:
     from spherekit.flow import PriorRAFT
 
     model = PriorRAFT()
-    assert all(m.copy_max_elements == 0 for m in model.fnet.modules() if isinstance(m, ERPConv2d))
+    for enc in (model.fnet, model.cnet):
+        assert all(m.copy_max_elements == 0 for m in enc.layer1.modules() if isinstance(m, ERPConv2d))
+        assert enc.layer2[0].conv1.copy_max_elements == layers.CIRCULAR_COPY_MAX_ELEMENTS
     assert all(m.copy_max_elements == layers.CIRCULAR_COPY_MAX_ELEMENTS
                for m in model.update_block.modules() if isinstance(m, ERPConv2d))
     assert all(m.circular for m in model.modules() if isinstance(m, ERPConv2d))
+    model.set_geometry("official")
+    assert not any(m.circular for m in model.modules() if isinstance(m, ERPConv2d))
+    assert all(m.copy_max_elements == 0 for m in model.fnet.layer1.modules() if isinstance(m, ERPConv2d))
 
 
 def test_every_geometry_implements_the_interface() -> None:
