@@ -51,9 +51,9 @@ class ERPConv2d(nn.Conv2d):
         W = x.shape[-1]
         if pw > W:
             raise ValueError(f"circular padding of {pw} columns needs width >= {pw}, got {W}")
-        if x.numel() <= self.copy_max_elements:  # small maps: a padded copy costs less than a second convolution call
-            return F.conv2d(F.pad(x, (pw, pw, 0, 0), mode="circular"), self.weight, self.bias, self.stride, (ph, 0),
-                            self.dilation, self.groups)
+        xp = self.padded_input(x)
+        if xp is not None:  # small maps: a padded copy costs less than a second convolution call
+            return self.forward_padded(xp)
         out = super().forward(x)
         s, k, dil = self.stride[1], self.kernel_size[1], self.dilation[1]
         Wo = out.shape[-1]
@@ -84,6 +84,22 @@ class ERPConv2d(nn.Conv2d):
         if left:
             out[..., :left] = strip(0, left)
         return out
+
+
+    def padded_input(self, x: torch.Tensor) -> torch.Tensor | None:
+        """`x` padded across the seam by a copy when this convolution pads that way (else `None`).
+
+        Convolutions with the same horizontal padding can share it (`forward_padded`).
+        """
+        pw = self.padding[1] if isinstance(self.padding, tuple) else self.padding
+        if not self.circular or pw == 0 or pw > x.shape[-1] or x.numel() > self.copy_max_elements:
+            return None
+        return F.pad(x, (pw, pw, 0, 0), mode="circular")
+
+    def forward_padded(self, xp: torch.Tensor) -> torch.Tensor:
+        """The convolution of an input already padded across the seam (`padded_input`)."""
+        ph = self.padding[0] if isinstance(self.padding, tuple) else self.padding
+        return F.conv2d(xp, self.weight, self.bias, self.stride, (ph, 0), self.dilation, self.groups)
 
 
 def set_circular(module: nn.Module, circular: bool, *, copy_max_elements: int | None = None) -> None:

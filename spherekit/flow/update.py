@@ -59,8 +59,13 @@ class SepConvGRU(nn.Module):
     @staticmethod
     def _step(h: torch.Tensor, x: torch.Tensor, cz: nn.Module, cr: nn.Module, cq: nn.Module) -> torch.Tensor:
         hx = torch.cat([h, x], dim=1)
-        z = torch.sigmoid(cz(hx))
-        r = torch.sigmoid(cr(hx))
+        hxp = cz.padded_input(hx) if isinstance(cz, ERPConv2d) and isinstance(cr, ERPConv2d) else None
+        if hxp is not None:  # z and r read the same input: one padded copy for both
+            z = torch.sigmoid(cz.forward_padded(hxp))
+            r = torch.sigmoid(cr.forward_padded(hxp))
+        else:
+            z = torch.sigmoid(cz(hx))
+            r = torch.sigmoid(cr(hx))
         q = torch.tanh(cq(torch.cat([r * h, x], dim=1)))
         return (1 - z) * h + z * q
 

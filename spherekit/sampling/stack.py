@@ -121,26 +121,25 @@ def pad_erp(maps: Any, pad: int | tuple[int, int, int, int], *, vector: bool = F
 
 
 def _pad_by_slices(maps: Any, pads: tuple[int, int, int, int], vector: bool) -> Any:
-    """`pad_erp` for pads within one period (contiguous copies only, no gather): the common case, ~10x faster."""
-    import torch.nn.functional as F
-
+    """`pad_erp` for pads within one period: one copy of the maps and slices of it, no gather (~10x faster)."""
     torch = _torch()
     left, right, top, bottom = pads
     H, W = maps.shape[-2:]
-    flat = maps.reshape(-1, 1, H, W) if maps.dim() != 4 else maps  # F.pad's circular mode wants (N, C, H, W)
-
-    def across(rows: Any) -> Any:  # rows reached across a pole: mirrored, half a turn (W // 2 columns) away
-        out = torch.roll(rows.flip(-2), -(W // 2), dims=-1)
-        return -out if vector else out
-
-    parts = [across(flat[..., :top, :])] if top else []
-    parts.append(flat)
-    if bottom:
-        parts.append(across(flat[..., H - bottom:, :]))
-    out = torch.cat(parts, dim=-2) if len(parts) > 1 else flat
-    if left or right:
-        out = F.pad(out, (left, right, 0, 0), mode="circular")
-    return out.reshape(*maps.shape[:-2], H + top + bottom, W + left + right)
+    out = maps.new_empty(*maps.shape[:-2], H + top + bottom, W + left + right)
+    out[..., top:top + H, left:left + W] = maps
+    half = W // 2
+    # rows across a pole: mirrored (row -1 - r is row r, row H + r is row H - 1 - r), half a turn away
+    for start, rows in ((0, torch.arange(top - 1, -1, -1, device=maps.device)),
+                        (top + H, torch.arange(H - 1, H - 1 - bottom, -1, device=maps.device))):
+        if rows.numel():
+            mirrored = maps.index_select(-2, rows)
+            mirrored = torch.cat([mirrored[..., half:], mirrored[..., :half]], dim=-1)
+            out[..., start:start + rows.numel(), left:left + W] = -mirrored if vector else mirrored
+    if left:  # columns across the seam (rows across the poles included)
+        out[..., :, :left] = out[..., :, W:W + left]
+    if right:
+        out[..., :, left + W:] = out[..., :, left:left + right]
+    return out
 
 
 def canonical_positions(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
