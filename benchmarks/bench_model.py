@@ -1,14 +1,16 @@
 """Forward-pass speed and peak memory of the flow models: spherical vs official geometry, in one run.
 
-Run: python benchmarks/bench_model.py [--sizes 128x256 256x512] [--iters 12] [--batch 1] [--repeats 5]
+Run: python benchmarks/bench_model.py [--sizes 128x256 256x512] [--iters 12] [--batch 1] [--repeats 7]
                                       [--threads 1] [--device cpu|cuda] [--models prior-raft raft] [--no-memory]
 
 Time: for each model and size, both geometries are built in one process with the
 same random weights and called as `model(image1, image2, iters=..., test_mode=True)`
 under `torch.no_grad()` on the same `(batch, 3, H, W)` images in 0..255; the
-repeats are interleaved (each repeat runs every geometry once, the order
-alternating), after one warm-up call each, and the medians are compared (CUDA:
-synchronised). `--threads` sets torch's and numba's CPU threads.
+repeats are interleaved (each repeat runs both geometries back to back, the order
+alternating), after one warm-up call each. The time ratio is the median of the
+repeats' own ratios (a slow spell of a shared machine hits both runs of a repeat
+alike); the ratio of the fastest runs is printed too (CUDA: synchronised).
+`--threads` sets torch's and numba's CPU threads.
 
 Peak memory (CPU): each configuration runs in a fresh subprocess with glibc told to
 give memory back at once (`MALLOC_MMAP_THRESHOLD_=65536`, `MALLOC_TRIM_THRESHOLD_=0`),
@@ -105,10 +107,13 @@ def time_models(name: str, size: tuple[int, int], args: argparse.Namespace) -> d
     for r in range(args.repeats):
         for g in (GEOMETRIES if r % 2 == 0 else GEOMETRIES[::-1]):
             times[g].append(run(g))
-    out = {}
+    # the ratio: median of the repeats' own ratios (both geometries ran back to back in each repeat,
+    # so a slow spell of the machine hits both alike), and the ratio of the fastest runs
+    paired = sorted(s / o for s, o in zip(times["spherical"], times["official"], strict=True))
+    out: dict[str, dict[str, float]] = {}
     for g, t in times.items():
-        t.sort()
-        out[g] = {"ms": 1e3 * t[len(t) // 2], "min_ms": 1e3 * t[0]}
+        out[g] = {"ms": 1e3 * sorted(t)[len(t) // 2], "min_ms": 1e3 * min(t)}
+    out["ratio"] = {"paired": paired[len(paired) // 2], "min": min(times["spherical"]) / min(times["official"])}
     return out
 
 
@@ -170,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sizes", type=_parse_size, nargs="+", default=[(128, 256), (256, 512)], help="HxW, e.g. 128x256")
     p.add_argument("--iters", type=int, default=12)
     p.add_argument("--batch", type=int, default=1)
-    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--repeats", type=int, default=7)
     p.add_argument("--threads", type=int, default=1, help="torch and numba CPU threads")
     p.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
     p.add_argument("--models", nargs="+", default=["prior-raft", "raft"], help="registered model names")
@@ -208,10 +213,10 @@ def main(argv: list[str] | None = None) -> int:
                 m = mem.get(g, {})
                 rows.append((s, name, g, f"{t[g]['ms']:.1f}", f"{t[g]['min_ms']:.1f}",
                              f"{m['peak_mb']:.1f}" if m else "-", f"{m['process_mb']:.1f}" if m else "-"))
-                results.append({"size": s, "model": name, "geometry": g, **t[g], **m})
-            rt = t["spherical"]["ms"] / t["official"]["ms"]
+                results.append({"size": s, "model": name, "geometry": g, **t[g], **m, "time_ratio": t["ratio"]})
+            rt = t["ratio"]["paired"]
             rm = mem["spherical"]["peak_mb"] / mem["official"]["peak_mb"] if mem else float("nan")
-            ratios.append((s, name, f"{rt:.2f}", f"{rm:.2f}" if mem else "-"))
+            ratios.append((s, name, f"{rt:.2f}", f"{t['ratio']['min']:.2f}", f"{rm:.2f}" if mem else "-"))
             checks.append((f"{name} {s}: spherical / official time <= 1.1", rt, 1.1))
             if mem:
                 checks.append((f"{name} {s}: spherical / official peak memory <= 1.1", rm, 1.1))
@@ -220,7 +225,8 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(table(rows, ("size", "model", "geometry", "median ms", "min ms", "peak MiB", "process MiB")))
     print()
-    print(table(ratios, ("size", "model", "time spherical/official", "peak memory spherical/official")))
+    print(table(ratios, ("size", "model", "time spherical/official (median of pairs)", "fastest/fastest",
+                         "peak memory spherical/official")))
     print()
     ok = report_checks(checks)
     if args.json:
