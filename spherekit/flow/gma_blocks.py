@@ -19,7 +19,7 @@ import torch
 import torch.nn as nn
 
 from .layers import ERPConv2d
-from .update import BasicMotionEncoder, FlowHead, SepConvGRU, mask_head
+from .update import BasicMotionEncoder, FlowHead, SepConvGRU, UpdateBlock, mask_head
 
 __all__ = ["RelativePositionEmbedding", "GMAAttention", "MotionAggregator", "GMAUpdateBlock"]
 
@@ -111,7 +111,7 @@ class MotionAggregator(nn.Module):
         return fmap + self.gamma * out
 
 
-class GMAUpdateBlock(nn.Module):
+class GMAUpdateBlock(UpdateBlock):
     """GMA's update block: RAFT's motion encoder, the aggregator, a SepConvGRU, flow and mask heads.
 
     `forward(net, inp, corr, flow, attention)` → `(net, mask, delta_flow)`: the
@@ -121,22 +121,27 @@ class GMAUpdateBlock(nn.Module):
 
     Args:
         hidden_dim: hidden-state (and context) channels.
-        corr_levels, corr_radius: cost-lookup pyramid levels and window radius.
+        corr_levels: cost-lookup pyramid levels.
+        corr_radius: cost-lookup window radius.
         heads: attention heads of the aggregator.
+        encoder: the motion encoder (default RAFT's `BasicMotionEncoder`; any module with a
+            128-channel output, e.g. ODDC's dual-view encoder).
     """
 
-    def __init__(self, hidden_dim: int = 128, corr_levels: int = 4, corr_radius: int = 4, heads: int = 1) -> None:
+    def __init__(self, hidden_dim: int = 128, corr_levels: int = 4, corr_radius: int = 4, heads: int = 1,
+                 encoder: nn.Module | None = None) -> None:
         super().__init__()
-        self.encoder = BasicMotionEncoder(corr_levels, corr_radius)
+        self.encoder = encoder if encoder is not None else BasicMotionEncoder(corr_levels, corr_radius)
         self.gru = SepConvGRU(hidden_dim=hidden_dim, input_dim=128 + 2 * hidden_dim)
         self.flow_head = FlowHead(hidden_dim, hidden_dim=256)
         self.mask = mask_head(hidden_dim)
         self.aggregator = MotionAggregator(dim=128, heads=heads, dim_head=128)
 
-    def forward(
-        self, net: torch.Tensor, inp: torch.Tensor, corr: torch.Tensor, flow: torch.Tensor, attention: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:  # noqa: D102
-        motion = self.encoder(flow, corr)
+    def update(
+        self, net: torch.Tensor, inp: torch.Tensor, motion: torch.Tensor, attention: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        if attention is None:
+            raise ValueError("GMAUpdateBlock needs the attention map of the context features")
         motion_global = self.aggregator(attention, motion)
         net = self.gru(net, torch.cat([inp, motion, motion_global], dim=1))
         return net, 0.25 * self.mask(net), self.flow_head(net)

@@ -20,7 +20,7 @@ import torch.nn.functional as F
 
 from .gma_blocks import MotionAggregator
 from .layers import ERPConv2d
-from .update import mask_head
+from .update import UpdateBlock, mask_head
 
 __all__ = ["DepthwiseConv2d", "PCBlock", "SKMotionEncoder", "SKUpdateBlock"]
 
@@ -111,7 +111,7 @@ class SKMotionEncoder(nn.Module):
         return torch.cat([self.conv(torch.cat([cor, flo], dim=1)), flow], dim=1)
 
 
-class SKUpdateBlock(nn.Module):
+class SKUpdateBlock(UpdateBlock):
     """SKFlow's update block (`SKUpdateBlock6_Deep_nopoolres_AllDecoder`).
 
     `forward(net, inp, corr, flow, attention)` → `(net, mask, delta_flow)`: motion
@@ -122,27 +122,31 @@ class SKUpdateBlock(nn.Module):
 
     Args:
         hidden_dim: hidden-state (and context) channels.
-        corr_levels, corr_radius: cost-lookup pyramid levels and window radius.
+        corr_levels: cost-lookup pyramid levels.
+        corr_radius: cost-lookup window radius.
         kernels: depthwise kernels of the motion encoder and flow head (official `k_conv`).
         updater_kernels: depthwise kernels of the hidden-state updater (official `PCUpdater_conv`).
         heads: attention heads of the aggregator.
+        encoder: the motion encoder (default `SKMotionEncoder`; any module with a 128-channel output).
     """
 
     def __init__(self, hidden_dim: int = 128, corr_levels: int = 4, corr_radius: int = 4,
-                 kernels: Sequence[int] = (1, 15), updater_kernels: Sequence[int] = (1, 7), heads: int = 1) -> None:
+                 kernels: Sequence[int] = (1, 15), updater_kernels: Sequence[int] = (1, 7), heads: int = 1,
+                 encoder: nn.Module | None = None) -> None:
         super().__init__()
         kernels = _check_kernels(kernels, "kernels")
         updater_kernels = _check_kernels(updater_kernels, "updater_kernels")
-        self.encoder = SKMotionEncoder(corr_levels, corr_radius, kernels)
+        self.encoder = encoder if encoder is not None else SKMotionEncoder(corr_levels, corr_radius, kernels)
         self.gru = PCBlock(2 * hidden_dim + 2 * 128, hidden_dim, updater_kernels)
         self.flow_head = PCBlock(hidden_dim, 2, kernels)
         self.mask = mask_head(hidden_dim)
         self.aggregator = MotionAggregator(dim=128, heads=heads, dim_head=128)
 
-    def forward(
-        self, net: torch.Tensor, inp: torch.Tensor, corr: torch.Tensor, flow: torch.Tensor, attention: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:  # noqa: D102
-        motion = self.encoder(flow, corr)
+    def update(
+        self, net: torch.Tensor, inp: torch.Tensor, motion: torch.Tensor, attention: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        if attention is None:
+            raise ValueError("SKUpdateBlock needs the attention map of the context features")
         motion_global = self.aggregator(attention, motion)
         net = self.gru(torch.cat([net, inp, motion, motion_global], dim=1))
         return net, 0.25 * self.mask(net), self.flow_head(net)

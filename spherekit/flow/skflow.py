@@ -9,23 +9,24 @@ geometry, like `spherekit.flow.RAFT`.
 
 from __future__ import annotations
 
+import torch
+
 from .gma import GlobalMotionModel
+from .registry import register_model
 from .sk_blocks import SKUpdateBlock
 
 __all__ = ["SKFlow"]
 
 
+@register_model("skflow", description="SKFlow (super-kernel update blocks on GMA), littlespray/SKFlow checkpoints")
 class SKFlow(GlobalMotionModel):
     """SKFlow optical flow (4 levels, radius 4; 245 state-dict entries, 6,273,149 parameters).
 
     Args:
         geometry: `"spherical"` (default; seamless ERP geometry) or `"official"`
-            (littlespray/SKFlow exactly).
+            (littlespray/SKFlow exactly) or a `Geometry` instance.
         mixed_precision: CUDA autocast for encoders, attention and update block.
         dropout: encoder output dropout (training mode).
-
-    Called like `spherekit.flow.RAFT` (see `GlobalMotionModel`): per-iteration flows, or
-    `(flow_low, flow_up)` with `test_mode=True`.
 
     Examples:
         >>> import torch
@@ -40,6 +41,6 @@ class SKFlow(GlobalMotionModel):
     kernels = (1, 15)
     updater_kernels = (1, 7)
 
-    def make_update_block(self) -> SKUpdateBlock:  # noqa: D102
+    def make_update_block(self, encoder: torch.nn.Module | None = None) -> SKUpdateBlock:
         return SKUpdateBlock(self.hidden_dim, self.corr_levels, self.corr_radius, kernels=self.kernels,
-                             updater_kernels=self.updater_kernels, heads=self.num_heads)
+                             updater_kernels=self.updater_kernels, heads=self.num_heads, encoder=encoder)

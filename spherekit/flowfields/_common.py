@@ -9,6 +9,10 @@ import numpy as np
 
 from .._array import array_namespace, as_float, check_image, is_torch
 
+#: maps with fewer pixels are converted by serial passes: waking a thread pool costs more than the
+#: work (and, on a machine whose cores are busy, up to a scheduler time slice)
+SERIAL_PIXELS = 1 << 16
+
 TWO_PI = 2.0 * math.pi
 
 

@@ -33,6 +33,7 @@ import numpy as np
 from numba import prange
 
 from .._parallel import twin_kernels
+from ._common import SERIAL_PIXELS
 
 __all__ = ["constants", "displacement", "displacement_to_flow"]
 
@@ -139,14 +140,17 @@ def _displacement_body(flow, cphi, sphi, cth, sth, Rt, red, cs, cc, sizes, out):
             row[3 * j + 2] = r20 * dx + r21 * dy + r22 * dz
 
 
-def _to_flow_body(d, cphi, sphi, cth, sth, lo, hi, red, ca, sizes, out):
+def _to_flow_body(d, s, renorm, cphi, sphi, cth, sth, lo, hi, red, ca, sizes, out):
     """``out (2, H, W)``: the flow of the endpoint rays ``pixel ray + d`` for displacements ``d (3, H, W)``.
 
+    With ``renorm``, ``d`` is first replaced by ``(s + d)/|s + d| − s/|s|`` for the start rays
+    ``s (3, H, W)`` (the formula of :func:`spherekit.flowfields._displacement.renormalized`).
     ``du`` wrapped into ``[-W/2, W/2)``, ``dv`` clipped to ``[lo, hi]`` per row (endpoint
-    row in ``[-0.5, H - 0.5]``); ``sizes = (W, W/2, W/2π, −H/π)`` in the data's dtype.
+    row in ``[-0.5, H - 0.5]``); ``sizes = (W, W/2, W/2π, −H/π, tiny)`` in the data's dtype.
     """
     H, W = d.shape[1], d.shape[2]
-    width, half, ku, kv = sizes[0], sizes[1], sizes[2], sizes[3]
+    width, half, ku, kv, tiny = sizes[0], sizes[1], sizes[2], sizes[3], sizes[4]
+    two = red[0] + red[0]
     for i in prange(H):
         cp = cphi[i]
         sp = sphi[i]
@@ -156,6 +160,26 @@ def _to_flow_body(d, cphi, sphi, cth, sth, lo, hi, red, ca, sizes, out):
             x = d[0, i, j]
             y = d[1, i, j]
             z = d[2, i, j]
+            if renorm:
+                sx = s[0, i, j]
+                sy = s[1, i, j]
+                sz = s[2, i, j]
+                n = math.sqrt(sx * sx + sy * sy + sz * sz)
+                if n < tiny:  # noqa: PLR1730 (an if, not max(): NaN must stay NaN)
+                    n = tiny
+                ax = sx + x
+                ay = sy + y
+                az = sz + z
+                m = math.sqrt(ax * ax + ay * ay + az * az)
+                if m < tiny:  # noqa: PLR1730
+                    m = tiny
+                den = m * n * (n + m)
+                if den < tiny:  # noqa: PLR1730
+                    den = tiny
+                k = (two * (sx * x + sy * y + sz * z) + (x * x + y * y + z * z)) / den
+                x = x / m - sx * k
+                y = y / m - sy * k
+                z = z / m - sz * k
             ct = cth[j]
             st = sth[j]
             g = x * ct + y * st                            # along the pixel's horizontal direction
@@ -197,16 +221,23 @@ def _build() -> dict[str, dict[str, object]]:
 _KERNELS = _build()
 
 
+
+def _pick(kernel, pixels: int):
+    """The parallel/serial twin `kernel` (`spherekit._parallel.twin_kernels`), serial for small maps."""
+    return kernel.builds[1] if pixels < SERIAL_PIXELS else kernel
+
+
 def displacement(flow, cphi, sphi, cth, sth, Rt, consts, out) -> None:
     """Fill ``out (H, 3W)`` (channels last) with the displacements of ``flow (2, H, W)`` (float32 or float64)."""
     H, W = flow.shape[1:]
     sizes = np.array([W, 2 * H, math.pi / W, -math.pi / (2 * H)], flow.dtype)
-    _KERNELS[flow.dtype.str[1:]]["displacement"](flow, cphi, sphi, cth, sth, Rt, consts["red"], consts["sin"],
+    _pick(_KERNELS[flow.dtype.str[1:]]["displacement"], H * W)(flow, cphi, sphi, cth, sth, Rt, consts["red"], consts["sin"],
                                                  consts["cos"], sizes, out)
 
 
-def displacement_to_flow(d, cphi, sphi, cth, sth, lo, hi, consts, out) -> None:
-    """Fill ``out (2, H, W)`` with the flow of the displacements ``d (3, H, W)``."""
+def displacement_to_flow(d, s, renorm, cphi, sphi, cth, sth, lo, hi, consts, out) -> None:
+    """Fill ``out (2, H, W)`` with the flow of the displacements ``d (3, H, W)``, renormalised with ``s`` if ``renorm``."""
     H, W = d.shape[1:]
-    sizes = np.array([W, W / 2, W / (2 * math.pi), -H / math.pi], d.dtype)
-    _KERNELS[d.dtype.str[1:]]["to_flow"](d, cphi, sphi, cth, sth, lo, hi, consts["red"], consts["atan"], sizes, out)
+    sizes = np.array([W, W / 2, W / (2 * math.pi), -H / math.pi, np.finfo(d.dtype).tiny], d.dtype)
+    _pick(_KERNELS[d.dtype.str[1:]]["to_flow"], H * W)(d, s, bool(renorm), cphi, sphi, cth, sth, lo, hi, consts["red"],
+                                         consts["atan"], sizes, out)

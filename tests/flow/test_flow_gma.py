@@ -206,7 +206,7 @@ def test_checkpoint_round_trip(tmp_path, wrap: str) -> None:
     torch.manual_seed(8)
     dst = GMA(geometry="official")
     report = load_checkpoint(dst, path)
-    assert report.source == "gma" and len(report.loaded) == 185
+    assert report.source == "planar" and len(report.loaded) == 185
     assert not (report.missing or report.unexpected or report.copied or report.mismatched)
     assert all(torch.equal(v, dst.state_dict()[k]) for k, v in sd.items())
 
@@ -216,10 +216,10 @@ def test_checkpoint_mismatches_are_named() -> None:
     with pytest.raises(ValueError, match=r"6 key\(s\).*update_block.gru.convz1.weight.*\(128, 384, 1, 5\)"):
         load_checkpoint(GMA(), raft_sd)  # RAFT's GRU has no aggregated-motion input
     report = load_checkpoint(GMA(), raft_sd, strict=False)
-    assert report.source == "raft" and len(report.mismatched) == 6
+    assert report.source == "planar" and len(report.mismatched) == 6
     assert set(report.missing) == {k for k in gma_sd if k.startswith(("att.", "update_block.aggregator."))}
     report = load_checkpoint(RAFT(), gma_sd, strict=False)
-    assert report.source == "gma" and set(report.mismatched) == {f"update_block.gru.conv{g}{i}.weight"
+    assert report.source == "planar" and set(report.mismatched) == {f"update_block.gru.conv{g}{i}.weight"
                                                                  for g in "zrq" for i in (1, 2)}
     del gma_sd["update_block.aggregator.gamma"]
     with pytest.raises(KeyError, match=r"missing \['update_block.aggregator.gamma'\] \(1\), unexpected \[\] \(0\)"):

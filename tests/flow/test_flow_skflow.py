@@ -144,7 +144,7 @@ def test_checkpoint_round_trip_and_mismatch(tmp_path) -> None:
     torch.save({"module." + k: v.half() if v.is_floating_point() else v for k, v in sd.items()}, path)
     dst = SKFlow(geometry="official")
     report = load_checkpoint(dst, path)
-    assert report.source == "skflow" and len(report.loaded) == 245 and not (report.missing or report.unexpected)
+    assert report.source == "planar" and len(report.loaded) == 245 and not (report.missing or report.unexpected)
     own = dst.state_dict()
     assert all(torch.equal(own[k], v.half().float() if v.is_floating_point() else v) for k, v in sd.items())
     assert own["fnet.conv1.weight"].dtype == torch.float32
@@ -152,7 +152,7 @@ def test_checkpoint_round_trip_and_mismatch(tmp_path) -> None:
     with pytest.raises(ValueError, match=r"update_block.encoder.convf1.weight.*\(128, 2, 7, 7\).*\(128, 2, 1, 1\)"):
         load_checkpoint(SKFlow(), gma)
     report = load_checkpoint(SKFlow(), gma, strict=False)
-    assert report.source == "gma" and "update_block.encoder.convc1.conv_list.1.weight" in report.missing
+    assert report.source == "planar" and "update_block.encoder.convc1.conv_list.1.weight" in report.missing
     assert "update_block.gru.convz1.weight" in report.unexpected
     del sd["update_block.gru.conv_list.1.weight"]
     with pytest.raises(KeyError, match=r"missing \['update_block.gru.conv_list.1.weight'\] \(1\)"):
