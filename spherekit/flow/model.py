@@ -21,6 +21,7 @@ model built from their parts.
 from __future__ import annotations
 
 import contextlib
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -77,7 +78,7 @@ def no_autocast(device: torch.device) -> contextlib.AbstractContextManager:
     return contextlib.nullcontext()
 
 
-class FlowModel(nn.Module):
+class FlowModel(nn.Module, ABC):
     """Base class of spherekit's flow networks (see the module docstring).
 
     Args:
@@ -143,10 +144,10 @@ class FlowModel(nn.Module):
             raise ValueError(f"upsample must be one of {UPSAMPLE}, got {upsample!r}")
 
     # ------------------------------------------------------------------ the interface
+    @abstractmethod
     def forward_all(self, image1: torch.Tensor, image2: torch.Tensor, iters: int = 12,
                     init_flow: torch.Tensor | None = None, *, upsample: str = "all") -> FlowOutput:
         """Run the model and return every prediction (`FlowOutput`)."""
-        raise NotImplementedError
 
     def forward(
         self,

@@ -16,6 +16,8 @@ computed once from the context features (GMA, SKFlow) read it from `attention`.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
@@ -106,7 +108,7 @@ def mask_head(hidden_dim: int = 128) -> nn.Sequential:
     )
 
 
-class UpdateBlock(nn.Module):
+class UpdateBlock(nn.Module, ABC):
     """The update-block interface of the iterative drivers.
 
     Subclasses register `encoder` (the motion encoder) and implement `update`. Calling the
@@ -122,11 +124,11 @@ class UpdateBlock(nn.Module):
         """`(net, mask, delta_flow)` from the hidden state, the context, the cost lookup and the current flow."""
         return self.update(net, inp, self.encoder(flow, corr), attention)
 
+    @abstractmethod
     def update(
         self, net: torch.Tensor, inp: torch.Tensor, motion: torch.Tensor, attention: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Everything after the motion encoder: new hidden state, mask logits (x0.25) and flow update."""
-        raise NotImplementedError
 
 
 class BasicUpdateBlock(UpdateBlock):
