@@ -44,6 +44,10 @@ __all__ = [
     "check_flag",
     "check_image",
     "check_number",
+    "CHANNEL_AXES",
+    "ImageLayout",
+    "check_channel_axis",
+    "image_layout",
     "check_size",
     "check_positions",
     "round_to_dtype",
@@ -318,3 +322,167 @@ def check_number(value: Any, name: str, *, integer: bool = False, minimum: float
 def check_size(H: Any, W: Any, names: tuple[str, str] = ("H", "W")) -> tuple[int, int]:
     """Validate an image size and return it as Python ints (each an int `>= 1`)."""
     return check_number(H, names[0], integer=True, minimum=1), check_number(W, names[1], integer=True, minimum=1)
+
+
+#: The values of `channel_axis`: `-3` channels first `(..., C, H, W)` (the default), `-1` channels last
+#: `(..., H, W, C)`, `None` one channel and no channel axis `(..., H, W)`.
+CHANNEL_AXES: tuple[int | None, ...] = (-3, -1, None)
+
+_FORMS = {-3: "(..., C, H, W)", -1: "(..., H, W, C)", None: "(..., H, W)"}
+
+
+def check_channel_axis(channel_axis: Any) -> int | None:
+    """`channel_axis` if it is one of `CHANNEL_AXES` (`-3`, `-1` or `None`); `TypeError`/`ValueError` otherwise."""
+    if channel_axis is None:
+        return None
+    if isinstance(channel_axis, (bool, np.bool_)) or not isinstance(channel_axis, numbers.Integral):
+        raise TypeError(f"channel_axis must be -3, -1 or None, got {type(channel_axis).__name__} {channel_axis!r}")
+    if int(channel_axis) not in (-3, -1):
+        raise ValueError(f"channel_axis must be -3, -1 or None (channels first (..., C, H, W), channels last "
+                         f"(..., H, W, C), or one channel (..., H, W)), got {channel_axis!r}")
+    return int(channel_axis)
+
+
+class ImageLayout:
+    """The axis order of a caller's images, and the views between it and spherekit's `(..., C, H, W)`.
+
+    Made by `image_layout`. Every kernel reads channels-first `(..., C, H, W)` arrays;
+    `inward` gives that view of an array in the caller's layout and `outward` turns a
+    result back, both without copying (numpy results of `channel_axis=-1` are made
+    C-contiguous `(..., H, W, C)`, which copies only results that were not computed in
+    that memory order).
+
+    Attributes:
+        channel_axis: `-3`, `-1` or `None` (see `CHANNEL_AXES`).
+    """
+
+    __slots__ = ("channel_axis",)
+
+    def __init__(self, channel_axis: Any = -3) -> None:
+        self.channel_axis = check_channel_axis(channel_axis)
+
+    @property
+    def form(self) -> str:
+        """The caller's image shape in words, e.g. `"(..., H, W, C)"`."""
+        return _FORMS[self.channel_axis]
+
+    @property
+    def ndim(self) -> int:
+        """The fewest dimensions an image has in this layout (2 for `None`, else 3)."""
+        return 2 if self.channel_axis is None else 3
+
+    def inward(self, a: Any) -> Any:
+        """`a` in the caller's layout as a `(..., C, H, W)` view (no copy)."""
+        if self.channel_axis == -3:
+            return a
+        if self.channel_axis is None:
+            return a[..., None, :, :]
+        return a.movedim(-1, -3) if is_torch(a) else np.moveaxis(a, -1, -3)
+
+    def outward(self, a: Any) -> Any:
+        """A `(..., C, H, W)` result in the caller's layout (`None`: `C` must be 1)."""
+        if self.channel_axis == -3:
+            return a
+        if self.channel_axis is None:
+            return a[..., 0, :, :]
+        if is_torch(a):
+            return a.movedim(-3, -1)
+        return np.ascontiguousarray(np.moveaxis(a, -3, -1))
+
+    def out_view(self, out: Any, name: str = "out") -> Any:
+        """An `out=` buffer in the caller's layout as the `(..., C, H, W)` view the kernels fill (None stays None)."""
+        if out is None:
+            return None
+        check_array(out, name, kinds=REAL)
+        if out.ndim < self.ndim:
+            raise ValueError(f"{name} must have at least {self.ndim} dimensions {self.form} for "
+                             f"channel_axis={self.channel_axis}, got shape {tuple(out.shape)}")
+        return self.inward(out)
+
+    def restore(self, result: Any, out: Any = None) -> Any:
+        """What a public function returns: the caller's `out` buffer when one was given, else `outward(result)`."""
+        return out if out is not None else self.outward(result)
+
+    def shape(self, shape: tuple[int, ...]) -> tuple[int, ...]:
+        """A `(..., C, H, W)` shape written in the caller's layout (for messages)."""
+        shape = tuple(shape)
+        if self.channel_axis == -1:
+            return shape[:-3] + shape[-2:] + shape[-3:-2]
+        if self.channel_axis is None:
+            return shape[:-3] + shape[-2:]
+        return shape
+
+    def __repr__(self) -> str:
+        return f"ImageLayout(channel_axis={self.channel_axis})"
+
+
+def _looks_channels_last(shape: tuple[int, ...]) -> bool:
+    """The rule of docs/conventions.md ("Image layout") for an image whose size is not known in advance."""
+    return len(shape) >= 3 and 1 <= shape[-1] <= 4 < min(shape[-3], shape[-2])
+
+
+def image_layout(image: Any, channel_axis: Any = -3, name: str = "image", *, size: tuple[int, ...] | None = None,
+                 size_of: str = "", channels: int | None = None) -> tuple[Any, ImageLayout]:
+    """Check an image in the caller's layout and return its `(..., C, H, W)` view (no copy) and the `ImageLayout`.
+
+    The image must be a real floating or integer numpy array or torch tensor with at least
+    3 dimensions (2 for `channel_axis=None`) and non-empty `H` and `W`. In the layouts
+    `-3` and `None`, an array that is evidently channels-last raises a `ValueError` that
+    names `channel_axis=-1` (docs/conventions.md, "Image layout"): with `size` given, one
+    whose axes `(-3, -2)` have that size while `(-2, -1)` do not; otherwise one whose last
+    axis has 1 to 4 entries while the two axes before it both have more than 4. With
+    `channel_axis=-1` and `size` given, an array whose axes `(-2, -1)` have the size while
+    `(-3, -2)` do not raises (it is channels-first).
+
+    Args:
+        image: the caller's image.
+        channel_axis: `-3`, `-1` or `None` (see `CHANNEL_AXES`).
+        name: argument name used in the messages.
+        size: the `(H, W)` the image must have, when the function knows it (a grid's source size).
+        size_of: whose size it is, for the message (e.g. `"of src"`, `"for this grid"`).
+        channels: the number of channels the image must have, if fixed.
+
+    Returns:
+        `(view, layout)`: `view` is `(..., C, H, W)` (`C = 1` for `None`), `layout` turns results back.
+    """
+    layout = ImageLayout(channel_axis)
+    ca = layout.channel_axis
+    check_array(image, name, kinds=REAL)
+    shape = tuple(image.shape)
+    reads = f"channel_axis={ca} reads {layout.form}"
+    if len(shape) < layout.ndim:
+        hint = "; pass channel_axis=None for a single-channel (..., H, W) image" if len(shape) == 2 else ""
+        raise ValueError(f"{name} must have at least {layout.ndim} dimensions {layout.form} for channel_axis={ca}, "
+                         f"got shape {shape}{hint}")
+    hw = shape[-3:-1] if ca == -1 else shape[-2:]
+    if size is not None and hw != tuple(size):
+        wrong = shape[-2:] if ca == -1 else shape[-3:-1]
+        if len(shape) >= 3 and wrong == tuple(size):
+            _raise_layout(name, shape, ca, "channels-first (..., C, H, W)" if ca == -1 else
+                          "channels-last (..., H, W, C)")
+        of = f" {size_of}" if size_of else ""
+        raise ValueError(f"{name} must have size (H, W) = {tuple(size)}{of}, got shape {shape} ({reads})")
+    if size is None and ca != -1 and _looks_channels_last(shape):
+        _raise_layout(name, shape, ca, "channels-last (..., H, W, C)")
+    if hw[0] < 1 or hw[1] < 1:
+        raise ValueError(f"{name} must have non-empty H and W, got shape {shape} ({reads})")
+    view = layout.inward(image)
+    if channels is not None and view.shape[-3] != channels:
+        raise ValueError(f"{name} must have {channels} channels ({reads}), got shape {shape}")
+    return view, layout
+
+
+def _raise_layout(name: str, shape: tuple[int, ...], ca: int | None, looks: str) -> None:
+    if ca == -1:
+        raise ValueError(f"{name} of shape {shape} is {looks}, but channel_axis=-1 reads (..., H, W, C): "
+                         "pass channel_axis=-3 (the default)")
+    if ca is None:
+        reads = "a batch of single-channel images (..., H, W)"
+        really = (f"a batch of {shape[-3]} single-channel images of {shape[-2]} x {shape[-1]} pixels can be passed "
+                  "as image[..., None] with channel_axis=-1")
+    else:
+        reads = "(..., C, H, W)"
+        really = (f"an image that really has {shape[-3]} channels of {shape[-2]} x {shape[-1]} pixels can be passed "
+                  "as np.moveaxis(image, -3, -1) with channel_axis=-1")
+    raise ValueError(f"{name} of shape {shape} looks {looks} with C = {shape[-1]}, but channel_axis={ca} reads "
+                     f"it as {reads}: pass channel_axis=-1 ({really})")

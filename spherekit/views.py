@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ._array import check_image, check_size, is_torch
+from ._array import check_size, image_layout, is_torch
 from ._cache import LRUCache
 from .rotations import R_ORTHO
 from .sampling import SamplingGrid
@@ -104,22 +104,27 @@ def rotation_grid(
 
 
 def rotate_erp(
-    image: Any, R: Any, *, mode: str = "bilinear", out_size: tuple[int, int] | None = None, out: Any = None
+    image: Any, R: Any, *, mode: str = "bilinear", out_size: tuple[int, int] | None = None, out: Any = None,
+    channel_axis: int | None = -3,
 ) -> Any:
-    """The ERP view rotated by ``R``: ``J(d) = I(R · d)`` for every output ray ``d``.
+    """The ERP view rotated by `R`: `J(d) = I(R · d)` for every output ray `d`.
 
     Args:
-        image: ``(*batch, C, H, W)`` numpy array or torch tensor (float or integer;
-            integers are rounded, not truncated).
-        R: rotation ``(3, 3)`` or one per sample ``(B, 3, 3)`` (broadcast against
-            ``batch``); numpy, torch (gradients flow to ``R``) or nested lists.
-        mode: ``"nearest"``, ``"bilinear"`` or ``"bicubic"``.
-        out_size: ``(Ho, Wo)`` of the output (default: the input size).
-        out: optional destination buffer, filled and returned (see :class:`SamplingGrid`).
+        image: `(*batch, C, H, W)` numpy array or torch tensor (float or integer;
+            integers are rounded, not truncated), or `(*batch, H, W, C)` / `(*batch, H, W)`
+            with `channel_axis=-1` / `None`.
+        R: rotation `(3, 3)` or one per sample `(B, 3, 3)` (broadcast against
+            `batch`); numpy, torch (gradients flow to `R`) or nested lists.
+        mode: `"nearest"`, `"bilinear"` or `"bicubic"`.
+        out_size: `(Ho, Wo)` of the output (default: the input size).
+        out: optional destination buffer in the output's layout, filled and returned (see `SamplingGrid`).
+        channel_axis: `-3` (default, channels first), `-1` (channels last, read in place) or `None`
+            (one channel, no channel axis); the result has the same layout (docs/conventions.md,
+            "Image layout").
 
     Returns:
-        ``(*batch, C, Ho, Wo)``, same array type, device and dtype as ``image``.
-        There is no seam at ±180° (columns ``W − 1`` and ``0`` interpolate) and
+        `(*batch, C, Ho, Wo)` (or the `channel_axis` layout), same array type, device and dtype as
+        `image`. There is no seam at ±180° (columns `W − 1` and `0` interpolate) and
         samples near a pole interpolate across it.
 
     Examples:
@@ -128,38 +133,53 @@ def rotate_erp(
         >>> back = sk.rotate_erp(sk.rotate_erp(img, sk.rotation_z(np.pi / 2)), sk.rotation_z(-np.pi / 2))
         >>> bool(np.allclose(back, img))     # quarter turns about z are exact column rolls
         True
+        >>> sk.rotate_erp(np.zeros((16, 32, 3)), sk.R_ORTHO, channel_axis=-1).shape
+        (16, 32, 3)
     """
-    check_image(image)
-    H, W = image.shape[-2:]
+    img, layout = image_layout(image, channel_axis)
+    H, W = img.shape[-2:]
     out_size = check_out_size(out_size)
-    grid = SamplingGrid.from_rotation(R, H, W, out_size=out_size, dtype=_grid_dtype(image), like=image)
-    return grid(image, mode, out=out)
+    grid = SamplingGrid.from_rotation(R, H, W, out_size=out_size, dtype=_grid_dtype(img), like=img)
+    return layout.restore(grid.apply(img, mode, out=layout.out_view(out), layout=layout), out)
 
 
-def _cached_grid(R: np.ndarray, key: str, image: Any, out_size: tuple[int, int] | None) -> SamplingGrid:
-    H, W = image.shape[-2:]
+def _cached_view(R: np.ndarray, key: str, image: Any, mode: str, out_size: tuple[int, int] | None, out: Any,
+                 channel_axis: Any) -> Any:
+    """`image` rotated by `R` through the grid cached under `key` (per size and dtype), in the caller's layout."""
+    img, layout = image_layout(image, channel_axis)
+    H, W = img.shape[-2:]
     out_size = check_out_size(out_size)
-    dtype = _grid_dtype(image)
+    dtype = _grid_dtype(img)
     np_dtype = np.float64 if "64" in str(dtype) else np.float32
-    return _CACHE.get((key, H, W, out_size, str(dtype)),
+    grid = _CACHE.get((key, H, W, out_size, str(dtype)),
                       lambda: SamplingGrid.from_rotation(R, H, W, out_size=out_size, dtype=np_dtype))
+    return layout.restore(grid.apply(img, mode, out=layout.out_view(out), layout=layout), out)
 
 
 def orthogonal_view(
-    image: Any, *, mode: str = "bilinear", out_size: tuple[int, int] | None = None, out: Any = None
+    image: Any, *, mode: str = "bilinear", out_size: tuple[int, int] | None = None, out: Any = None,
+    channel_axis: int | None = -3,
 ) -> Any:
-    """The PriOr orthogonal view ``rotate_erp(image, R_ORTHO)`` (grids cached per size and dtype).
+    """The PriOr orthogonal view `rotate_erp(image, R_ORTHO)` (grids cached per size and dtype).
 
-    The primitive north pole appears on the orthogonal equator (column ``~W/4``),
+    The primitive north pole appears on the orthogonal equator (column `~W/4`),
     so the polar regions of the primitive view become low-distortion regions.
+    Arguments as for `rotate_erp` (`channel_axis=-1` for `(..., H, W, C)` images).
+
+    Examples:
+        >>> import numpy as np, spherekit as sk
+        >>> sk.orthogonal_view(np.zeros((16, 32), np.uint8), channel_axis=None).shape
+        (16, 32)
     """
-    check_image(image)
-    return _cached_grid(R_ORTHO, "ortho", image, out_size)(image, mode, out=out)
+    return _cached_view(R_ORTHO, "ortho", image, mode, out_size, out, channel_axis)
 
 
 def primitive_view(
-    image: Any, *, mode: str = "bilinear", out_size: tuple[int, int] | None = None, out: Any = None
+    image: Any, *, mode: str = "bilinear", out_size: tuple[int, int] | None = None, out: Any = None,
+    channel_axis: int | None = -3,
 ) -> Any:
-    """The primitive view of an orthogonal-view image: ``rotate_erp(image, R_ORTHO.T)`` (cached grids)."""
-    check_image(image)
-    return _cached_grid(_R_PRIM, "prim", image, out_size)(image, mode, out=out)
+    """The primitive view of an orthogonal-view image: `rotate_erp(image, R_ORTHO.T)` (cached grids).
+
+    Arguments as for `rotate_erp`.
+    """
+    return _cached_view(_R_PRIM, "prim", image, mode, out_size, out, channel_axis)

@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, check_flag, check_image, dtype_kind, is_torch
+from .._array import array_namespace, check_flag, dtype_kind, image_layout, is_torch
 from .._blocks import run_row_blocks
-from ..sampling import sample_erp
+from ..sampling import SamplingGrid
 from ._common import (
     TWO_PI,
     axis,
@@ -161,25 +161,28 @@ def wrap_flow(flow: Any, *, across_poles: bool = False) -> Any:
     return xp.stack([wrap_centered(du, float(W)), dv], axis=-3)
 
 
-def warp_erp(image2: Any, flow: Any, *, mode: str = "bilinear") -> Any:
-    """Backward-warp frame 2 towards frame 1: ``out(p) = image2(p + flow(p))``.
+def warp_erp(image2: Any, flow: Any, *, mode: str = "bilinear", channel_axis: int | None = -3) -> Any:
+    """Backward-warp frame 2 towards frame 1: `out(p) = image2(p + flow(p))`.
 
     Seamless (columns wrap) and pole-aware (endpoints beyond a pole read the
     other side of it), so a constant image warps to the same constant for any
-    flow. With the true flow of frame 1 → frame 2, ``out ≈ image1`` wherever the
+    flow. With the true flow of frame 1 → frame 2, `out ≈ image1` wherever the
     pixel is visible in both frames.
 
     Args:
-        image2: ``(*batch, C, H, W)`` frame-2 image.
-        flow: ``(*fbatch, 2, H, W)`` frame-1 → frame-2 flow, same array type;
-            ``batch`` and ``fbatch`` broadcast.
-        mode: ``"nearest"``, ``"bilinear"`` or ``"bicubic"``.
+        image2: `(*batch, C, H, W)` frame-2 image (`(*batch, H, W, C)` with `channel_axis=-1`,
+            `(*batch, H, W)` with `channel_axis=None`).
+        flow: `(*fbatch, 2, H, W)` frame-1 → frame-2 flow, same array type (always channels
+            first); `batch` and `fbatch` broadcast.
+        mode: `"nearest"`, `"bilinear"` or `"bicubic"`.
+        channel_axis: the layout of `image2` and of the result: `-3` (default), `-1` or `None`
+            (docs/conventions.md, "Image layout").
 
     Returns:
-        ``(*broadcast(batch, fbatch), C, H, W)`` of ``image2``'s type and dtype;
-        differentiable in torch with respect to the image and the flow. Pixels whose
+        `(*broadcast(batch, fbatch), C, H, W)` (or the `channel_axis` layout) of `image2`'s type and
+        dtype; differentiable in torch with respect to the image and the flow. Pixels whose
         flow is NaN or infinite (the way to mark invalid flow) are NaN; an integer
-        ``image2`` with such a flow raises ``ValueError`` (it cannot hold NaN).
+        `image2` with such a flow raises `ValueError` (it cannot hold NaN).
 
     Examples:
         >>> import numpy as np
@@ -188,22 +191,20 @@ def warp_erp(image2: Any, flow: Any, *, mode: str = "bilinear") -> Any:
         >>> warp_erp(img, flow)[0, 0].tolist()                    # the last column reads column 0
         [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 0.0]
     """
-    check_image(image2, "image2")
     same_type(image2, flow, ("image2", "flow"))
     flow = check_flow(flow)
-    if tuple(image2.shape[-2:]) != tuple(flow.shape[-2:]):
-        raise ValueError(f"image2 and flow must have the same (H, W), got shapes {tuple(image2.shape)} "
-                         f"and {tuple(flow.shape)}")
     H, W = flow.shape[-2:]
+    img, layout = image_layout(image2, channel_axis, "image2", size=(H, W), size_of="of the flow")
     try:
-        np.broadcast_shapes(tuple(image2.shape[:-3]), tuple(flow.shape[:-3]))
+        np.broadcast_shapes(tuple(img.shape[:-3]), tuple(flow.shape[:-3]))
     except ValueError:
-        raise ValueError(f"image2 batch shape {tuple(image2.shape[:-3])} does not broadcast with flow batch "
+        raise ValueError(f"image2 batch shape {tuple(img.shape[:-3])} does not broadcast with flow batch "
                          f"shape {tuple(flow.shape[:-3])}") from None
     xp = array_namespace(flow)
-    if dtype_kind(image2) in "iu" and not bool(xp.all(xp.isfinite(flow))):
+    if dtype_kind(img) in "iu" and not bool(xp.all(xp.isfinite(flow))):
         raise ValueError(f"flow has NaN or infinite values, which warp to NaN, but image2 has the integer dtype "
-                         f"{image2.dtype}, which cannot hold NaN: warp a floating image or replace those flows")
+                         f"{img.dtype}, which cannot hold NaN: warp a floating image or replace those flows")
     x = flow[..., 0, :, :] + axis(W, flow)
     y = flow[..., 1, :, :] + axis(H, flow)[:, None]
-    return sample_erp(image2, x, y, mode)
+    grid = SamplingGrid(x, y, (H, W), boundary="sphere")
+    return layout.restore(grid.apply(img, mode, layout=layout))

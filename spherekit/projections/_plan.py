@@ -71,7 +71,7 @@ class ResamplePlan:
         if key not in self._device:
             import torch
 
-            t = torch.from_numpy(np.ascontiguousarray(a)).to(like.device)
+            t = torch.from_numpy(np.array(a)).to(like.device)  # a copy: the plan's arrays are read-only
             self._device[key] = t if a.dtype == bool else t.to(like.dtype)
         return self._device[key]
 

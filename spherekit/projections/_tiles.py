@@ -23,9 +23,10 @@ from typing import Any
 import numpy as np
 
 from .._cache import LRUCache
-from .._array import (array_namespace, as_float, check_array, check_image, check_positions, check_size, is_torch,
-                      round_to_dtype)
+from .._array import (ImageLayout, array_namespace, as_float, check_array, check_image, check_positions, check_size,
+                      image_layout, is_torch, round_to_dtype)
 from ..sampling import SamplingGrid
+from ..sampling._rules import MAX_POSITION
 from .base import Projection, RayRegion, pixel_coords
 from .perspective import BEHIND, Perspective, const_like, edge_tol, pinhole_region
 
@@ -286,16 +287,37 @@ class TiledProjection(Projection):
         return (c, c)
 
     # ------------------------------------------------------------------ tiles ⇄ layout
-    def to_tiles(self, image: Any) -> Any:
-        """Layout image ``(..., C, H, W)`` → tiles ``(..., N, C, S, S)`` (views/slices, no resampling)."""
-        check_image(image)
-        self._check_size(image)
-        xp = array_namespace(image)
-        return xp.stack(self.tile_views(image), axis=-4)
+    def to_tiles(self, image: Any, *, channel_axis: int | None = -3) -> Any:
+        """Layout image `(..., C, H, W)` → tiles `(..., N, C, S, S)` (copies of the tiles, no resampling).
 
-    def from_tiles(self, tiles: Any) -> Any:
+        With `channel_axis=-1` the image is `(..., H, W, C)` and the tiles `(..., N, S, S, C)`;
+        with `None`, `(..., H, W)` and `(..., N, S, S)` (docs/conventions.md, "Image layout").
+        """
+        img, layout = image_layout(image, channel_axis, size=self.size, size_of=f"for {self!r}")
+        xp = array_namespace(img)
+        return layout.outward(xp.stack(self.tile_views(img), axis=-4))
+
+    def from_tiles(self, tiles: Any, *, channel_axis: int | None = -3) -> Any:
         """Tiles `(..., N, C, S, S)` (or a sequence of `N` arrays `(..., C, S, S)`) → layout image
-        `(..., C, H, W)` (zeros in blank cells)."""
+        `(..., C, H, W)` (zeros in blank cells).
+
+        With `channel_axis=-1` the tiles are `(..., N, S, S, C)` (or `N` arrays `(..., S, S, C)`) and the
+        image `(..., H, W, C)`; with `None`, `(..., N, S, S)` and `(..., H, W)`.
+        """
+        tiles, layout = self._tiles_inward(tiles, channel_axis)
+        return layout.outward(self._assemble(tiles))
+
+    def _tiles_inward(self, tiles: Any, channel_axis: Any) -> tuple[Any, ImageLayout]:
+        """Tiles in the `channel_axis` layout as channels-first views (a sequence stays a sequence)."""
+        S = self.S
+        if isinstance(tiles, (list, tuple)):
+            views = [image_layout(t, channel_axis, f"tiles[{k}]", size=(S, S), size_of="of a tile")[0]
+                     for k, t in enumerate(tiles)]
+            return views, ImageLayout(channel_axis)
+        return image_layout(tiles, channel_axis, "tiles", size=(S, S), size_of="of a tile")
+
+    def _assemble(self, tiles: Any) -> Any:
+        """Channels-first tiles (stacked on axis -4, or a sequence) → the layout image."""
         N, S = self.num_tiles, self.S
         if isinstance(tiles, (list, tuple)):
             views = list(tiles)
@@ -445,6 +467,15 @@ class TiledProjection(Projection):
         return hash(self._key())
 
 
+def _invalid_positions(x: Any, y: Any) -> Any:
+    """Where a position is NaN, infinite or beyond `±MAX_POSITION` in either coordinate (None: nowhere, numpy)."""
+    xp = array_namespace(x)
+    bad = ~((xp.abs(x) <= MAX_POSITION) & (xp.abs(y) <= MAX_POSITION))
+    if not is_torch(x) and not bool(bad.any()):
+        return None
+    return bad
+
+
 def _is_float(a: Any) -> bool:
     return bool(a.dtype.is_floating_point) if is_torch(a) else a.dtype.kind == "f"
 
@@ -472,8 +503,16 @@ class TiledSamplingGrid(SamplingGrid):
         check_positions(x, y, min_ndim=2)
         x = as_float(x)
         y = as_float(y, x.dtype)
+        xp = array_namespace(x)
+        bad = _invalid_positions(x, y)
+        if bad is not None:             # looked up at 0, then marked NaN: they sample NaN, as for every grid
+            x, y = xp.where(bad, xp.zeros_like(x), x), xp.where(bad, xp.zeros_like(y), y)
         tile, lx, ly, inside = projection._cells_of(x, y)
-        self._setup(projection, *projection.atlas_positions(tile, lx, ly, inside))
+        X, Y = projection.atlas_positions(tile, lx, ly, inside)
+        if bad is not None:
+            nan = xp.full_like(X, float("nan"))
+            X, Y = xp.where(bad, nan, X), xp.where(bad, nan, Y)
+        self._setup(projection, X, Y)
 
     @classmethod
     def from_atlas(cls, projection: TiledProjection, X: Any, Y: Any) -> "TiledSamplingGrid":
@@ -540,23 +579,31 @@ class TiledSamplingGrid(SamplingGrid):
         self._atlas_grid.prepare(mode)
         return self
 
-    def __call__(self, image: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None) -> Any:
+    def apply(self, image: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None,
+              layout: ImageLayout | None = None) -> Any:
+        """`SamplingGrid.apply`: a channels-first layout image, read through its padded atlas."""
         check_image(image)
         if tuple(image.shape[-2:]) != self.src_size:
             raise ValueError(f"image must have size (H, W) = {self.src_size} for this grid, "
                              f"got shape {tuple(image.shape)}")
-        return self._atlas_grid(self.projection.atlas(image), mode, kernel=kernel, out=out)
+        return self._atlas_grid.apply(self.projection.atlas(image), mode, kernel=kernel, out=out, layout=layout)
 
-    def sample_tiles(self, tiles: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None) -> Any:
+    def sample_tiles(self, tiles: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None,
+                     channel_axis: int | None = -3) -> Any:
         """Like calling the grid on the layout image, from the tiles themselves (no layout image is assembled).
 
         Args:
-            tiles: `N` arrays `(*batch, C, S, S)` in tile order, or one array `(*batch, N, C, S, S)`.
+            tiles: `N` arrays `(*batch, C, S, S)` in tile order, or one array `(*batch, N, C, S, S)`
+                (in the `channel_axis` layout).
             mode: as for `__call__`.
             kernel: as for `__call__`.
             out: as for `__call__`.
+            channel_axis: as for `__call__`: `-1` for tiles `(..., S, S, C)`, `None` for `(..., S, S)`.
         """
-        return self._atlas_grid(self.projection.atlas_from_tiles(tiles), mode, kernel=kernel, out=out)
+        views, layout = self.projection._tiles_inward(tiles, channel_axis)
+        res = self._atlas_grid.apply(self.projection.atlas_from_tiles(views), mode, kernel=kernel,
+                                     out=layout.out_view(out), layout=layout)
+        return layout.restore(res, out)
 
     def __repr__(self) -> str:
         return (f"TiledSamplingGrid(projection={self.projection!r}, out_size={self.out_size}, "

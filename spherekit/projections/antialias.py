@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, as_float, check_image, is_torch, round_to_dtype
+from .._array import array_namespace, as_float, image_layout, is_torch, round_to_dtype
 from .._cache import LRUCache
 from .any_to_any import check_projection, numpy_float, numpy_rotation, projection_grid
 from ._build import supports_separable
@@ -97,7 +97,8 @@ def _measure_factor(src: Projection, dst: Projection, Rn: np.ndarray | None, max
 
 
 def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = None, *, mode: str = "bilinear",
-                         antialias: Any = "auto", max_factor: int = 8, return_valid: bool = False) -> Any:
+                         antialias: Any = "auto", max_factor: int = 8, return_valid: bool = False,
+                         channel_axis: int | None = -3) -> Any:
     """`spherekit.resample` with `k × k` supersampling of every destination pixel.
 
     Cost: `k = 1` samples once per output pixel; `k > 1` samples `k²` times per output
@@ -121,9 +122,12 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
             (plain `spherekit.resample`), or an int `k`.
         max_factor: cap on the automatic `k`.
         return_valid: also return the `(*B, Ho, Wo)` validity mask.
+        channel_axis: the layout of `image` and of the result: `-3` (default), `-1` (channels last,
+            `(*batch, H, W, C)`) or `None` (one channel, `(*batch, H, W)`); docs/conventions.md,
+            "Image layout".
 
     Returns:
-        `(*batch, C, Ho, Wo)` (caller's array type, device, dtype; integers rounded), the mean
+        `(*batch, C, Ho, Wo)` (or the `channel_axis` layout; caller's array type, device, dtype; integers rounded), the mean
         of the valid sub-samples of each pixel and 0 where none is valid; with
         `return_valid`, `(out, valid)` where `valid` marks pixels whose centre ray is
         imaged by `src`.
@@ -135,11 +139,9 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
         >>> resample_antialiased(img, ERP(64, 128), ERP(8, 16), antialias=4).shape
         (3, 8, 16)
     """
-    check_image(image)
     check_projection(src, "src")
     check_projection(dst, "dst")
-    if tuple(image.shape[-2:]) != tuple(src.size):
-        raise ValueError(f"image must have size (H, W) = {tuple(src.size)} of src, got shape {tuple(image.shape)}")
+    image, layout = image_layout(image, channel_axis, size=tuple(src.size), size_of="of src")
     if antialias is True or (isinstance(antialias, str) and antialias == "auto"):
         k = antialias_factor(src, dst, R, max_factor=max_factor)
     elif antialias is None or antialias is False:
@@ -153,7 +155,8 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
     wide = (str(image.dtype) in ("float64", "torch.float64"))
     Rn = numpy_rotation(R)
     if Rn is None and R is not None or not supports_separable(dst):
-        return _reference(image, src, dst, R, mode, k, floating, return_valid)
+        out, valid = _reference(image, src, dst, R, mode, k, floating)
+        return (layout.outward(out), valid) if return_valid else layout.outward(out)
     plan = resample_plan(src, dst, Rn, np.float64 if wide else np.float32, mode, k)
     if k == 1:
         out = plan.sample(image, mode)
@@ -164,12 +167,15 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
             out = zero_where(out, plan.invalid_like(out))
         if not floating:
             out = round_to_dtype(out, image)
-    return (out, plan.valid_like(out)) if return_valid else out
+    return (layout.outward(out), plan.valid_like(out)) if return_valid else layout.outward(out)
 
 
-def _reference(image: Any, src: Projection, dst: Projection, R: Any, mode: str, k: int, floating: bool,
-               return_valid: bool) -> Any:
-    """`resample_antialiased` through full ray fields (uncached; differentiable with respect to a torch `R`)."""
+def _reference(image: Any, src: Projection, dst: Projection, R: Any, mode: str, k: int,
+               floating: bool) -> tuple[Any, Any]:
+    """`resample_antialiased` through full ray fields (uncached; differentiable with respect to a torch `R`).
+
+    Returns the channels-first result and the validity of the output pixel centres.
+    """
     torch_img = is_torch(image)
     like = image if torch_img else None
     fimg = image if floating else as_float(image, _work_dtype(image))
@@ -188,7 +194,7 @@ def _reference(image: Any, src: Projection, dst: Projection, R: Any, mode: str, 
         out = zero_where(out, xp.logical_not(centre))
     if not floating:
         out = round_to_dtype(out, image)
-    return (out, centre) if return_valid else out
+    return out, centre
 
 
 def _work_dtype(a: Any) -> Any:

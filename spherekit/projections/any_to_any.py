@@ -124,7 +124,7 @@ def rotated_rays(dst: Projection, R: Any = None, *, like: Any = None, dtype: Any
 
 
 def resample(image: Any, src: Projection, dst: Projection, R: Any = None, *,
-             mode: str = "bilinear", antialias: Any = None) -> Any:
+             mode: str = "bilinear", antialias: Any = None, channel_axis: int | None = -3) -> Any:
     """Resample `image` from projection `src` to projection `dst` (output ray `d` reads `src` at `R·d`).
 
     The grid is cached (see `projection_grid`), so repeated calls only sample.
@@ -139,9 +139,12 @@ def resample(image: Any, src: Projection, dst: Projection, R: Any = None, *,
             output pixel `k × k` with `k` from the ratio of pixel footprints, for targets
             much coarser than the source; costs about `k²` times the samples) or an int `k`;
             see `spherekit.projections.resample_antialiased`.
+        channel_axis: the layout of `image` and of the result: `-3` (default), `-1` (channels last)
+            or `None` (one channel without an axis); docs/conventions.md, "Image layout".
 
     Returns:
-        `(*batch, C, Ho, Wo)` with zeros where `dst` pixels have no valid source ray.
+        `(*batch, C, Ho, Wo)` (or the `channel_axis` layout) with zeros where `dst` pixels have no
+        valid source ray.
 
     Examples:
         >>> import numpy as np
@@ -152,4 +155,5 @@ def resample(image: Any, src: Projection, dst: Projection, R: Any = None, *,
     """
     from .antialias import resample_antialiased
 
-    return resample_antialiased(image, src, dst, R, mode=mode, antialias=1 if antialias is None else antialias)
+    return resample_antialiased(image, src, dst, R, mode=mode, antialias=1 if antialias is None else antialias,
+                                channel_axis=channel_axis)

@@ -6,17 +6,18 @@ without face seams), with `antialias="auto"`: when the target's pixels are about
 1.5× or more coarser than the source's, every target pixel averages `k × k`
 sub-rays, at about `k²` times the cost (see `resample_antialiased`; pass
 `antialias=None` for one sample per pixel). Grids are cached per geometry, so
-repeated calls only sample. Modes, batching, devices, dtypes and autograd are
-those of `spherekit.rotate_erp`.
+repeated calls only sample. Modes, batching, devices, dtypes, autograd and the image
+layouts (`channel_axis`) are those of `spherekit.rotate_erp`.
 """
 
 from __future__ import annotations
 
 from typing import Any, Sequence
 
-from .._array import check_image, check_size
+from .._array import check_size, image_layout
 from .antialias import resample_antialiased
-from .cubemap import CUBE_LAYOUTS, Cubemap, arrange_faces, check_stack, layout_face_size, layout_faces
+from .cubemap import (CUBE_LAYOUTS, Cubemap, arrange_faces, check_stack, faces_inward, faces_outward, layout_face_size,
+                      layout_faces)
 from .erp import ERP
 from .perspective import Perspective
 
@@ -24,7 +25,7 @@ __all__ = ["erp_to_cubemap", "cubemap_to_erp", "erp_to_perspective", "perspectiv
 
 
 def erp_to_cubemap(image: Any, face_size: int, *, mode: str = "bilinear", antialias: Any = "auto",
-                   layout: str = "stack") -> Any:
+                   layout: str = "stack", channel_axis: int | None = -3) -> Any:
     """ERP image `(..., C, H, W)` → cubemap faces `(..., 6, C, S, S)` in the order `F R B L U D`.
 
     Face `k` is the 90° view `FACE_ROTATIONS` `[k]`:
@@ -41,23 +42,29 @@ def erp_to_cubemap(image: Any, face_size: int, *, mode: str = "bilinear", antial
             `k` (see `resample_antialiased`).
         layout: `"stack"` (default) or another of
             `CUBE_LAYOUTS` (`"dict"`, `"list"`, `"horizon"`, `"dice"`).
+        channel_axis: the layout of `image` and of the faces: `-3` (default), `-1` (`(..., H, W, C)`
+            in, faces `(..., 6, S, S, C)` out) or `None` (`(..., H, W)` in, `(..., 6, S, S)` out);
+            docs/conventions.md, "Image layout".
 
     Examples:
         >>> import numpy as np
         >>> erp_to_cubemap(np.ones((3, 32, 64)), 16).shape
         (6, 3, 16, 16)
+        >>> erp_to_cubemap(np.ones((32, 64, 3)), 16, channel_axis=-1).shape
+        (6, 16, 16, 3)
     """
-    check_image(image)
+    img, img_layout = image_layout(image, channel_axis)
     if layout not in CUBE_LAYOUTS:
         raise ValueError(f"layout must be one of {CUBE_LAYOUTS}, got {layout!r}")
     cube = Cubemap(face_size)
-    H, W = image.shape[-2:]
-    strip = resample_antialiased(image, ERP(H, W), cube, mode=mode, antialias=antialias)
-    return strip if layout == "horizon" else arrange_faces(cube.tile_views(strip), layout)
+    H, W = img.shape[-2:]
+    strip = resample_antialiased(img, ERP(H, W), cube, mode=mode, antialias=antialias)
+    faces = strip if layout == "horizon" else arrange_faces(cube.tile_views(strip), layout)
+    return faces_outward(faces, layout, img_layout)
 
 
 def cubemap_to_erp(faces: Any, H: int, W: int, *, mode: str = "bilinear", antialias: Any = "auto",
-                   layout: str = "stack") -> Any:
+                   layout: str = "stack", channel_axis: int | None = -3) -> Any:
     """Cubemap faces `(..., 6, C, S, S)` (order `F R B L U D`) → ERP image `(..., C, H, W)`.
 
     Sampling near a face edge takes its neighbours from the adjacent face (no seams).
@@ -69,25 +76,31 @@ def cubemap_to_erp(faces: Any, H: int, W: int, *, mode: str = "bilinear", antial
         mode: as for `erp_to_cubemap`.
         antialias: as for `erp_to_cubemap` (`k > 1` where the ERP is coarser than the faces).
         layout: the layout of `faces` (`CUBE_LAYOUTS`).
+        channel_axis: the layout of the face images and of the result: `-3` (default), `-1`
+            (faces `(..., 6, S, S, C)` in, `(..., H, W, C)` out) or `None` (no channel axis).
 
     Examples:
         >>> import numpy as np
         >>> cubemap_to_erp(np.ones((6, 3, 16, 16)), 32, 64).shape
         (3, 32, 64)
+        >>> cubemap_to_erp(np.ones((6, 16, 16)), 32, 64, channel_axis=None).shape
+        (32, 64)
     """
     H, W = check_size(H, W)
+    faces, img_layout = faces_inward(faces, layout, channel_axis, "faces")
     if layout == "stack":
-        check_stack(faces, "faces")
+        check_stack(faces, "faces", img_layout)
     if layout in ("horizon", "dice"):          # sampled in place: the faces are views of the layout image
         cube = Cubemap(layout_face_size(faces, layout), layout)
-        return resample_antialiased(faces, cube, ERP(H, W), mode=mode, antialias=antialias)
+        return img_layout.outward(resample_antialiased(faces, cube, ERP(H, W), mode=mode, antialias=antialias))
     views = layout_faces(faces, layout)
     cube = Cubemap(int(views[0].shape[-1]))
-    return resample_antialiased(cube.from_tiles(views), cube, ERP(H, W), mode=mode, antialias=antialias)
+    return img_layout.outward(resample_antialiased(cube.from_tiles(views), cube, ERP(H, W), mode=mode,
+                                                   antialias=antialias))
 
 
 def erp_to_perspective(image: Any, fov_deg: float | Sequence[float], size: int | Sequence[int], R: Any = None, *,
-                       mode: str = "bilinear", antialias: Any = "auto") -> Any:
+                       mode: str = "bilinear", antialias: Any = "auto", channel_axis: int | None = -3) -> Any:
     """ERP image `(..., C, H, W)` → the pinhole view `(..., C, h, w)` with rotation `R`.
 
     With `R = I` the view looks at the ERP centre (`+x`), right = `+y`, up = `+z`; it
@@ -103,20 +116,25 @@ def erp_to_perspective(image: Any, fov_deg: float | Sequence[float], size: int |
         mode: as for `erp_to_cubemap`.
         antialias: as for `erp_to_cubemap` (`k > 1` where the view is coarser than the ERP, e.g.
             `k = 2` for a 512-px 90° view of a 2048×4096 ERP).
+        channel_axis: the layout of `image` and of the view: `-3` (default), `-1` (channels last)
+            or `None` (one channel without an axis); docs/conventions.md, "Image layout".
 
     Examples:
         >>> import numpy as np
         >>> erp_to_perspective(np.ones((3, 32, 64)), 90, (12, 16)).shape
         (3, 12, 16)
+        >>> erp_to_perspective(np.ones((32, 64, 3)), 90, (12, 16), channel_axis=-1).shape
+        (12, 16, 3)
     """
-    check_image(image)
+    img, img_layout = image_layout(image, channel_axis)
     cam = Perspective(size, fov_deg, R=R)
-    H, W = image.shape[-2:]
-    return resample_antialiased(image, ERP(H, W), cam, mode=mode, antialias=antialias)
+    H, W = img.shape[-2:]
+    return img_layout.outward(resample_antialiased(img, ERP(H, W), cam, mode=mode, antialias=antialias))
 
 
 def perspective_to_erp(image: Any, fov_deg: float | Sequence[float], H: int, W: int, R: Any = None, *,
-                       mode: str = "bilinear", antialias: Any = "auto", return_valid: bool = False) -> Any:
+                       mode: str = "bilinear", antialias: Any = "auto", return_valid: bool = False,
+                       channel_axis: int | None = -3) -> Any:
     """A pinhole view `(..., C, h, w)` with rotation `R` → ERP image `(..., C, H, W)`, zero outside the view.
 
     Args:
@@ -130,6 +148,8 @@ def perspective_to_erp(image: Any, fov_deg: float | Sequence[float], H: int, W: 
             pixels, which are finer off the view's centre: e.g. `k = 2` for a 1024-px 90° view or a
             480-px 60° view to a 1024×2048 ERP (`k²` = 4 times the samples of `antialias=None`).
         return_valid: also return the `(H, W)` mask of ERP pixels the view sees.
+        channel_axis: the layout of `image` and of the ERP: `-3` (default), `-1` (channels last)
+            or `None` (one channel without an axis); docs/conventions.md, "Image layout".
 
     Examples:
         >>> import numpy as np
@@ -137,7 +157,8 @@ def perspective_to_erp(image: Any, fov_deg: float | Sequence[float], H: int, W: 
         >>> erp.shape, bool(valid[16, 32]), bool(valid[16, 0])   # the centre is seen, the back is not
         ((1, 32, 64), True, False)
     """
-    check_image(image)
+    img, img_layout = image_layout(image, channel_axis)
     H, W = check_size(H, W)
-    cam = Perspective(tuple(image.shape[-2:]), fov_deg, R=R)
-    return resample_antialiased(image, cam, ERP(H, W), mode=mode, antialias=antialias, return_valid=return_valid)
+    cam = Perspective(tuple(img.shape[-2:]), fov_deg, R=R)
+    out = resample_antialiased(img, cam, ERP(H, W), mode=mode, antialias=antialias, return_valid=return_valid)
+    return (img_layout.outward(out[0]), out[1]) if return_valid else img_layout.outward(out)

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, check_image
+from .._array import ImageLayout, array_namespace, check_image, image_layout
 from .._blocks import run_row_blocks
 from ._tiles import PAD, TiledProjection
 from .base import pixel_coords
@@ -49,7 +49,8 @@ from .erp import ERP
 from .perspective import BEHIND
 
 __all__ = ["Cubemap", "CUBE_FACES", "FACE_ROTATIONS", "CUBE_LAYOUTS", "PY360_LAYOUTS", "faces_to_layout",
-           "faces_from_layout", "arrange_faces", "layout_faces", "layout_face_size"]
+           "faces_from_layout", "arrange_faces", "layout_faces", "layout_face_size", "check_stack", "faces_inward",
+           "faces_outward"]
 
 #: Face keys in spherekit's (and py360convert's) face order.
 CUBE_FACES: tuple[str, ...] = ("F", "R", "B", "L", "U", "D")
@@ -256,33 +257,71 @@ class Cubemap(TiledProjection):
         return f"Cubemap(face_size={self.S}, layout={self.layout!r})"
 
 
-def check_stack(faces: Any, name: str = "faces") -> None:
+def check_stack(faces: Any, name: str = "faces", layout: ImageLayout | None = None) -> None:
+    """Check a channels-first stack of faces `(..., 6, C, S, S)`; `layout` words the shapes the caller's way."""
     check_image(faces, name)
     if faces.ndim < 4 or faces.shape[-4] != 6 or faces.shape[-1] != faces.shape[-2]:
-        raise ValueError(f"{name} must have shape (..., 6, C, S, S), got shape {tuple(faces.shape)}")
+        layout = ImageLayout() if layout is None else layout
+        form = layout.form.replace("H, W", "S, S").replace("(...,", "(..., 6,")
+        raise ValueError(f"{name} must have shape {form}, got shape {layout.shape(tuple(faces.shape))}")
 
 
-def faces_to_layout(faces: Any, layout: str) -> Any:
+def faces_inward(cube: Any, layout: str, channel_axis: Any = -3, name: str = "cube") -> tuple[Any, ImageLayout]:
+    """A cubemap in `layout` with faces in the `channel_axis` layout → the same cubemap channels first.
+
+    Arrays (`"stack"`, `"horizon"`, `"dice"`) and the faces of a `"list"` or `"dict"` become
+    `(..., C, ·, ·)` views (no copies); containers of another type pass unchanged (the layout
+    checks of `layout_faces` report them).
+
+    Returns:
+        `(cube, image_layout)`, the channels-first cubemap and the `ImageLayout` that turns results back.
+    """
+    img_layout = ImageLayout(channel_axis)
+    if layout == "list" and isinstance(cube, (list, tuple)):
+        return [image_layout(f, channel_axis, f"{name}[{k}]")[0] for k, f in enumerate(cube)], img_layout
+    if layout == "dict" and isinstance(cube, dict):
+        return {k: image_layout(f, channel_axis, f"{name}[{k!r}]")[0] for k, f in cube.items()}, img_layout
+    if layout in ("list", "dict"):
+        return cube, img_layout
+    return image_layout(cube, channel_axis, name)[0], img_layout
+
+
+def faces_outward(cube: Any, layout: str, img_layout: ImageLayout) -> Any:
+    """A channels-first cubemap in `layout` with its faces (or its image) in `img_layout`'s layout."""
+    if layout == "list":
+        return [img_layout.outward(f) for f in cube]
+    if layout == "dict":
+        return {k: img_layout.outward(f) for k, f in cube.items()}
+    return img_layout.outward(cube)
+
+
+def faces_to_layout(faces: Any, layout: str, *, channel_axis: int | None = -3) -> Any:
     """Faces `(..., 6, C, S, S)` (order `F R B L U D`) → the cubemap in `layout`.
 
     Args:
         faces: numpy array or torch tensor.
         layout: one of `CUBE_LAYOUTS` (`"stack"` returns `faces` unchanged).
+        channel_axis: the layout of `faces` and of the result's images: `-3` (default), `-1`
+            (faces `(..., 6, S, S, C)`, result `(..., S, 6S, C)` etc.) or `None` (faces
+            `(..., 6, S, S)`); docs/conventions.md, "Image layout".
 
     Returns:
         `"list"`: six `(..., C, S, S)`; `"dict"`: keyed by `CUBE_FACES`;
-        `"horizon"`: `(..., C, S, 6S)`; `"dice"`: `(..., C, 3S, 4S)`.
+        `"horizon"`: `(..., C, S, 6S)`; `"dice"`: `(..., C, 3S, 4S)` (or the `channel_axis` layout).
 
     Examples:
         >>> import numpy as np
         >>> faces = np.arange(1.0, 7.0).reshape(6, 1, 1, 1)     # F=1, R=2, B=3, L=4, U=5, D=6
         >>> faces_to_layout(faces, "dice")[0].tolist()
         [[0.0, 5.0, 0.0, 0.0], [4.0, 1.0, 2.0, 3.0], [0.0, 6.0, 0.0, 0.0]]
+        >>> faces_to_layout(np.zeros((6, 4, 4, 3)), "horizon", channel_axis=-1).shape
+        (4, 24, 3)
     """
-    check_stack(faces)
+    stack, img_layout = faces_inward(faces, "stack", channel_axis, "faces")
+    check_stack(stack, "faces", img_layout)
     if layout == "stack":
         return faces
-    return arrange_faces([faces[..., k, :, :, :] for k in range(6)], layout)
+    return faces_outward(arrange_faces([stack[..., k, :, :, :] for k in range(6)], layout), layout, img_layout)
 
 
 def arrange_faces(faces: list[Any], layout: str) -> Any:
@@ -301,25 +340,30 @@ def arrange_faces(faces: list[Any], layout: str) -> Any:
     raise ValueError(f"layout must be one of {CUBE_LAYOUTS}, got {layout!r}")
 
 
-def faces_from_layout(cube: Any, layout: str) -> Any:
+def faces_from_layout(cube: Any, layout: str, *, channel_axis: int | None = -3) -> Any:
     """A cubemap in `layout` → faces `(..., 6, C, S, S)` in the order `F R B L U D`.
 
     Args:
         cube: `"stack"`/`"horizon"`/`"dice"`: an array; `"list"`: six arrays;
             `"dict"`: a mapping with the keys of `CUBE_FACES`.
         layout: one of `CUBE_LAYOUTS`.
+        channel_axis: the layout of the images in `cube` and of the result: `-3` (default), `-1`
+            (result `(..., 6, S, S, C)`) or `None` (result `(..., 6, S, S)`).
 
     Examples:
         >>> import numpy as np
         >>> strip = np.repeat(np.arange(6.0), 2)[None, None, :].repeat(2, axis=1)   # (1, 2, 12)
         >>> faces_from_layout(strip, "horizon")[:, 0, 0, 0].tolist()
         [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+        >>> faces_from_layout(strip[0], "horizon", channel_axis=None).shape
+        (6, 2, 2)
     """
+    chw, img_layout = faces_inward(cube, layout, channel_axis)
     if layout == "stack":
-        check_stack(cube, "cube")
+        check_stack(chw, "cube", img_layout)
         return cube
-    faces = layout_faces(cube, layout)
-    return array_namespace(faces[0]).stack(faces, axis=-4)
+    faces = layout_faces(chw, layout)
+    return img_layout.outward(array_namespace(faces[0]).stack(faces, axis=-4))
 
 
 def layout_faces(cube: Any, layout: str) -> list[Any]:

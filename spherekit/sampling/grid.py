@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from .._array import (REAL, array_namespace, as_float, check_array, check_choice, check_image, check_positions,
-                      check_size, dtype_kind, is_torch, native)
+from .._array import (REAL, ImageLayout, array_namespace, as_float, check_array, check_choice, check_image,
+                      check_positions, check_size, dtype_kind, image_layout, is_torch, native)
 from . import _numpy
 from ._rules import MAX_POSITION, check_boundary, check_mode
 
@@ -66,6 +66,11 @@ class SamplingGrid:
     ``(*broadcast(batch, gbatch), C, Ho, Wo)`` of the image's array type, device
     and dtype (integer images are rounded, not truncated; non-native numpy byte
     order gives native order; float16/bfloat16 are computed in float32).
+    `channel_axis=-1` reads and returns channels-last `(..., H, W, C)` images
+    (in place, no transpose) and `channel_axis=None` single-channel `(..., H, W)`
+    ones. A numpy result is laid out in memory like the image's planes: a
+    channels-last array seen as `(..., C, H, W)` (`np.moveaxis(img, -1, -3)`)
+    gives a result of the same kind.
 
     Positions that are NaN, infinite or beyond ``±MAX_POSITION`` (2**24) px in
     either coordinate are stored as NaN and sample NaN in every mode and kernel;
@@ -191,17 +196,21 @@ class SamplingGrid:
             self._invalid = bool(xp.any(xp.isnan(self.x)))
         return self._invalid
 
-    def __call__(self, image: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None) -> Any:
-        """Sample ``image (*batch, C, H, W)`` → ``(*batch', C, Ho, Wo)``.
+    def __call__(self, image: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None,
+                 channel_axis: int | None = -3) -> Any:
+        """Sample `image (*batch, C, H, W)` → `(*batch', C, Ho, Wo)` (or the same in the layout `channel_axis` names).
 
         Args:
             image: numpy array or torch tensor, floating or integer.
-            mode: ``"nearest"``, ``"bilinear"`` or ``"bicubic"``.
-            kernel: ``"auto"``, ``"numba"``, ``"numpy"`` or ``"torch"`` (see module docs).
-            out: optional destination of the result's shape, dtype and array type (and device);
-                it is filled and returned. Reusing one buffer across calls saves the allocation
-                and first-touch page faults of a new output (up to ~10% of a large batched rotation).
-                Not with autograd.
+            mode: `"nearest"`, `"bilinear"` or `"bicubic"`.
+            kernel: `"auto"`, `"numba"`, `"numpy"` or `"torch"` (see module docs).
+            out: optional destination of the result's shape (in the `channel_axis` layout), dtype and
+                array type (and device); it is filled and returned. Reusing one buffer across calls saves
+                the allocation and first-touch page faults of a new output (up to ~10% of a large batched
+                rotation). Not with autograd.
+            channel_axis: `-3` (default) for `(..., C, H, W)` images, `-1` for channels-last
+                `(..., H, W, C)` (read in place, as fast), `None` for single-channel `(..., H, W)`;
+                results and `out` follow the same layout (docs/conventions.md, "Image layout").
 
         Examples:
             >>> import numpy as np, spherekit as sk
@@ -209,7 +218,20 @@ class SamplingGrid:
             >>> img = np.ones((3, 16, 32), dtype=np.float32); buf = np.empty_like(img)
             >>> grid(img, out=buf) is buf, float(buf.min())
             (True, 1.0)
+            >>> grid(np.ones((16, 32, 3)), channel_axis=-1).shape
+            (16, 32, 3)
         """
+        img, layout = image_layout(image, channel_axis, size=self.src_size, size_of="for this grid")
+        return layout.restore(self.apply(img, mode, kernel=kernel, out=layout.out_view(out), layout=layout), out)
+
+    def apply(self, image: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None,
+              layout: ImageLayout | None = None) -> Any:
+        """`__call__` for a channels-first `image (*batch, C, H, W)` and `out`, without a layout conversion.
+
+        `layout` (the caller's `ImageLayout`, default channels first) only words the shapes in
+        error messages the way the caller wrote them.
+        """
+        layout = ImageLayout() if layout is None else layout
         check_image(image)
         code = check_mode(mode)
         H, W = image.shape[-2:]
@@ -224,7 +246,7 @@ class SamplingGrid:
         kernel = self._pick_kernel(image, kernel)
         shape = bshape + tuple(image.shape[-3:-2]) + self.out_size
         if out is not None:
-            self._check_out(out, image, shape)
+            self._check_out(out, image, shape, layout)
         if dtype_kind(image) in "iu" and self._invalid is not False and self._has_invalid():
             raise ValueError(f"image has the integer dtype {image.dtype}, which cannot hold the NaN that this grid's "
                              f"non-finite or out-of-range positions (|x| or |y| > {MAX_POSITION:.0f} px) sample: "
@@ -233,7 +255,7 @@ class SamplingGrid:
             return out if out is not None else _empty(image, shape)
         if kernel != "torch" and is_torch(image) and image.dtype.is_floating_point and image.dtype.itemsize < 4:
             # float16 / bfloat16 tensors: computed in float32, returned in their dtype
-            res = self(image.float(), mode, kernel=kernel).to(image.dtype)
+            res = self.apply(image.float(), mode, kernel=kernel).to(image.dtype)
             return res if out is None else out.copy_(res)
         if kernel == "torch":
             res = self._apply_torch(image, code, bshape)
@@ -243,13 +265,13 @@ class SamplingGrid:
             return out
         return self._apply_planes(image, code, bshape, kernel, out)
 
-    def _check_out(self, out: Any, image: Any, shape: tuple[int, ...]) -> None:
+    def _check_out(self, out: Any, image: Any, shape: tuple[int, ...], layout: ImageLayout) -> None:
         check_array(out, "out", kinds=REAL)
         if is_torch(out) != is_torch(image):
             raise TypeError(f"out must be a {'torch tensor' if is_torch(image) else 'numpy array'} like the image, "
                             f"got {type(out).__name__}")
         if tuple(out.shape) != shape:
-            raise ValueError(f"out must have shape {shape}, got {tuple(out.shape)}")
+            raise ValueError(f"out must have shape {layout.shape(shape)}, got {layout.shape(tuple(out.shape))}")
         dtype = image.dtype if is_torch(image) else image.dtype.newbyteorder("=")
         if out.dtype != dtype:
             raise TypeError(f"out must have the image's dtype {dtype}, got {out.dtype}")
@@ -338,17 +360,17 @@ class SamplingGrid:
         Ho, Wo = self.out_size
         res_dtype = work.dtype if work.dtype.kind == "f" else out_dtype
         dest_np = None if dest is None else (dest.numpy() if torch_img else dest)
-        if (dest_np is not None and dest_np.dtype == res_dtype and dest_np.flags.c_contiguous
-                and not np.may_share_memory(dest_np, img)):
-            out = dest_np  # written in place
+        if (dest_np is not None and dest_np.dtype == res_dtype and _stacked(dest_np[(0,) * len(bshape)], Ho, Wo)
+                is not None and not np.may_share_memory(dest_np, img)):
+            out = dest_np  # written in place (channels-last views of a buffer too)
         else:
-            out = np.empty(bshape + (C, Ho, Wo), dtype=res_dtype)
+            out = _new_output(img, bshape + (C, Ho, Wo), res_dtype)
         gb = self.batch_shape
         planes = _stacked(work, H, W) if all(g == 1 for g in gb) else None
-        if planes is not None and planes.shape[0] == int(np.prod(bshape, dtype=np.int64)) * C:
+        out_planes = _stacked(out, Ho, Wo) if planes is not None else None
+        if planes is not None and out_planes is not None and planes.shape[0] == int(np.prod(bshape, dtype=np.int64)) * C:
             # one grid for every image, and the images' planes are one strided stack: a single kernel call
-            fn(planes, xs.reshape(Ho, Wo), ys.reshape(Ho, Wo), code, self._boundary, out.reshape(-1, Ho, Wo),
-               (0,) * len(gb))
+            fn(planes, xs.reshape(Ho, Wo), ys.reshape(Ho, Wo), code, self._boundary, out_planes, (0,) * len(gb))
         else:  # per image: grid batches, broadcasting, and layouts that are no single stack
             nb = len(bshape)
             work_b = work.reshape((1,) * (nb - (work.ndim - 3)) + work.shape)
@@ -476,28 +498,35 @@ def _canonical_sphere(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
     return x, y
 
 
-def sample_erp(image: Any, x: Any, y: Any, mode: str = "bilinear", *, kernel: str = "auto") -> Any:
+def sample_erp(image: Any, x: Any, y: Any, mode: str = "bilinear", *, kernel: str = "auto",
+               channel_axis: int | None = -3) -> Any:
     """Sample an ERP image at continuous pixel positions, seamless and pole-aware.
 
     Args:
-        image: ``(*batch, C, H, W)`` numpy array or torch tensor.
-        x: source columns ``(*gbatch, Ho, Wo)``, any real values (wrapped with period ``W``).
+        image: `(*batch, C, H, W)` numpy array or torch tensor (`(*batch, H, W, C)` with
+            `channel_axis=-1`, `(*batch, H, W)` with `channel_axis=None`).
+        x: source columns `(*gbatch, Ho, Wo)`, any real values (wrapped with period `W`).
         y: source rows, same shape; rows beyond a pole continue on the other side of it.
-        mode: ``"nearest"``, ``"bilinear"`` or ``"bicubic"``.
-        kernel: see :class:`SamplingGrid`.
+        mode: `"nearest"`, `"bilinear"` or `"bicubic"`.
+        kernel: see `SamplingGrid`.
+        channel_axis: the layout of `image` and of the result: `-3` (default), `-1` or `None`
+            (docs/conventions.md, "Image layout").
 
     Returns:
-        ``(*broadcast(batch, gbatch), C, Ho, Wo)``, differentiable in torch with respect to
-        ``image``, ``x`` and ``y``.
+        `(*broadcast(batch, gbatch), C, Ho, Wo)` (or the `channel_axis` layout), differentiable in
+        torch with respect to `image`, `x` and `y`.
 
     Examples:
         >>> import numpy as np
         >>> img = np.arange(8.0).reshape(1, 1, 8)          # one row, columns 0..7
         >>> sample_erp(img, np.array([[7.5]]), np.array([[0.0]])).item()   # across the seam
         3.5
+        >>> sample_erp(img[0], np.array([[7.5]]), np.array([[0.0]]), channel_axis=None).shape
+        (1, 1)
     """
-    check_image(image)
-    return SamplingGrid(x, y, tuple(image.shape[-2:]), boundary="sphere")(image, mode, kernel=kernel)
+    img, layout = image_layout(image, channel_axis)
+    grid = SamplingGrid(x, y, tuple(img.shape[-2:]), boundary="sphere")
+    return layout.restore(grid.apply(img, mode, kernel=kernel, layout=layout))
 
 
 def _stacked(work: np.ndarray, H: int, W: int) -> np.ndarray | None:
@@ -521,6 +550,18 @@ def _stacked(work: np.ndarray, H: int, W: int) -> np.ndarray | None:
             return None
     st = planes.strides
     return planes if st[1] == W * st[2] and st[2] > 0 and (planes.shape[0] == 1 or st[0] > 0) else None
+
+
+def _new_output(img: np.ndarray, shape: tuple[int, ...], dtype: Any) -> np.ndarray:
+    """An empty result `shape (..., C, Ho, Wo)` in the memory order of `img`'s planes (numpy's `order="K"`).
+
+    Channels-last images (`np.moveaxis(img_hwc, -1, -3)`, what `channel_axis=-1` reads) get a
+    channels-last result, which the kernels fill in place: their outputs need no transpose.
+    """
+    st = img.strides
+    if shape[-3] > 1 and abs(st[-3]) < abs(st[-1]):
+        return np.moveaxis(np.empty(shape[:-3] + shape[-2:] + shape[-3:-2], dtype=dtype), -1, -3)
+    return np.empty(shape, dtype=dtype)
 
 
 def _planes(work: np.ndarray, H: int, W: int) -> np.ndarray:
