@@ -81,7 +81,8 @@ from .flowfields import (
 )
 from .metrics import PROTOCOLS, FlowMetricAccumulator, FlowMetrics, Protocol, epe, fl_outliers, flow_metrics, mpf_rad, sepe
 from .regions import latitude_bands, region_masks
-from .io import FlowFileError, read_flow, read_kitti_flow, write_flow, write_kitti_flow
+from .io import (FlowFileError, ImageFileError, read_flow, read_image, read_kitti_flow, write_flow, write_image,
+                 write_kitti_flow)
 from .viz import error_map, flow_to_color, plot_error_vs_latitude, save_png
 
 __version__ = "0.1.0"
@@ -123,7 +124,8 @@ __all__ = [
     "pixel_area", "pixel_weights", "quadrature_weights", "row_areas", "region_masks", "latitude_bands",
     "epe", "sepe", "mpf_rad", "fl_outliers", "flow_metrics", "FlowMetrics", "FlowMetricAccumulator", "Protocol",
     "PROTOCOLS",
-    # flow files and visualization
+    # flow and image files, visualization
     "read_flow", "write_flow", "FlowFileError", "read_kitti_flow", "write_kitti_flow",
+    "read_image", "write_image", "ImageFileError",
     "flow_to_color", "error_map", "plot_error_vs_latitude", "save_png",
 ]

@@ -1,4 +1,7 @@
-"""Optical-flow file IO: Middlebury ``.flo``, ``.pfm``, ``.npy``/``.npz`` and KITTI 16-bit PNG.
+"""File IO: optical flows (Middlebury ``.flo``, ``.pfm``, ``.npy``/``.npz``, KITTI 16-bit PNG) and images.
+
+Images: `read_image` / `write_image` read and write PNG (8 and 16 bit) and JPEG files in any
+image layout (`channel_axis`), see `spherekit.io.image`.
 
 Readers return numpy float32 flows of shape ``(2, H, W)`` (ch0 = du, ch1 = dv,
 pixels); writers accept numpy arrays or torch tensors of that shape. Every
@@ -18,6 +21,7 @@ Examples:
 from spherekit.io._common import FlowFileError
 from spherekit.io.dispatch import FLOW_EXTENSIONS, read_flow, write_flow
 from spherekit.io.flo import read_flo, write_flo
+from spherekit.io.image import IMAGE_EXTENSIONS, ImageFileError, png_header, read_image, write_image
 from spherekit.io.kitti import read_kitti_flow, write_kitti_flow
 from spherekit.io.npy import read_npy, read_npz, write_npy, write_npz
 from spherekit.io.pfm import read_pfm, write_pfm
@@ -40,4 +44,9 @@ __all__ = [
     "write_kitti_flow",
     "read_png",
     "write_png",
+    "IMAGE_EXTENSIONS",
+    "ImageFileError",
+    "read_image",
+    "write_image",
+    "png_header",
 ]
