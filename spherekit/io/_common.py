@@ -11,7 +11,8 @@ from spherekit._array import check_array, to_numpy
 
 PathLike = Union[str, "os.PathLike[str]"]
 
-__all__ = ["FlowFileError", "PathLike", "as_flow_array", "as_mask_array", "check_path", "read_exact", "file_size"]
+__all__ = ["FlowFileError", "PathLike", "as_flow_array", "as_mask_array", "check_path", "file_extension", "read_exact",
+           "file_size"]
 
 
 class FlowFileError(ValueError):
@@ -49,6 +50,22 @@ def check_path(path: Any, name: str = "path") -> Any:
     if isinstance(path, (bool, int)) or not isinstance(path, (str, bytes, os.PathLike)):
         raise TypeError(f"{name} must be a file name (str, bytes or os.PathLike), got {type(path).__name__} {path!r}")
     return path
+
+
+def file_extension(path: Any, extensions: tuple[str, ...], what: str) -> str:
+    """The lower-case extension of the file name `path`, one of `extensions`, or `ValueError` naming them.
+
+    Args:
+        path: a file name (checked by `check_path`).
+        extensions: the accepted extensions, lower case with the dot.
+        what: what the files hold, for the message (e.g. `"flow"`).
+    """
+    name = os.fsdecode(check_path(path))
+    ext = os.path.splitext(name)[1].lower()
+    if ext not in extensions:
+        raise ValueError(f"unknown {what} file extension {ext or '(none)'!r} in {name!r}; "
+                         f"supported: {', '.join(extensions)}")
+    return ext
 
 
 def _to_numpy(x: Any, name: str) -> np.ndarray:

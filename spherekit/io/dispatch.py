@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import os
 from typing import Any, Callable
 
 import numpy as np
 
-from spherekit.io._common import PathLike, check_path
+from spherekit.io._common import PathLike, file_extension
 from spherekit.io.flo import read_flo, write_flo
 from spherekit.io.kitti import read_kitti_flow, write_kitti_flow
 from spherekit.io.npy import read_npy, read_npz, write_npy, write_npz
@@ -33,12 +32,7 @@ FLOW_EXTENSIONS = tuple(_READERS)
 
 
 def _extension(path: PathLike) -> str:
-    name = os.fsdecode(check_path(path))
-    ext = os.path.splitext(name)[1].lower()
-    if ext not in _READERS:
-        raise ValueError(f"unknown flow file extension {ext!r} in {name!r}; "
-                         f"supported: {', '.join(FLOW_EXTENSIONS)}")
-    return ext
+    return file_extension(path, FLOW_EXTENSIONS, "flow")
 
 
 def read_flow(path: PathLike) -> np.ndarray:

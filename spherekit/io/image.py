@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from spherekit._array import check_channel_axis, image_layout, to_numpy
-from spherekit.io._common import FlowFileError, PathLike, check_path
+from spherekit.io._common import FlowFileError, PathLike, check_path, file_extension
 from spherekit.io.png import read_png, write_png
 
 __all__ = ["IMAGE_EXTENSIONS", "ImageFileError", "read_image", "write_image", "png_header"]
@@ -81,12 +81,7 @@ def png_header(path: PathLike) -> tuple[int, int] | None:
 
 
 def _extension(path: PathLike) -> str:
-    name = os.fsdecode(check_path(path))
-    ext = os.path.splitext(name)[1].lower()
-    if ext not in IMAGE_EXTENSIONS:
-        raise ValueError(f"unknown image file extension {ext or '(none)'!r} in {name!r}; supported: "
-                         f"{', '.join(IMAGE_EXTENSIONS)}")
-    return ext
+    return file_extension(path, IMAGE_EXTENSIONS, "image")
 
 
 def _pillow(what: str, required: bool) -> Any:
