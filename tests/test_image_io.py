@@ -274,3 +274,38 @@ def test_dtypes_and_bits_are_checked(tmp_path: Path):
         with pytest.raises(TypeError, match="dtype must be None .* or a numpy floating dtype"):
             read_image(p, dtype=dtype)
     assert not list(tmp_path.glob("*.jpg"))
+
+
+# ---------------------------------------------------------------------------- users of the library's reader
+def test_the_flow_command_reads_rgb_like_pillow_and_16_bit_files_in_full(tmp_path: Path):
+    pytest.importorskip("torch")
+    from spherekit.flow.infer import _read_rgb
+
+    rgba = (_smooth(4) * 255).round().astype(np.uint8)
+    pim = Image.fromarray(np.ascontiguousarray(rgba.transpose(1, 2, 0)))
+    for mode in ("L", "LA", "RGB", "RGBA"):
+        pim.convert(mode).save(tmp_path / f"{mode}.png")
+        want = np.asarray(pim.convert(mode).convert("RGB"), np.float32).transpose(2, 0, 1)
+        got = _read_rgb(str(tmp_path / f"{mode}.png"))
+        assert got.dtype.is_floating_point and tuple(got.shape) == (3, 16, 32)
+        np.testing.assert_array_equal(got.numpy(), want)
+    deep = (_smooth() * 65535).round().astype(np.uint16)
+    write_image(tmp_path / "deep.png", deep)
+    np.testing.assert_allclose(_read_rgb(str(tmp_path / "deep.png")).numpy(), deep * (255 / 65535), rtol=1e-6)
+    with pytest.raises(FileNotFoundError):
+        _read_rgb(str(tmp_path / "missing.png"))
+
+
+def test_the_command_line_helpers_are_the_library_functions(tmp_path: Path):
+    from spherekit.cli._common import CLIError
+    from spherekit.cli._common import read_image as cli_read
+    from spherekit.cli._common import write_image as cli_write
+
+    img = (_smooth() * 255).round().astype(np.uint8)
+    cli_write(tmp_path / "a.png", img)
+    np.testing.assert_array_equal(cli_read(tmp_path / "a.png"), read_image(tmp_path / "a.png"))
+    np.testing.assert_array_equal(read_image(tmp_path / "a.png"), img)
+    with pytest.raises(CLIError, match="input file not found"):
+        cli_read(tmp_path / "nope.png")
+    with pytest.raises(CLIError, match=r"images are written as \.png, \.jpg, \.jpeg, not '\.bmp'"):
+        cli_write(tmp_path / "a.bmp", img)

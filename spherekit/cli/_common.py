@@ -17,6 +17,8 @@ from typing import Any, Callable, Iterable, Iterator, Sequence, TypeVar
 
 import numpy as np
 
+from spherekit.io.image import IMAGE_EXTENSIONS, png_header
+
 __all__ = [
     "CLIError",
     "EXIT_OK",
@@ -49,8 +51,6 @@ EXIT_ERROR = 1
 #: User error: missing file, wrong format, bad option (argparse uses 2 too).
 EXIT_USAGE = 2
 
-#: Image files the commands read and write with pillow (8-bit; 16-bit PNGs via spherekit.io).
-IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg")
 
 T = TypeVar("T")
 
@@ -212,85 +212,34 @@ def progress(items: Iterable[T], *, total: int | None = None, desc: str | None =
 
 # --------------------------------------------------------------------------- images
 
-_PIL_MODES_8BIT = {"L": 1, "LA": 2, "RGB": 3, "RGBA": 4}
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-
-
-def png_header(path: str | os.PathLike[str]) -> tuple[int, int] | None:
-    """``(bit depth, colour type)`` from a PNG's IHDR chunk, None when the file is not a PNG."""
-    with open(path, "rb") as f:
-        head = f.read(26)
-    if len(head) < 26 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
-        return None
-    return head[24], head[25]
-
 
 def read_image(path: str | os.PathLike[str]) -> np.ndarray:
-    """Read a PNG/JPEG as a channel-first numpy image ``(C, H, W)``.
+    """Read a PNG/JPEG as a channel-first numpy image `(C, H, W)` with `spherekit.read_image`.
 
     8-bit images (grey, grey+alpha, RGB, RGBA; palette, 1-bit and CMYK images
-    are expanded) are uint8; 16-bit PNGs are read with :func:`spherekit.io.read_png`
-    and stay uint16 (pillow would drop their low bytes).
+    are expanded) are uint8; 16-bit PNGs stay uint16.
 
     Raises:
-        CLIError: not an image file pillow can read.
+        CLIError: the file does not exist.
+        spherekit.io.ImageFileError: not an image file spherekit reads (a `ValueError`).
     """
-    p = require_file(path)
-    try:
-        from PIL import Image, UnidentifiedImageError
-    except ImportError as exc:
-        raise ImportError("reading images needs pillow: pip install 'spherekit[io]'") from exc
-    header = png_header(p)
-    if header is not None and header[0] == 16:  # pillow reads 16-bit RGB PNGs as 8-bit
-        from spherekit.io import read_png
+    from spherekit.io import read_image as read
 
-        return read_png(p)
-    try:
-        with Image.open(p) as im:
-            im.load()
-            mode = im.mode
-            if mode not in _PIL_MODES_8BIT:
-                if mode in ("P", "PA"):
-                    im = im.convert("RGBA" if "transparency" in im.info or mode == "PA" else "RGB")
-                elif mode == "1":
-                    im = im.convert("L")
-                elif mode == "CMYK":
-                    im = im.convert("RGB")
-                else:
-                    raise CLIError(f"{p}: unsupported image mode {mode!r} (expected 8-bit grey/RGB/RGBA "
-                                   "or a 16-bit PNG)")
-            arr = np.asarray(im)
-    except (UnidentifiedImageError, SyntaxError) as exc:
-        raise CLIError(f"{p}: not a readable PNG/JPEG image ({_one_line(str(exc))})") from exc
-    if arr.ndim == 2:
-        arr = arr[:, :, None]
-    return np.ascontiguousarray(arr.transpose(2, 0, 1))
+    return read(require_file(path))
 
 
-def write_image(path: str | os.PathLike[str], image: np.ndarray) -> None:
-    """Write a channel-first uint8 (or, for PNG, uint16) image ``(C, H, W)`` as PNG/JPEG (from the extension)."""
+def write_image(path: str | os.PathLike[str], image: Any) -> None:
+    """Write a channel-first image `(C, H, W)` as PNG/JPEG (from the extension) with `spherekit.write_image`.
+
+    uint8 images give 8-bit files and uint16 images 16-bit PNGs (a JPEG holds 8 bits).
+    """
     p = Path(path)
     ext = p.suffix.lower()
     if ext not in IMAGE_EXTENSIONS:
         raise CLIError(f"{p}: images are written as {', '.join(IMAGE_EXTENSIONS)}, not {ext or '(no extension)'!r}")
-    if image.dtype == np.uint16:
-        if ext != ".png":
-            raise CLIError(f"{p}: a 16-bit image can only be written as PNG (JPEG holds 8 bits)")
-        from spherekit.io import write_png
+    from spherekit.io import write_image as write
 
-        write_png(p, image)
-        return
-    if ext == ".png":
-        from spherekit.viz import save_png
-
-        save_png(p, image)
-        return
-    from PIL import Image
-
-    if image.shape[0] not in (1, 3):
-        raise CLIError(f"{p}: JPEG holds grey or RGB images, got {image.shape[0]} channels (write a .png)")
-    hwc = np.ascontiguousarray(image.transpose(1, 2, 0))
-    Image.fromarray(hwc[..., 0] if image.shape[0] == 1 else hwc).save(p, quality=95)
+    write(p, image)
 
 
 # --------------------------------------------------------------------------- rotations

@@ -151,16 +151,18 @@ def estimate_flow(
 
 
 def _read_rgb(path: str) -> torch.Tensor:
-    try:
-        from PIL import Image
-    except ImportError as exc:
-        raise ImportError("reading images needs pillow: pip install 'spherekit[io]'") from exc
-    p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"input image not found: {p}")
-    with Image.open(p) as im:
-        arr = np.asarray(im.convert("RGB"), dtype=np.float32)
-    return torch.from_numpy(arr.transpose(2, 0, 1).copy())
+    """An image file as the `(3, H, W)` float32 RGB tensor in `[0, 255]` the models read.
+
+    Grey images are repeated into the three channels and alpha is dropped; 16-bit PNGs keep
+    their precision (scaled to `[0, 255]`).
+    """
+    from spherekit.io import read_image
+
+    img = read_image(path)
+    rgb = (np.repeat(img[:1], 3, axis=0) if img.shape[0] < 3 else img[:3]).astype(np.float32)
+    if img.dtype == np.uint16:
+        rgb *= np.float32(255.0 / 65535.0)
+    return torch.from_numpy(rgb)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
