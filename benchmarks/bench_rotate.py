@@ -5,7 +5,9 @@ Run: python benchmarks/bench_rotate.py [--sizes 512 1024] [--batches 1 8] [--rep
 
 Every peer is measured in the same run, on an ERP rotation of 90° about x,
 bilinear, and ``orthogonal_view`` (what a default install runs: the cached grid and the
-kernel spherekit picks, numba when it imports) against ``cv2.remap`` of the same rotation: spherekit and OpenCV interleaved (each repeat runs every method once;
+kernel spherekit picks, numba when it imports) against ``cv2.remap`` of the same rotation,
+with channels-first images and with channels-last ones (``channel_axis=-1``, which must not be
+slower): spherekit and OpenCV interleaved (each repeat runs every method once;
 medians are compared), the torch peers interleaved among themselves right after
 (their OpenMP threads keep spinning after a call and would slow whatever runs next). Missing peers are skipped with a note. Prints a table of medians,
 the ratios against the targets and which hold (exit status 1 if one misses).
@@ -138,13 +140,19 @@ def main(argv: list[str] | None = None) -> int:
             if dtype == "uint8":
                 img = (img * 255).astype(np.uint8)
             sk.orthogonal_view(img)
-            fns = {"spherekit orthogonal_view (default install)": lambda: sk.orthogonal_view(img)}
+            hwc = np.ascontiguousarray(img[0].transpose(1, 2, 0))
+            sk.orthogonal_view(hwc, channel_axis=-1)
+            fns = {"spherekit orthogonal_view (default install)": lambda: sk.orthogonal_view(img),
+                   "spherekit orthogonal_view, channels-last HWC (channel_axis=-1)":
+                       lambda: sk.orthogonal_view(hwc, channel_axis=-1)}
             if cv2 is not None:
-                hwc = np.ascontiguousarray(img[0].transpose(1, 2, 0))
                 fns["cv2.remap float maps, HWC, same rotation"] = lambda: cv2.remap(
                     hwc, mxo, myo, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
             ms = interleaved_ms(fns, rep)
             rows += [(size, 1, dtype, k, _fmt(v)) for k, v in ms.items()]
+            checks.append((f"orthogonal_view channels-last <= channels-first ({size}, {dtype})",
+                           ms["spherekit orthogonal_view, channels-last HWC (channel_axis=-1)"]
+                           / ms["spherekit orthogonal_view (default install)"], 1.0))
             if cv2 is not None:
                 checks.append((f"orthogonal_view <= 1.5x cv2.remap ({size}, {dtype}, "
                                f"{'numba' if sk.has_numba() else 'numpy'} kernel)",
@@ -156,8 +164,11 @@ def main(argv: list[str] | None = None) -> int:
                 if dtype == "uint8":
                     img = (img * 255).astype(np.uint8)
                 buf = np.empty_like(img)
+                img_hwc = np.ascontiguousarray(np.moveaxis(img, -3, -1))
                 fns = {"spherekit cached grid": lambda: grid_t(img),
-                       "spherekit cached grid, out= buffer": lambda: grid_t(img, out=buf)}
+                       "spherekit cached grid, out= buffer": lambda: grid_t(img, out=buf),
+                       "spherekit cached grid, channels-last (channel_axis=-1)":
+                           lambda: grid_t(img_hwc, channel_axis=-1)}
                 if cv2 is not None:
                     hwc = [np.ascontiguousarray(im.transpose(1, 2, 0)) for im in img]
                     fns["cv2.remap float maps, HWC"] = lambda: [
@@ -185,6 +196,9 @@ def main(argv: list[str] | None = None) -> int:
                 if fns:
                     ms.update(interleaved_ms(fns, rep, per=B))
                 rows += [(size, B, dtype, f"{k} (per image)", _fmt(v)) for k, v in ms.items()]
+                checks.append((f"cached rotation channels-last <= channels-first ({size}, B={B}, {dtype})",
+                               ms["spherekit cached grid, channels-last (channel_axis=-1)"]
+                               / ms["spherekit cached grid"], 1.0))
                 if cv2 is not None:
                     cv = ms["cv2.remap float maps, HWC"]
                     checks.append((f"cached rotation <= 1.5x cv2.remap ({size}, B={B}, {dtype})",
