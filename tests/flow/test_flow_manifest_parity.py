@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,13 +20,11 @@ from spherekit.flow.official_geometry import (
     plane_grid,
 )
 
-REPO = Path(__file__).resolve().parents[2]
-FIX = Path(os.environ.get("SPHEREKIT_FIXTURES", REPO.parent / "shared" / "fixtures"))
-pytestmark = pytest.mark.skipif(not FIX.exists(), reason="shared/fixtures not available")
+from tests.conftest import fixture_path
 
 
 def _manifest() -> tuple[list[tuple[str, str, str]], str]:
-    lines = (FIX / "prior_raft_state_dict_manifest.tsv").read_text().splitlines()
+    lines = fixture_path("prior_raft_state_dict_manifest.tsv").read_text().splitlines()
     comment = lines[0]
     rows = [tuple(line.split("\t")) for line in lines[2:] if line.strip()]
     return rows, comment
@@ -56,7 +52,7 @@ def test_geometry_switch_keeps_state_dict() -> None:
 
 @pytest.fixture(scope="module")
 def fixture_run() -> tuple[dict, dict, dict]:
-    f = dict(np.load(FIX / "prior_raft_forward.npz"))
+    f = dict(np.load(fixture_path("prior_raft_forward.npz")))
     sd = {k[3:]: torch.from_numpy(v) for k, v in f.items() if k.startswith("sd.")}
     sd = {k: (v.float() if v.is_floating_point() else v) for k, v in sd.items()}
     model = PriorRAFT(geometry="official").eval()
@@ -90,7 +86,7 @@ def test_official_forward_parity(fixture_run) -> None:
 
 def test_official_intermediates(fixture_run) -> None:
     _, _, trace = fixture_run
-    inter = np.load(FIX / "prior_raft_intermediates.npz")
+    inter = np.load(fixture_path("prior_raft_intermediates.npz"))
     for key in inter.files:
         name, j = key.rsplit(".", 1)
         got = trace[name][int(j)].numpy()
@@ -99,7 +95,7 @@ def test_official_intermediates(fixture_run) -> None:
 
 
 def test_official_geometry_vectors() -> None:
-    g = np.load(FIX / "geometry_vectors.npz")
+    g = np.load(fixture_path("geometry_vectors.npz"))
     r = official_rotation_x(-math.pi / 2)
     np.testing.assert_array_equal(r.numpy(), g["rotation_A2B"])
     sg, sgt = official_samplegrid(1, 32, 64, r), official_samplegrid(1, 32, 64, r.T)
