@@ -2,8 +2,9 @@
 
 Public API:
     * `get_model(name, geometry=..., **options)`, `list_models()`, `register_model(name)` — the
-      model registry (`"raft"`, `"gma"`, `"skflow"`, `"prior-raft"`);
+      model registry (`"raft"`, `"gma"`, `"skflow"`, `"prior-raft"`, `"prior-gma"`, `"prior-skflow"`);
     * `PriorRAFT` — dual-view PriOr-RAFT, `geometry="spherical" | "official"`, `view="x90" | "x45" | "y90"`;
+    * `PriorGMA`, `PriorSKFlow` — the same dual-branch design on GMA and SKFlow (`PriorGlobalMotionModel`);
     * `RAFT`, `GMA`, `SKFlow` — the planar baselines, same geometry switch;
     * `FlowModel`, `IterativeFlowModel`, `DualViewFlowModel`, `FlowOutput` — the model interface and
       the two drivers new models are built on (see `docs/models.md`);
@@ -16,6 +17,9 @@ Public API:
       (`infer.main`, `evaluate.main`, `train.main`), each with `--model NAME`.
 """
 
+import sys
+import types
+
 from .checkpoint import LoadReport, load_checkpoint
 from .dccl import DCCL, DCCLPyramids
 from .dual_view import DualViewFlowModel
@@ -27,17 +31,19 @@ from .loss import orthogonal_ground_truth, prior_sequence_loss, sequence_loss
 from .model import FlowModel, FlowOutput
 from .oddc import ODDC, ODDCMotionEncoder
 from .official_geometry import OfficialPriorGeometry, OfficialRAFTGeometry
+from .prior_gma import PriorGlobalMotionModel, PriorGMA
 from .prior_raft import PriorRAFT, PriorRAFTOutput
+from .prior_skflow import PriorSKFlow, SKODDCMotionEncoder
 from .raft import RAFT
-from .skflow import SKFlow
 from .registry import ModelSpec, get_model, list_models, model_spec, register_model
+from .skflow import SKFlow
 from .spherical import SphericalGeometry
 
 __all__ = [
     "get_model", "list_models", "register_model", "model_spec", "ModelSpec",
-    "PriorRAFT", "PriorRAFTOutput", "RAFT", "GMA", "SKFlow", "GlobalMotionModel", "FlowModel", "FlowOutput", "IterativeFlowModel", "DualViewFlowModel",
+    "PriorRAFT", "PriorRAFTOutput", "PriorGMA", "PriorSKFlow", "PriorGlobalMotionModel", "RAFT", "GMA", "SKFlow", "GlobalMotionModel", "FlowModel", "FlowOutput", "IterativeFlowModel", "DualViewFlowModel",
     "Geometry", "SphericalGeometry", "OfficialRAFTGeometry", "OfficialPriorGeometry", "View", "GEOMETRIES", "VIEWS",
-    "resolve_geometry", "resolve_view", "DCCL", "DCCLPyramids", "ODDC", "ODDCMotionEncoder",
+    "resolve_geometry", "resolve_view", "DCCL", "DCCLPyramids", "ODDC", "ODDCMotionEncoder", "SKODDCMotionEncoder",
     "load_checkpoint", "LoadReport", "sequence_loss", "prior_sequence_loss", "orthogonal_ground_truth",
     "estimate_flow", "evaluate", "train", "TrainConfig",
 ]
@@ -47,15 +53,31 @@ __all__ = [
 _LAZY = {"evaluate": ("evaluate", "evaluate"), "train": ("train", "train"), "TrainConfig": ("train", "TrainConfig")}
 
 
-def __getattr__(name: str):
+def _bind_public(module: types.ModuleType) -> None:
+    """Bind the public objects of the entry-point submodule `module` (the function `train`, not the module)."""
+    for key, (m, attr) in _LAZY.items():
+        if f"{__name__}.{m}" == module.__name__:
+            globals()[key] = getattr(module, attr)
+
+
+class _FlowPackage(types.ModuleType):
+    """This package's module type: importing `spherekit.flow.train` (or `evaluate`) by any route binds the
+    package attribute to the function, never to the submodule the import system would set there."""
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if isinstance(value, types.ModuleType) and name in _LAZY and value.__name__ == f"{__name__}.{name}":
+            _bind_public(value)
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _FlowPackage
+
+
+def __getattr__(name: str) -> object:
     if name in _LAZY:
         import importlib
 
-        module, _ = _LAZY[name]
-        mod = importlib.import_module(f"{__name__}.{module}")
-        # importing the submodule bound its name (``train``) to the module: bind the public objects instead
-        for key, (m, attr) in _LAZY.items():
-            if m == module:
-                globals()[key] = getattr(mod, attr)
+        _bind_public(importlib.import_module(f"{__name__}.{_LAZY[name][0]}"))
         return globals()[name]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -66,6 +66,8 @@ class TrainConfig:
         save_dir: where checkpoints go (``<step>.pth`` every ``save_every`` steps, ``final.pth``:
             bare state dicts; ``state.pth``: the latest full training state, see :func:`train`).
         save_every: checkpoint period in steps.
+        snapshots: write `<step>.pth` every `save_every` steps (`False`: only `state.pth` is
+            refreshed then, and `final.pth` written at the end).
         seed: seed of the noise generator.
     """
 
@@ -83,6 +85,7 @@ class TrainConfig:
     image_scale: float = 1.0
     save_dir: str | None = None
     save_every: int = 5000
+    snapshots: bool = True
     seed: int = 1234
 
     def __post_init__(self) -> None:
@@ -218,7 +221,8 @@ def train(
             if callback is not None:
                 callback(step, metrics)
             if save is not None and step % cfg.save_every == 0:
-                torch.save(core.state_dict(), save / f"{step}.pth")
+                if cfg.snapshots:
+                    torch.save(core.state_dict(), save / f"{step}.pth")
                 save_state()
             if step >= cfg.steps:
                 break

@@ -14,7 +14,9 @@ from spherekit.flow import (
     RAFT,
     FlowModel,
     IterativeFlowModel,
+    PriorGMA,
     PriorRAFT,
+    PriorSKFlow,
     SKFlow,
     get_model,
     list_models,
@@ -34,16 +36,17 @@ def test_registered_models_and_their_specs() -> None:
     assert raft.description and prior.description
 
 
-@pytest.mark.parametrize(("name", "cls"), [("raft", RAFT), ("gma", GMA), ("skflow", SKFlow), ("prior-raft", PriorRAFT)])
+@pytest.mark.parametrize(("name", "cls"), [("raft", RAFT), ("gma", GMA), ("skflow", SKFlow), ("prior-raft", PriorRAFT),
+                                           ("prior-gma", PriorGMA), ("prior-skflow", PriorSKFlow)])
 @pytest.mark.parametrize("geometry", ["spherical", "official"])
 def test_get_model_builds_the_class(name: str, cls: type, geometry: str) -> None:
     model = get_model(name, geometry=geometry, mixed_precision=True)
     assert type(model) is cls and model.geometry == geometry and model.mixed_precision
-    assert model.dual_view is (name == "prior-raft")
+    assert model.dual_view is name.startswith("prior-")
 
 
 def test_get_model_errors() -> None:
-    with pytest.raises(ValueError, match="unknown model 'flownet'.*gma, prior-raft, raft, skflow"):
+    with pytest.raises(ValueError, match="unknown model 'flownet'.*gma, prior-gma, prior-raft, prior-skflow, raft, skflow"):
         get_model("flownet")
     with pytest.raises(TypeError, match=r"model 'raft' takes the options .*unknown \['view'\]"):
         get_model("raft", view="x45")
