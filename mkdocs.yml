@@ -18,6 +18,7 @@ nav:
   - PriOr-RAFT: prior-raft.md
   - Flow models: models.md
   - GMA and SKFlow: baselines.md
+  - Ablations: ablations.md
   - Command line: cli.md
   - Hypothesis strategies: api/strategies.md
   - Performance: performance.md
