@@ -7,7 +7,8 @@
 * Augmentations that respect the sphere: :class:`SphericalAugment`, :func:`roll_yaw`,
   :func:`flip_horizontal`, :func:`flip_vertical`, :func:`color_jitter`.
 * :func:`write_dataset` (``spherekit make-dataset`` / ``python -m spherekit.data.writer``):
-  a synthetic dataset on disk in the FlowScape layout.
+  a synthetic dataset on disk in the FlowScape layout (numpy and pillow, no torch);
+  :func:`sample_motion`, the random camera motions of the datasets.
 
 See ``docs/data.md``.
 """
@@ -19,12 +20,13 @@ from .augment import (
     flip_vertical,
     roll_yaw,
 )
+from .motion import sample_motion
 from .render import camera_flow, render_pair, render_view
 from .scene import SCENE_KINDS, Scene, cast_rays, make_scene
 from .textures import TextureAtlas, make_atlas, make_texture
 
-_LAZY = {  # need torch (and pillow for the file loaders): imported on first use
-    "SyntheticPanoramaDataset": "dataset", "sample_motion": "dataset",
+_LAZY = {  # imported on first use: the datasets need torch (and pillow for the file loaders), the writer pillow
+    "SyntheticPanoramaDataset": "dataset",
     "FlowScapeDataset": "flowscape", "FLOWSCAPE_SCENES": "flowscape",
     "MPFDataset": "mpf", "MPF_SPLITS": "mpf", "MPF_TEST_PAIRS": "mpf",
     "LayoutError": "_common", "read_image": "_common", "make_sample": "_common",

@@ -8,42 +8,11 @@ from typing import Any
 import numpy as np
 import torch.utils.data
 
-from ..rotations import axis_angle_to_matrix
+from .motion import motion_range, sample_motion
 from .render import render_pair
 from .scene import SCENE_KINDS
 
 __all__ = ["SyntheticPanoramaDataset", "sample_motion"]
-
-
-def _range(value: float | tuple[float, float], name: str) -> tuple[float, float]:
-    lo, hi = (0.0, value) if np.isscalar(value) else value
-    lo, hi = float(lo), float(hi)
-    if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo <= hi):
-        raise ValueError(f"{name} must be a number >= 0 or a range (lo, hi) with 0 <= lo <= hi, got {value!r}")
-    return lo, hi
-
-
-def _unit(rng: np.random.Generator) -> np.ndarray:
-    v = rng.standard_normal(3)
-    return v / np.linalg.norm(v)
-
-
-def sample_motion(
-    rng: np.random.Generator, rotation: tuple[float, float] = (0.0, 10.0), translation: tuple[float, float] = (0.0, 0.3)
-) -> tuple[np.ndarray, np.ndarray]:
-    """A random camera motion: rotation ``Q`` (uniform axis, angle uniform in ``rotation`` degrees)
-    and translation ``t`` (uniform direction, length uniform in ``translation`` metres).
-
-    Examples:
-        >>> import numpy as np
-        >>> Q, t = sample_motion(np.random.default_rng(0), (5.0, 5.0), (0.1, 0.1))
-        >>> round(float(np.degrees(np.arccos((np.trace(Q) - 1) / 2))), 6), round(float(np.linalg.norm(t)), 6)
-        (5.0, 0.1)
-    """
-    angle = np.radians(rng.uniform(*rotation))
-    Q = axis_angle_to_matrix(_unit(rng) * angle)
-    t = _unit(rng) * rng.uniform(*translation)
-    return Q, t
 
 
 class SyntheticPanoramaDataset(torch.utils.data.Dataset):
@@ -98,8 +67,8 @@ class SyntheticPanoramaDataset(torch.utils.data.Dataset):
             raise ValueError(f"image_scale must be a positive number, got {image_scale!r}")
         self.length = None if length is None else int(length)
         self.size = (int(size[0]), int(size[1]))
-        self.rotation = _range(rotation, "rotation")
-        self.translation = _range(translation, "translation")
+        self.rotation = motion_range(rotation, "rotation")
+        self.translation = motion_range(translation, "translation")
         self.scene, self.objects_p, self.seed = scene, float(objects_p), int(seed)
         self.image_scale = float(image_scale)
         self.supersample, self.texture_size, self.transform = supersample, texture_size, transform
