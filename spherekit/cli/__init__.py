@@ -4,15 +4,16 @@ Commands:
     * ``spherekit demo`` — the main job on built-in data (no arguments needed);
     * ``spherekit rotate IN OUT --ortho|--prim|--euler …|--axis-angle …`` — images, flows, folders;
     * ``spherekit convert-flow IN OUT --to ortho|prim`` — flows between rotated views;
-    * ``spherekit eval PRED_DIR GT_DIR --protocol prior|mpf|tanimg`` — metrics by region;
+    * ``spherekit eval PRED GT --protocol NAME`` — metrics by region, of two flow files or two folders;
     * ``spherekit viz FLOW OUT.png [--gt GT]`` — flow colour coding and error maps;
     * model and dataset commands (``flow``, ``train``, ``evaluate``, ``make-dataset``) appear when
       the modules providing them (:mod:`spherekit.flow`, :mod:`spherekit.data`) are installed.
 
 Every command has ``--help`` with an example, reports user errors as one line
-on stderr with exit code 2 (``--debug`` for the traceback) and overwrites
-nothing without ``--force``. Only the handler of the command that runs imports
-heavy modules (matplotlib, pillow, torch).
+on stderr with exit code 2 (``--debug`` for the traceback), checks its outputs
+against each other, its inputs and existing files before any work
+(`check_outputs`), and overwrites nothing without ``--force``. Only the handler
+of the command that runs imports heavy modules (matplotlib, pillow, torch).
 """
 
 from __future__ import annotations
@@ -22,31 +23,50 @@ import importlib
 import importlib.machinery
 import importlib.util
 import sys
-from typing import Any, Sequence
+from collections.abc import Sequence
 
-from . import convert_flow, demo, eval as eval_cmd, rotate, viz
-from ._common import EXIT_USAGE, ArgumentParser, HelpFormatter, run_handler
+from . import convert_flow, demo, rotate, viz
+from . import eval as eval_cmd
+from ._common import (
+    EXIT_USAGE,
+    EXTRAS,
+    ArgumentParser,
+    CLIError,
+    HelpFormatter,
+    check_memory,
+    check_output_folder,
+    check_outputs,
+    create_parents,
+    float_option,
+    install_hint,
+    int_option,
+    progress_bar,
+    require_file,
+    run_command,
+    run_handler,
+)
 
-__all__ = ["main", "build_parser", "EXTERNAL_COMMANDS", "EXTERNAL_EXAMPLES", "available_external_commands"]
+__all__ = [
+    "main", "build_parser", "EXTERNAL_COMMANDS", "available_external_commands",
+    # the helpers the commands of other spherekit modules use
+    "CLIError", "EXTRAS", "install_hint", "check_memory", "check_output_folder", "check_outputs", "create_parents", "float_option",
+    "int_option", "progress_bar", "require_file", "run_command",
+]
 
 _BUILTIN = (demo, rotate, convert_flow, eval_cmd, viz)
 
 #: Commands provided by other spherekit modules: name -> (module, function, help).
 #: The command is listed only when its module is installed, and imported only when run.
 #: A module with ``build_parser(parser)`` and ``run(args) -> int`` lends its options to
-#: a ``spherekit`` parser (one-line usage errors, ``--force``, ``--debug``); otherwise
-#: ``function(argv) -> int`` gets the remaining arguments.
+#: a ``spherekit`` parser (`run_command`: one-line usage errors, ``--force``, ``--debug``);
+#: otherwise ``function(argv) -> int`` gets the remaining arguments. ``{models}`` in a help
+#: text is replaced by the registered flow models (`spherekit.flow.list_models()`).
 EXTERNAL_COMMANDS: dict[str, tuple[str, str, str]] = {
-    "flow": ("spherekit.flow.infer", "main", "estimate optical flow with PriOr-RAFT (needs torch)"),
-    "train": ("spherekit.flow.train", "main", "train PriOr-RAFT (needs torch)"),
-    "evaluate": ("spherekit.flow.evaluate", "main", "evaluate a PriOr-RAFT checkpoint on a dataset (needs torch)"),
+    "flow": ("spherekit.flow.infer", "main", "estimate optical flow with a flow model ({models}; needs torch)"),
+    "train": ("spherekit.flow.train", "main", "train a flow model ({models}; needs torch)"),
+    "evaluate": ("spherekit.flow.evaluate", "main",
+                 "evaluate a flow model's checkpoint on a dataset ({models}; needs torch)"),
     "make-dataset": ("spherekit.data.writer", "main", "write a synthetic panoramic flow dataset (FlowScape layout)"),
-}
-
-#: Example epilogs for external commands whose options spherekit parses (``build_parser`` modules).
-EXTERNAL_EXAMPLES: dict[str, str] = {
-    "make-dataset": "example:\n  spherekit make-dataset data/ --sequences 2 --frames 4 --height 128 --orthogonal\n"
-                    "  (writes data/Flow360/train/synthetic/{img,flow,flow_orthogonal}/000/...)",
 }
 
 _EPILOG = """examples:
@@ -78,8 +98,30 @@ def available_external_commands() -> list[str]:
     return [name for name, (module, _, _) in EXTERNAL_COMMANDS.items() if _module_exists(module)]
 
 
-def build_parser() -> ArgumentParser:
-    """The ``spherekit`` argument parser with every available command."""
+def registered_models() -> list[str] | None:
+    """The names of `spherekit.flow.list_models()`, or None when spherekit.flow cannot be imported (no torch)."""
+    try:
+        from spherekit.flow import list_models
+    except Exception:  # noqa: BLE001
+        return None  # any failure to import the models only shortens the help text
+    return list_models()
+
+
+def _external_help(name: str, models: list[str] | None) -> str:
+    text = EXTERNAL_COMMANDS[name][2]
+    if "{models}" not in text:
+        return text
+    listed = ", ".join(models) if models else f"see 'spherekit {name} --help'"
+    return text.replace("{models}", f"--model {listed}" if models else listed)
+
+
+def build_parser(*, with_models: bool = False) -> ArgumentParser:
+    """The ``spherekit`` argument parser with every available command.
+
+    Args:
+        with_models: name the registered flow models in the help of the model commands (imports
+            torch through `spherekit.flow`; `spherekit --help` does, parsing a command does not).
+    """
     from spherekit import __version__
 
     parser = ArgumentParser(prog="spherekit", formatter_class=HelpFormatter, epilog=_EPILOG,
@@ -88,53 +130,38 @@ def build_parser() -> ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=ArgumentParser)
     for module in _BUILTIN:
         module.add_parser(sub)
-    for name in available_external_commands():
-        sub.add_parser(name, help=EXTERNAL_COMMANDS[name][2], add_help=False)
+    external = available_external_commands()
+    models = registered_models() if with_models and any("{models}" in EXTERNAL_COMMANDS[n][2] for n in external) \
+        else None
+    for name in external:
+        sub.add_parser(name, help=_external_help(name, models), add_help=False)
     return parser
 
 
-def _external_handler(name: str, argv: list[str]) -> Any:
-    """The handler running external command ``name`` on ``argv`` (its module is imported only then)."""
+def _run_external(name: str, argv: list[str]) -> int:
+    """Run external command ``name`` on ``argv``; its module is imported only now."""
     module_name, func_name, _ = EXTERNAL_COMMANDS[name]
+    prog = f"spherekit {name}"
+    debug = "--debug" in argv
 
-    def handler(args: argparse.Namespace) -> int:
+    def handler(_: argparse.Namespace) -> int:
         module = importlib.import_module(module_name)
         build, run = getattr(module, "build_parser", None), getattr(module, "run", None)
+        if callable(build) and callable(run):
+            return run_command(prog, build, run, argv)
+        func = getattr(module, func_name, None)
+        if not callable(func):
+            raise ImportError(f"{module_name} has no {func_name}(); this spherekit installation does "
+                              f"not provide the '{name}' command")
         try:
-            if callable(build) and callable(run):
-                # the module lends its options: parse them here, so that usage errors are one line,
-                # --force is spherekit's usual name (for a module calling it --overwrite) and errors go
-                # through run_handler like every other command
-                parser = ArgumentParser(prog=f"spherekit {name}", formatter_class=HelpFormatter,
-                                        description=module.__doc__.split("\n\n")[0] if module.__doc__ else None,
-                                        epilog=EXTERNAL_EXAMPLES.get(name))
-                build(parser)
-                if "--force" not in parser._option_string_actions:
-                    parser.add_argument("--force", action="store_true", help="overwrite existing output files")
-                parser.add_argument("--debug", action="store_true", help="show the full traceback on errors")
-                parsed = parser.parse_args(argv)
-                if hasattr(parsed, "overwrite") and getattr(parsed, "force", False):
-                    parsed.overwrite = True
-                code = run(parsed)
-            else:
-                func = getattr(module, func_name, None)
-                if not callable(func):
-                    raise ImportError(f"{module_name} has no {func_name}(); this spherekit installation does "
-                                      f"not provide the '{name}' command")
-                code = func(argv)
+            code = func([a for a in argv if a != "--debug"])
         except SystemExit as exc:  # --help, usage errors of the command's own parser
             code = exc.code
         if code is None:
             return 0
         return code if isinstance(code, int) else EXIT_USAGE
 
-    return handler
-
-
-def _run_external(name: str, argv: list[str]) -> int:
-    debug = "--debug" in argv
-    rest = [a for a in argv if a != "--debug"]
-    return run_handler(_external_handler(name, rest), argparse.Namespace(debug=debug, prog=f"spherekit {name}"))
+    return run_handler(handler, argparse.Namespace(debug=debug, prog=prog))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -154,7 +181,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in EXTERNAL_COMMANDS and argv[0] in available_external_commands():
         return _run_external(argv[0], argv[1:])
-    parser = build_parser()
+    parser = build_parser(with_models=not argv or argv[0] in ("-h", "--help"))
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version (0) and usage errors (2)

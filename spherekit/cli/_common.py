@@ -1,10 +1,12 @@
-"""Shared pieces of the ``spherekit`` commands: errors, ``--force``/``--debug``, file kinds, rotations, progress.
+"""Shared pieces of the ``spherekit`` commands: errors, ``--force``/``--debug``, outputs, options, progress.
 
 Every command reports a user error (missing file, wrong format, bad option)
 as one line ``spherekit <command>: error: <message>`` on stderr and exits with
-code 2; ``--debug`` shows the traceback instead. Nothing is overwritten
-without ``--force``. Heavy modules (matplotlib, pillow, torch) are imported
-only by the functions that need them, so ``spherekit --help`` starts fast.
+code 2; ``--debug`` shows the traceback instead. Every command checks its
+output paths with `check_outputs` before any work: no two outputs and no
+output and input name the same file, and nothing is overwritten without
+``--force``. Heavy modules (matplotlib, pillow, torch) are imported only by
+the functions that need them, so ``spherekit --help`` starts fast.
 """
 
 from __future__ import annotations
@@ -12,8 +14,9 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Sequence, TypeVar
+from typing import Any, Self, TypeVar
 
 import numpy as np
 
@@ -25,17 +28,29 @@ __all__ = [
     "IMAGE_EXTENSIONS",
     "ArgumentParser",
     "HelpFormatter",
+    "EXTRAS",
     "common_parent",
     "run_handler",
+    "run_command",
+    "install_hint",
     "require_file",
     "require_dir",
-    "check_writable",
-    "prepare_output",
+    "check_outputs",
+    "check_output_folder",
+    "create_parents",
+    "reject_nested_folders",
+    "int_option",
+    "float_option",
+    "physical_memory",
+    "format_bytes",
+    "check_memory",
     "file_kind",
     "iter_files",
     "progress",
+    "progress_bar",
     "read_image",
     "png_header",
+    "is_kitti_flow",
     "write_image",
     "add_rotation_arguments",
     "add_rotation_modifiers",
@@ -83,11 +98,40 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+#: The optional dependencies of spherekit by import name, and the extra that installs each
+#: (`pip install "spherekit[EXTRA]"`, see `pyproject.toml`).
+EXTRAS: dict[str, str] = {
+    "torch": "torch",
+    "kornia": "torch",
+    "PIL": "io",
+    "matplotlib": "io",
+    "tqdm": "io",
+    "torchmetrics": "metrics",
+}
+
+
+def install_hint(exc: ImportError) -> str:
+    """The message for a missing dependency: what is missing and the `pip install` command that adds it.
+
+    Examples:
+        >>> print(install_hint(ModuleNotFoundError("No module named 'torch'", name="torch")))
+        No module named 'torch': this command needs torch; install it with pip install "spherekit[torch]"
+    """
+    text = str(exc)
+    if "pip install" in text:  # the message already says how
+        return text
+    root = (getattr(exc, "name", None) or "").split(".")[0]
+    if root in EXTRAS:
+        package = "pillow" if root == "PIL" else root
+        return f'{text}: this command needs {package}; install it with pip install "spherekit[{EXTRAS[root]}]"'
+    return f"{text} (a dependency is missing)"
+
+
 def _error_message(exc: BaseException) -> str:
     if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
         return f"{exc.strerror}: {exc.filename}"
     if isinstance(exc, ImportError):
-        return f"{exc} (a dependency is missing)"
+        return install_hint(exc)
     return str(exc) or type(exc).__name__
 
 
@@ -124,12 +168,50 @@ def run_handler(handler: Callable[[argparse.Namespace], int | None], args: argpa
             raise
         print(f"{prog}: error: {_one_line(_error_message(exc))}", file=sys.stderr)
         return EXIT_USAGE
-    except Exception as exc:  # noqa: BLE001 - reported, with a pointer to --debug
+    except Exception as exc:
         if getattr(args, "debug", False):
             raise
         print(f"{prog}: error: {type(exc).__name__}: {_one_line(str(exc))} (rerun with --debug for the traceback)",
               file=sys.stderr)
         return EXIT_ERROR
+
+
+def run_command(
+    prog: str,
+    build_parser: Callable[[argparse.ArgumentParser], Any],
+    run: Callable[[argparse.Namespace], int | None],
+    argv: Sequence[str],
+) -> int:
+    """Run a command whose options `build_parser(parser)` adds and whose work `run(args)` does.
+
+    The parser is a spherekit `ArgumentParser` (usage errors are one line, exit code 2) with
+    `--force` (unless `build_parser` added it; a module's `--overwrite` then follows it) and
+    `--debug`; `run` goes through `run_handler`. This is how `spherekit flow / train /
+    evaluate / make-dataset` run, and what their modules' `main(argv)` do.
+
+    Returns:
+        The exit code (0 for `--help`).
+    """
+    argv = list(argv)
+    debug = "--debug" in argv
+
+    def handler(_: argparse.Namespace) -> int | None:
+        parser = ArgumentParser(prog=prog, formatter_class=HelpFormatter)
+        build_parser(parser)
+        if "--force" not in parser._option_string_actions:
+            parser.add_argument("--force", action="store_true", help="overwrite existing output files")
+        if "--debug" not in parser._option_string_actions:
+            parser.add_argument("--debug", action="store_true", help="show the full traceback on errors")
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:  # --help (0) and usage errors (2, already reported in one line)
+            return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+        if hasattr(args, "overwrite") and getattr(args, "force", False):
+            args.overwrite = True
+        args.prog = prog
+        return run(args)
+
+    return run_handler(handler, argparse.Namespace(debug=debug, prog=prog))
 
 
 def require_file(path: str | os.PathLike[str], what: str = "input file") -> Path:
@@ -152,23 +234,200 @@ def require_dir(path: str | os.PathLike[str], what: str = "input folder") -> Pat
     return p
 
 
-def check_writable(paths: Iterable[str | os.PathLike[str]], force: bool) -> None:
-    """:class:`CLIError` if any of ``paths`` exists and ``force`` is false (checked before writing anything)."""
-    existing = [Path(p) for p in paths if Path(p).exists()]
-    if existing and not force:
-        more = f" (and {len(existing) - 1} more)" if len(existing) > 1 else ""
-        raise CLIError(f"{existing[0]}{more} already exists; pass --force to overwrite")
-    for p in existing:
-        if p.is_dir():
-            raise CLIError(f"{p} is a folder; cannot overwrite it with a file")
+PathArg = str | os.PathLike[str]
+#: A command's named paths: a mapping label -> path, or `(label, path)` pairs (labels repeat for folders;
+#: None paths, options not given, are skipped).
+NamedPaths = Mapping[str, PathArg | None] | Iterable[tuple[str, PathArg | None]]
 
 
-def prepare_output(path: str | os.PathLike[str], force: bool) -> Path:
-    """Check one output file against ``--force`` and create its parent folder."""
+def _named(paths: NamedPaths | None) -> list[tuple[str, Path]]:
+    if paths is None:
+        return []
+    items = paths.items() if isinstance(paths, Mapping) else paths
+    return [(str(label), Path(p)) for label, p in items if p is not None]
+
+
+def _identity(path: Path) -> tuple[Any, ...]:
+    """What makes two paths the same file: device and inode when it exists (links), else the resolved path."""
+    try:
+        st = path.stat()
+    except OSError:
+        return ("path", os.path.normcase(os.path.realpath(path)))
+    return ("inode", st.st_dev, st.st_ino)
+
+
+def _blocking_ancestor(path: Path) -> Path | None:
+    """The nearest existing ancestor of `path` when it is not a folder (nothing can be created below it)."""
+    for parent in path.parents:
+        if parent.exists():
+            return None if parent.is_dir() else parent
+    return None
+
+
+def check_output_folder(label: str, path: PathArg) -> Path:
+    """An output folder as a Path, or `CLIError` when it (or a parent) exists and is not a folder."""
     p = Path(path)
-    check_writable([p], force)
-    p.parent.mkdir(parents=True, exist_ok=True)
+    if p.exists() and not p.is_dir():
+        raise CLIError(f"{label} must be a folder; {p} is a file")
+    blocked = _blocking_ancestor(p)
+    if blocked is not None:
+        raise CLIError(f"{label} {p} cannot be created: {blocked} is a file")
     return p
+
+
+def check_outputs(outputs: NamedPaths, *, inputs: NamedPaths | None = None, force: bool = False,
+                  may_exist: NamedPaths | None = None) -> list[Path]:
+    """Check a command's output files before any work starts; returns them (without `may_exist`) as Paths.
+
+    Args:
+        outputs: the files the command writes, by the option or argument that names them
+            (`{"OUT": ..., "--csv": ...}` or `(label, path)` pairs; None values are skipped).
+        inputs: the files it reads, labelled the same way.
+        force: whether existing files may be replaced (`--force`).
+        may_exist: outputs meant to exist already (a log appended to, the state of a resumed
+            run): checked against the other outputs and the inputs, but not against `force`.
+
+    Raises:
+        CLIError: two outputs are the same file; an output is one of the inputs (even with
+            `--force`: the input would be destroyed while it is read); an output is an existing
+            folder or lies below a file; an output exists and `force` is false.
+    """
+    outs, ins, kept = _named(outputs), _named(inputs), _named(may_exist)
+    seen: dict[tuple[Any, ...], tuple[str, Path]] = {}
+    for label, p in outs + kept:
+        key = _identity(p)
+        if key in seen:
+            other, q = seen[key]
+            names = f"{other} and {label}" if other != label else f"two {label} files"
+            raise CLIError(f"{names} are the same file: {q}" + ("" if q == p else f" and {p}"))
+        seen[key] = (label, p)
+    for label, p in ins:
+        hit = seen.get(_identity(p))
+        if hit is not None:
+            raise CLIError(f"{hit[0]} would overwrite the input {label}: {hit[1]}")
+    existing = []
+    for label, p in outs + kept:
+        if p.is_dir():
+            raise CLIError(f"{label} {p} is a folder; cannot overwrite it with a file")
+        blocked = _blocking_ancestor(p)
+        if blocked is not None:
+            raise CLIError(f"{label} {p} cannot be written: {blocked} is a file, not a folder")
+        if p.exists() and (label, p) not in kept:
+            existing.append((label, p))
+    if existing and not force:
+        label, p = existing[0]
+        more = f" (and {len(existing) - 1} more)" if len(existing) > 1 else ""
+        raise CLIError(f"{label} {p}{more} already exists; pass --force to overwrite")
+    return [p for _, p in outs]
+
+
+def reject_nested_folders(src: PathArg, dst: PathArg) -> None:
+    """`CLIError` when the output folder `dst` is the input folder `src` or lies inside it.
+
+    Its outputs would be read back as inputs by the next run over `src`.
+    """
+    s, d = Path(os.path.realpath(src)), Path(os.path.realpath(dst))
+    if d == s:
+        raise CLIError(f"OUT and IN are the same folder: {dst}; write the outputs to another folder")
+    if s in d.parents:
+        raise CLIError(f"OUT {dst} is inside IN {src}: its files would be read as inputs next time; "
+                       "write the outputs to another folder")
+
+
+def create_parents(paths: Iterable[PathArg]) -> None:
+    """Create the parent folders of output files (after `check_outputs`)."""
+    for p in paths:
+        Path(p).parent.mkdir(parents=True, exist_ok=True)
+
+
+# --------------------------------------------------------------------------- option values
+
+
+def int_option(minimum: int | None = None, maximum: int | None = None) -> Callable[[str], int]:
+    """An argparse `type` for integers in `[minimum, maximum]`: a bad value is a one-line usage error naming the option.
+
+    Examples:
+        >>> int_option(1)("3")
+        3
+    """
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+            raise argparse.ArgumentTypeError(f"must be an integer {_bounds(minimum, maximum)}, got {text}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def float_option(minimum: float | None = None, maximum: float | None = None, *,
+                 exclusive: bool = False) -> Callable[[str], float]:
+    """An argparse `type` for finite numbers in `[minimum, maximum]` (`(minimum, maximum]` with `exclusive`)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+        low = minimum is not None and (value <= minimum if exclusive else value < minimum)
+        if not np.isfinite(value) or low or (maximum is not None and value > maximum):
+            raise argparse.ArgumentTypeError(f"must be a finite number {_bounds(minimum, maximum, exclusive)}, "
+                                             f"got {text}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
+def _bounds(minimum: float | None, maximum: float | None, exclusive: bool = False) -> str:
+    if minimum is not None and maximum is not None:
+        return f"in {'(' if exclusive else '['}{minimum:g}, {maximum:g}]"
+    if minimum is not None:
+        return f"{'>' if exclusive else '>='} {minimum:g}"
+    return f"<= {maximum:g}" if maximum is not None else ""
+
+
+def physical_memory() -> int | None:
+    """This machine's physical memory in bytes (None where the system does not say)."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def format_bytes(n: float) -> str:
+    """`n` bytes in binary units (`"1.5 GiB"`).
+
+    Examples:
+        >>> format_bytes(3 * 2**30)
+        '3 GiB'
+    """
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"):
+        if abs(n) < 1024 or unit == "EiB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+    raise AssertionError("unreachable")
+
+
+def check_memory(option: str, what: str, needed: float, available: int | None = None,
+                 where: str = "this machine") -> None:
+    """`CLIError` naming `option` when `what` needs more memory (`needed` bytes) than `available`.
+
+    Args:
+        option: the option (and value) that sets the size, e.g. `"--size 100000"`.
+        what: the work, e.g. `"a 100000 x 200000 panorama"`.
+        needed: the estimated bytes.
+        available: the memory there is (default: `physical_memory()`; no check when unknown).
+        where: the memory's name in the message.
+    """
+    available = physical_memory() if available is None else available
+    if available is not None and needed > available:
+        raise CLIError(f"{option}: {what} needs about {format_bytes(needed)} of memory, more than the "
+                       f"{format_bytes(available)} of {where}; use a smaller size")
 
 
 def file_kind(path: str | os.PathLike[str], *, png: str = "image") -> str:
@@ -191,6 +450,19 @@ def file_kind(path: str | os.PathLike[str], *, png: str = "image") -> str:
     raise CLIError(f"unsupported file type {ext or '(no extension)'!r} for {path}; expected one of {', '.join(known)}")
 
 
+def is_kitti_flow(path: str | os.PathLike[str]) -> bool:
+    """Whether a PNG file is a KITTI flow: 16-bit RGB whose blue channel is the 0/1 validity flag.
+
+    A 16-bit RGB photograph has other blue values, so it stays an image.
+    """
+    if png_header(path) != (16, 2):
+        return False
+    from spherekit.io import read_png
+
+    blue = read_png(path)[2]
+    return bool(np.all(blue <= 1))
+
+
 def iter_files(root: Path, extensions: Sequence[str]) -> tuple[list[Path], list[Path]]:
     """Files under ``root`` (recursive, sorted) as paths relative to it: ``(matching, skipped)``."""
     matching, skipped = [], []
@@ -200,14 +472,53 @@ def iter_files(root: Path, extensions: Sequence[str]) -> tuple[list[Path], list[
     return matching, skipped
 
 
-def progress(items: Iterable[T], *, total: int | None = None, desc: str | None = None) -> Iterator[T]:
-    """Iterate with a tqdm progress bar on stderr (when tqdm is installed and stderr is a terminal)."""
+class _NoBar:
+    """What `progress_bar` returns off a terminal: the tqdm methods the commands use, doing nothing."""
+
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def set_postfix(self, *args: Any, **kwargs: Any) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    @staticmethod
+    def write(text: str) -> None:
+        print(text)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        pass
+
+
+def progress_bar(total: int | None = None, *, desc: str | None = None, unit: str = "it",
+                 disable: bool = False) -> Any:
+    """A tqdm progress bar on stderr when stderr is a terminal (and tqdm is installed), else a silent stand-in.
+
+    Both have `update(n)`, `set_postfix(...)`, `write(text)` (to stdout), `close()` and work as
+    context managers, so logs and pipes never receive bars. `disable` forces the stand-in.
+    """
+    isatty = getattr(sys.stderr, "isatty", None)
+    if disable or not (callable(isatty) and isatty()):
+        return _NoBar()
     try:
         from tqdm import tqdm
     except ImportError:
-        yield from items
-        return
-    yield from tqdm(items, total=total, desc=desc, unit="file", disable=None, file=sys.stderr)
+        return _NoBar()
+    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True)
+
+
+def progress(items: Iterable[T], *, total: int | None = None, desc: str | None = None,
+             unit: str = "file") -> Iterator[T]:
+    """Iterate over `items`, with a `progress_bar` of `total` steps on a terminal."""
+    with progress_bar(total, desc=desc, unit=unit) as bar:
+        for item in items:
+            yield item
+            bar.update(1)
 
 
 # --------------------------------------------------------------------------- images

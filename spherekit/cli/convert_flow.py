@@ -19,14 +19,15 @@ from ._common import (
     HelpFormatter,
     add_rotation_arguments,
     add_rotation_modifiers,
-    check_writable,
+    check_outputs,
     common_parent,
+    create_parents,
     describe_rotation,
     file_kind,
+    is_kitti_flow,
     iter_files,
-    png_header,
-    prepare_output,
     progress,
+    reject_nested_folders,
     rotation_from_args,
 )
 
@@ -101,10 +102,8 @@ def convert_flow_array(flow: np.ndarray, R: np.ndarray, mode: str = "bilinear") 
 
 
 def _is_flow_file(path: Path) -> bool:
-    """Whether a file found in a folder is a flow: any flow extension, except 8-bit ``.png`` images."""
-    if path.suffix.lower() != ".png":
-        return True
-    return png_header(path) == (16, 2)  # a KITTI flow is a 16-bit RGB PNG
+    """Whether a file found in a folder is a flow: any flow extension; a ``.png`` only when it is a KITTI flow."""
+    return path.suffix.lower() != ".png" or is_kitti_flow(path)
 
 
 def _convert_file(src: Path, dst: Path, R: np.ndarray, mode: str) -> tuple[int, ...]:
@@ -126,14 +125,15 @@ def run(args: argparse.Namespace) -> int:
     if src.is_dir():
         if dst.exists() and not dst.is_dir():
             raise CLIError(f"IN is a folder, so OUT must be a folder too; {dst} is a file")
+        reject_nested_folders(src, dst)
         files, skipped = iter_files(src, FLOW_EXTENSIONS)
         skipped += [f for f in files if not _is_flow_file(src / f)]
         files = [f for f in files if f not in skipped]
         if not files:
             raise CLIError(f"no flow files ({', '.join(FLOW_EXTENSIONS)}) in {src}")
-        check_writable([dst / f for f in files], args.force)
+        check_outputs([("OUT", dst / f) for f in files], inputs=[("IN", src / f) for f in files], force=args.force)
         for rel in progress(files, total=len(files), desc="convert-flow"):
-            (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+            create_parents([dst / rel])
             _convert_file(src / rel, dst / rel, R, args.mode)
         extra = f"; skipped {len(skipped)} other file(s)" if skipped else ""
         print(f"wrote {len(files)} flow(s) to {dst}/ ({describe_rotation(R)}{extra})")
@@ -143,7 +143,8 @@ def run(args: argparse.Namespace) -> int:
     for p in (src, dst):
         if file_kind(p, png="flow") != "flow":
             raise CLIError(f"{p} is not a flow file; flow files are {', '.join(FLOW_EXTENSIONS)}")
-    prepare_output(dst, args.force)
+    check_outputs({"OUT": dst}, inputs={"IN": src}, force=args.force)
+    create_parents([dst])
     shape = _convert_file(src, dst, R, args.mode)
     print(f"wrote {dst} (flow {shape[1]}x{shape[2]}, {describe_rotation(R)})")
     return 0

@@ -17,12 +17,23 @@ from typing import Any
 
 import numpy as np
 
-from ._common import CLIError, HelpFormatter, check_writable, common_parent, write_image
+from ._common import (
+    CLIError,
+    HelpFormatter,
+    check_memory,
+    check_output_folder,
+    check_outputs,
+    common_parent,
+    int_option,
+    write_image,
+)
 
 __all__ = ["add_parser", "run", "run_demo", "DEFAULT_OUT", "DEFAULT_SIZE", "OUTPUT_FILES"]
 
 DEFAULT_OUT = "spherekit_demo"
 DEFAULT_SIZE = 256
+#: Peak memory of the demo per panorama pixel (measured: about 360 bytes), for the size check.
+BYTES_PER_PIXEL = 400
 
 #: What the demo writes into the output folder, and what each file holds.
 OUTPUT_FILES: dict[str, str] = {
@@ -61,9 +72,9 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                                    "view and both flows, convert the flow between the views and back, "
                                    "evaluate a perturbed flow by region, and plot error vs latitude.")
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default: {DEFAULT_OUT}/)")
-    p.add_argument("--size", type=int, default=DEFAULT_SIZE, metavar="H",
-                   help=f"panorama height; the width is 2H (default: {DEFAULT_SIZE})")
-    p.add_argument("--seed", type=int, default=0, help="scene and perturbation seed (default: 0)")
+    p.add_argument("--size", type=int_option(8), default=DEFAULT_SIZE, metavar="H",
+                   help=f"panorama height >= 8; the width is 2H (default: {DEFAULT_SIZE})")
+    p.add_argument("--seed", type=int_option(0), default=0, help="scene and perturbation seed >= 0 (default: 0)")
     p.set_defaults(handler=run)
     return p
 
@@ -103,12 +114,13 @@ def run_demo(out: Path, size: int = DEFAULT_SIZE, *, seed: int = 0, force: bool 
 
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 8:
         raise CLIError(f"--size must be an integer >= 8, got {size!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise CLIError(f"--seed must be an integer >= 0, got {seed!r}")
     H, W = int(size), 2 * int(size)
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise CLIError(f"--out must be a folder; {out} is a file")
+    check_memory(f"--size {H}", f"the demo on a {H} x {W} panorama", BYTES_PER_PIXEL * H * W)
+    out = check_output_folder("--out", out)
     paths = {name: out / name for name in OUTPUT_FILES}
-    check_writable(paths.values(), force)
+    check_outputs([("--out", p) for p in paths.values()], force=force)
     out.mkdir(parents=True, exist_ok=True)
     seconds: dict[str, float] = {}
     t0 = time.perf_counter()

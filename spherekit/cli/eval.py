@@ -10,32 +10,45 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ._common import CLIError, HelpFormatter, common_parent, iter_files, prepare_output, progress, require_dir
+from ._common import (
+    CLIError,
+    HelpFormatter,
+    check_outputs,
+    common_parent,
+    create_parents,
+    file_kind,
+    iter_files,
+    progress,
+)
 
-__all__ = ["add_parser", "run", "pair_files", "format_table", "metric_units", "PROTOCOLS"]
-
-PROTOCOLS = ("prior", "mpf", "tanimg")
+__all__ = ["add_parser", "run", "pair_files", "pair_inputs", "format_table", "metric_units"]
 
 EPILOG = """examples:
-  spherekit eval predictions/ ground_truth/                          # PriOr-Flow protocol
+  spherekit eval pred.flo gt.flo                                     # one flow, PriOr-Flow protocol
+  spherekit eval predictions/ ground_truth/ --protocol spherekit     # area-weighted, exact endpoints
   spherekit eval predictions/ ground_truth/ --protocol mpf --csv per_image.csv
   spherekit eval predictions/ ground_truth/ --protocol tanimg --regions all,poles
 
-Files are paired by their path relative to each folder without the extension
-(pred/a/0001.flo pairs with gt/a/0001.pfm); both folders must hold the same names.
+PRED and GT are two flow files or two folders. Files of folders are paired by their path
+relative to each folder without the extension (pred/a/0001.flo pairs with gt/a/0001.pfm);
+both folders must hold the same names.
 Flow files: .flo, .pfm, .npy, .npz, KITTI 16-bit .png (invalid pixels are excluded)."""
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``eval`` on the ``spherekit`` subparsers."""
+    from spherekit.metrics import PROTOCOLS
+
     p = sub.add_parser("eval", parents=[common_parent()], formatter_class=HelpFormatter, epilog=EPILOG,
                        help="EPE / SEPE of predicted flows by region (All / Equator / Poles)",
                        description="Evaluate predicted flows against ground truth with a published protocol "
                                    "and print the table by region; optionally write per-image rows to a CSV.")
-    p.add_argument("pred_dir", metavar="PRED_DIR", help="folder of predicted flows")
-    p.add_argument("gt_dir", metavar="GT_DIR", help="folder of ground-truth flows")
-    p.add_argument("--protocol", choices=PROTOCOLS, default="prior",
-                   help="metric definitions, units and aggregation of a paper (default: prior)")
+    p.add_argument("pred", metavar="PRED", help="predicted flow file, or folder of predicted flows")
+    p.add_argument("gt", metavar="GT", help="ground-truth flow file, or folder of ground-truth flows")
+    p.add_argument("--protocol", choices=tuple(PROTOCOLS), default="prior",
+                   help="metric definitions, units and aggregation (spherekit.metrics.PROTOCOLS): "
+                        + "; ".join(f"{name}: {proto.reference.split(';')[0]}" for name, proto in PROTOCOLS.items())
+                        + " (default: prior)")
     p.add_argument("--regions", metavar="LIST",
                    help="comma-separated regions among all, equator, poles, center (default: all, equator, poles "
                         "and the protocol's own)")
@@ -68,7 +81,7 @@ def pair_files(pred_dir: Path, gt_dir: Path) -> list[tuple[str, Path, Path]]:
             out[key] = root / rel
         return out
 
-    preds, gts = index(pred_dir, "PRED_DIR"), index(gt_dir, "GT_DIR")
+    preds, gts = index(pred_dir, "PRED"), index(gt_dir, "GT")
     missing, extra = sorted(set(gts) - set(preds)), sorted(set(preds) - set(gts))
     if missing or extra:
         parts = []
@@ -76,8 +89,31 @@ def pair_files(pred_dir: Path, gt_dir: Path) -> list[tuple[str, Path, Path]]:
             parts.append(f"{len(missing)} ground truth(s) without a prediction (e.g. {missing[0]!r})")
         if extra:
             parts.append(f"{len(extra)} prediction(s) without a ground truth (e.g. {extra[0]!r})")
-        raise CLIError(f"PRED_DIR and GT_DIR hold different flows: {'; '.join(parts)}")
+        raise CLIError(f"PRED and GT hold different flows: {'; '.join(parts)}")
     return [(k, preds[k], gts[k]) for k in sorted(gts)]
+
+
+def pair_inputs(pred: Path, gt: Path) -> list[tuple[str, Path, Path]]:
+    """The ``(name, pred_path, gt_path)`` pairs of two flow files (one pair) or of two folders (`pair_files`).
+
+    Raises:
+        CLIError: a path is missing, one is a file and the other a folder, or a file is not a flow file.
+    """
+    from spherekit.io import FLOW_EXTENSIONS
+
+    for label, p in (("PRED", pred), ("GT", gt)):
+        if not p.exists():
+            raise CLIError(f"{label} not found: {p}")
+    if pred.is_dir() and gt.is_dir():
+        return pair_files(pred, gt)
+    if pred.is_dir() or gt.is_dir():
+        kinds = " and ".join(f"{label} {p} is a {'folder' if p.is_dir() else 'file'}"
+                             for label, p in (("PRED", pred), ("GT", gt)))
+        raise CLIError(f"PRED and GT must be two flow files or two folders; {kinds}")
+    for label, p in (("PRED", pred), ("GT", gt)):
+        if p.suffix.lower() not in FLOW_EXTENSIONS or file_kind(p, png="flow") != "flow":
+            raise CLIError(f"{label} {p} is not a flow file ({', '.join(FLOW_EXTENSIONS)}; .png: KITTI)")
+    return [(pred.stem, pred, gt)]
 
 
 def _fmt(v: float) -> str:
@@ -125,8 +161,9 @@ def _regions(args: argparse.Namespace) -> tuple[str, ...]:
 
     if args.regions is None:
         return tuple(dict.fromkeys(("all", "equator", "poles") + tuple(get_protocol(args.protocol).regions)))
+    from spherekit.regions import REGIONS as known
+
     regions = tuple(r.strip().lower() for r in args.regions.split(",") if r.strip())
-    known = ("all", "equator", "poles", "center")
     bad = [r for r in regions if r not in known]
     if bad or not regions or len(set(regions)) != len(regions):
         raise CLIError(f"--regions must be distinct names from {', '.join(known)}, got {args.regions!r}")
@@ -138,10 +175,13 @@ def run(args: argparse.Namespace) -> int:
     from spherekit.io import read_flow
     from spherekit.metrics import FlowMetricAccumulator, flow_metrics
 
-    pred_dir, gt_dir = require_dir(args.pred_dir, "PRED_DIR"), require_dir(args.gt_dir, "GT_DIR")
-    csv_path = prepare_output(args.csv, args.force) if args.csv else None
-    pairs = pair_files(pred_dir, gt_dir)
-    acc = FlowMetricAccumulator(args.protocol, regions=_regions(args))
+    regions = _regions(args)
+    pairs = pair_inputs(Path(args.pred), Path(args.gt))
+    inputs = [("PRED", pp) for _, pp, _ in pairs] + [("GT", gp) for _, _, gp in pairs]
+    csv_path = check_outputs({"--csv": args.csv}, inputs=inputs, force=args.force)[0] if args.csv else None
+    if csv_path is not None:
+        create_parents([csv_path])
+    acc = FlowMetricAccumulator(args.protocol, regions=regions)
     per_image: list[tuple[str, Any]] = []
     for name, pp, gp in progress(pairs, total=len(pairs), desc="eval"):
         pred, gt = read_flow(pp), read_flow(gp)

@@ -19,13 +19,15 @@ from ._common import (
     HelpFormatter,
     add_rotation_arguments,
     add_rotation_modifiers,
-    check_writable,
+    check_outputs,
     common_parent,
+    create_parents,
     describe_rotation,
     file_kind,
+    is_kitti_flow,
     iter_files,
-    prepare_output,
     progress,
+    reject_nested_folders,
     read_image,
     rotation_from_args,
     write_image,
@@ -47,7 +49,8 @@ The view rotated by R is the panorama seen by a camera rotated by R: J(d) = I(R 
 --yaw/--pitch/--roll (degrees) are spherekit.yaw_pitch_roll_to_matrix: yaw > 0 turns towards increasing
 longitude, pitch > 0 looks up, roll > 0 turns the camera clockwise as seen from behind it (the image
 content turns counter-clockwise); the output's centre shows longitude YAW, latitude PITCH.
-.png/.jpg/.jpeg are images; .flo/.pfm/.npy/.npz are flows (use convert-flow for KITTI .png flows)."""
+.png/.jpg/.jpeg are images; .flo/.pfm/.npy/.npz are flows, and so is a KITTI flow .png (16-bit RGB,
+blue = valid flag): it is detected and converted as a flow, never resampled like an image."""
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
@@ -56,7 +59,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                        help="rotated view of an image, a flow or a folder",
                        description="Write the view rotated by R of an ERP image or flow, or of every image "
                                    "and flow in a folder.")
-    p.add_argument("input", metavar="IN", help="image (.png/.jpg), flow (.flo/.pfm/.npy/.npz) or folder")
+    p.add_argument("input", metavar="IN",
+                   help="image (.png/.jpg), flow (.flo/.pfm/.npy/.npz, KITTI .png) or folder")
     p.add_argument("output", metavar="OUT", help="output file (same kind as IN) or folder")
     group = p.add_mutually_exclusive_group()
     add_rotation_arguments(group)
@@ -96,19 +100,28 @@ class _Rotator:
         return convert_flow_array(flow, self.R, mode=self.mode)
 
 
-def _process(src: Path, dst: Path, rot: _Rotator) -> str:
-    from spherekit.io import read_flow, write_flow
-
+def _kind(src: Path) -> str:
+    """``"image"`` or ``"flow"`` of an input file: from the extension, and for a ``.png`` from its content."""
     kind = file_kind(src)
-    if file_kind(dst) != kind:
+    if kind == "image" and src.suffix.lower() == ".png" and is_kitti_flow(src):
+        return "flow"
+    return kind
+
+
+def _check_pair(src: Path, dst: Path, kind: str) -> None:
+    """`CLIError` when the output's extension is not of the input's kind (a ``.png`` output of a flow is KITTI)."""
+    if file_kind(dst, png=kind) != kind:
         raise CLIError(f"{src} is {'an image' if kind == 'image' else 'a flow'}, so OUT must be one too "
                        f"(got {dst.name})")
+
+
+def _process(src: Path, dst: Path, kind: str, rot: _Rotator) -> None:
+    from spherekit.io import read_flow, write_flow
+
     if kind == "image":
-        img = read_image(src)
-        write_image(dst, rot.image(img))
-        return kind
-    write_flow(dst, rot.flow(read_flow(src)))
-    return kind
+        write_image(dst, rot.image(read_image(src)))
+    else:
+        write_flow(dst, rot.flow(read_flow(src)))
 
 
 _ANGLE_OPTIONS = "--yaw/--pitch/--roll"
@@ -146,24 +159,29 @@ def run(args: argparse.Namespace) -> int:
     if src.is_dir():
         if dst.exists() and not dst.is_dir():
             raise CLIError(f"IN is a folder, so OUT must be a folder too; {dst} is a file")
+        reject_nested_folders(src, dst)
         exts = tuple(sorted(set(IMAGE_EXTENSIONS) | set(FLOW_EXTENSIONS)))
         files, skipped = iter_files(src, exts)
         if not files:
             raise CLIError(f"no images ({', '.join(IMAGE_EXTENSIONS)}) or flows in {src}")
-        check_writable([dst / f for f in files], args.force)
+        check_outputs([("OUT", dst / f) for f in files], inputs=[("IN", src / f) for f in files], force=args.force)
+        kinds = {rel: _kind(src / rel) for rel in files}
         counts = {"image": 0, "flow": 0}
         for rel in progress(files, total=len(files), desc="rotate"):
-            (dst / rel).parent.mkdir(parents=True, exist_ok=True)
-            counts[_process(src / rel, dst / rel, rot)] += 1
+            create_parents([dst / rel])
+            _process(src / rel, dst / rel, kinds[rel], rot)
+            counts[kinds[rel]] += 1
         extra = f"; skipped {len(skipped)} other file(s)" if skipped else ""
         print(f"wrote {counts['image']} image(s) and {counts['flow']} flow(s) to {dst}/ "
               f"({describe_rotation(R)}{extra})")
         return 0
     if dst.is_dir():
         raise CLIError(f"IN is a file, so OUT must be a file; {dst} is a folder")
-    file_kind(src)
-    file_kind(dst)
-    prepare_output(dst, args.force)
-    kind = _process(src, dst, rot)
-    print(f"wrote {dst} ({kind}, {describe_rotation(R)})")
+    kind = _kind(src)
+    _check_pair(src, dst, kind)
+    check_outputs({"OUT": dst}, inputs={"IN": src}, force=args.force)
+    create_parents([dst])
+    _process(src, dst, kind, rot)
+    what = "KITTI flow, converted" if kind == "flow" and src.suffix.lower() == ".png" else kind
+    print(f"wrote {dst} ({what}, {describe_rotation(R)})")
     return 0

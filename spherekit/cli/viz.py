@@ -14,9 +14,11 @@ from ._common import (
     IMAGE_EXTENSIONS,
     CLIError,
     HelpFormatter,
-    check_writable,
+    check_outputs,
     common_parent,
+    create_parents,
     file_kind,
+    float_option,
     require_file,
     write_image,
 )
@@ -44,7 +46,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--gt", metavar="GT", help="ground-truth flow: also write an error map")
     p.add_argument("--error-out", metavar="PATH",
                    help="where the error map goes (default: OUT with '_error' before the extension)")
-    p.add_argument("--max-radius", type=float, metavar="R",
+    p.add_argument("--max-radius", type=float_option(0.0, exclusive=True), metavar="R",
                    help=f"flow magnitude (px) shown fully saturated (default: the {SATURATION_PERCENTILE:g}th "
                         "percentile of the magnitudes, pixels weighted by solid angle: "
                         "spherekit.viz.saturation_radius)")
@@ -54,19 +56,18 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--error-metric", choices=("epe", "sepe"), default="epe",
                    help="error shown by the error map: endpoint error (px) or spherical endpoint error "
                         "(geodesic angle; colour bar in mrad) (default: epe)")
-    p.add_argument("--error-scale", type=float, default=ERROR_SCALE_PX, metavar="S",
+    p.add_argument("--error-scale", type=float_option(0.0, exclusive=True), default=ERROR_SCALE_PX, metavar="S",
                    help="error of one unit of the error-map bins: px for epe, equatorial pixels (2 pi / W rad) "
                         "for sepe (default: 1, as in spherekit demo)")
     p.set_defaults(handler=run)
     return p
 
 
-def _read(path: str, what: str) -> np.ndarray:
+def _read(p: Path, what: str) -> np.ndarray:
     from spherekit.io import read_flow
 
-    p = require_file(path, what)
     if file_kind(p, png="flow") != "flow":
-        raise CLIError(f"{p} is not a flow file (.flo, .pfm, .npy, .npz, KITTI .png)")
+        raise CLIError(f"{what} {p} is not a flow file (.flo, .pfm, .npy, .npz, KITTI .png)")
     return read_flow(p)
 
 
@@ -78,42 +79,40 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.suffix.lower() not in IMAGE_EXTENSIONS:
         raise CLIError(f"OUT must be a .png or .jpg image, got {out.name}")
-    if args.max_radius is not None and not (np.isfinite(args.max_radius) and args.max_radius > 0):
-        raise CLIError(f"--max-radius must be a number > 0 (px), got {args.max_radius}")
-    if not (np.isfinite(args.error_scale) and args.error_scale > 0):
-        raise CLIError(f"--error-scale must be a number > 0 (px), got {args.error_scale}")
-    flow = _read(args.flow, "flow file")
-    gt = None
-    outputs = [out]
+    outputs = {"OUT": out}
     if args.gt is not None:
-        gt = _read(args.gt, "ground-truth flow")
-        if gt.shape != flow.shape:
-            raise CLIError(f"FLOW and GT differ in size: {flow.shape[1]}x{flow.shape[2]} vs "
-                           f"{gt.shape[1]}x{gt.shape[2]} (H x W)")
         err_out = Path(args.error_out) if args.error_out else out.with_name(f"{out.stem}_error{out.suffix}")
         if err_out.suffix.lower() not in IMAGE_EXTENSIONS:
             raise CLIError(f"--error-out must be a .png or .jpg image, got {err_out.name}")
-        outputs.append(err_out)
+        outputs["--error-out" if args.error_out else "the error map (--error-out)"] = err_out
     elif args.error_out:
         raise CLIError("--error-out needs --gt")
-    check_writable(outputs, args.force)
+    flow_path = require_file(args.flow, "FLOW")
+    gt_path = None if args.gt is None else require_file(args.gt, "--gt")
+    check_outputs(outputs, inputs={"FLOW": flow_path, "--gt": gt_path}, force=args.force)
+    flow = _read(flow_path, "FLOW")
+    gt = None
+    if gt_path is not None:
+        gt = _read(gt_path, "--gt")
+        if gt.shape != flow.shape:
+            raise CLIError(f"FLOW and GT differ in size: {flow.shape[1]}x{flow.shape[2]} vs "
+                           f"{gt.shape[1]}x{gt.shape[2]} (H x W)")
     finite = np.isfinite(flow).all(0)
     radius = saturation_radius(flow) if args.max_radius is None else args.max_radius
-    for p in outputs:
-        p.parent.mkdir(parents=True, exist_ok=True)
+    create_parents(outputs.values())
     write_image(out, np.asarray(flow_to_color(flow, max_radius=radius, legend=args.legend)))
     H, W = flow.shape[1:]
     rule = "" if args.max_radius is not None else f", the {SATURATION_PERCENTILE:g}th percentile by solid angle"
     print(f"wrote {out} (flow {H}x{W}, saturated at {radius:.4g} px{rule})")
     if gt is not None:
         valid = finite & np.isfinite(gt).all(0)
-        write_image(outputs[1], np.asarray(error_map(flow, gt, valid=valid, scale_px=args.error_scale,
+        write_image(err_out, np.asarray(error_map(flow, gt, valid=valid, scale_px=args.error_scale,
                                                      metric=args.error_metric, legend=args.legend)))
         if args.error_metric == "epe":
             err, name, unit = epe(flow, gt), "EPE", "px"
         else:
             err, name, unit = 1000.0 * sepe(flow, gt), "SEPE", "mrad"
         mean = float(err[valid].mean()) if valid.any() else float("nan")
-        print(f"wrote {outputs[1]} ({name} map; mean {name} {mean:.4g} {unit} over {int(valid.sum())} "
+        print(f"wrote {err_out} ({name} map; mean {name} {mean:.4g} {unit} over {int(valid.sum())} "
               f"valid pixels, unweighted)")
     return 0

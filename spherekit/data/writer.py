@@ -19,23 +19,26 @@ Command line: ``python -m spherekit.data.writer ROOT [options]`` (also
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from ..rotations import R_ORTHO
+from .motion import motion_range, sample_motion
 from .render import camera_flow, render_view
 from .scene import SCENE_KINDS, make_scene
 
-__all__ = ["main", "sequence_poses", "write_dataset"]
+__all__ = ["BYTES_PER_PIXEL", "build_parser", "dataset_files", "main", "run", "sequence_poses", "write_dataset"]
+
+#: Peak memory of `write_dataset` per image pixel at `supersample=2` (measured: about 70 bytes), for the size check.
+BYTES_PER_PIXEL = 100
 
 
 def sequence_poses(rng: np.random.Generator, frames: int, rotation: tuple[float, float],
                    translation: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
     """Camera orientations ``(F, 3, 3)`` and positions ``(F, 3)`` of a random trajectory (frame 0 at the origin)."""
-    from .dataset import sample_motion
-
     C = [np.eye(3)]
     o = [np.zeros(3)]
     for _ in range(frames - 1):
@@ -54,6 +57,30 @@ def _save_image(path: Path, img: np.ndarray, quality: int) -> None:
         im.save(path, quality=quality, subsampling=0)
     else:
         im.save(path)
+
+
+def _sequence_files(out: Path, s: int, frames: int, image_format: str,
+                    orthogonal: bool) -> tuple[list[Path], list[Path], list[Path]]:
+    """The image, flow and orthogonal-flow files of sequence `s` under `out` (the scene folder)."""
+    seq = f"{s:03d}"
+    images = [out / "img" / seq / f"{k:06d}.{image_format}" for k in range(frames)]
+    flows = [out / "flow" / seq / f"{k:06d}.flo" for k in range(frames - 1)]
+    ortho = [out / "flow_orthogonal" / seq / f"{k:06d}.flo" for k in range(frames - 1)] if orthogonal else []
+    return images, flows, ortho
+
+
+def dataset_files(root: str | Path, *, split: str = "train", scene_name: str = "synthetic", sequences: int = 4,
+                  frames: int = 8, image_format: str = "jpg", orthogonal: bool = False) -> list[Path]:
+    """The files `write_dataset` with these arguments writes, in order.
+
+    Examples:
+        >>> files = dataset_files("d", sequences=1, frames=2)
+        >>> len(files), files[0].as_posix(), files[-1].as_posix()
+        (3, 'd/Flow360/train/synthetic/img/000/000000.jpg', 'd/Flow360/train/synthetic/flow/000/000000.flo')
+    """
+    out = Path(root) / "Flow360" / split / scene_name
+    return [p for s in range(sequences) for group in _sequence_files(out, s, frames, image_format, orthogonal)
+            for p in group]
 
 
 def write_dataset(
@@ -104,7 +131,6 @@ def write_dataset(
         ['000000.flo']
     """
     from ..io import write_flow
-    from .dataset import _range
 
     if split not in ("train", "test"):
         raise ValueError(f"split must be 'train' or 'test', got {split!r}")
@@ -117,7 +143,7 @@ def write_dataset(
             raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")
     if not (isinstance(scene_name, str) and scene_name and "/" not in scene_name and scene_name not in (".", "..")):
         raise ValueError(f"scene_name must be a plain folder name, got {scene_name!r}")
-    rot, trans = _range(rotation, "rotation"), _range(translation, "translation")
+    rot, trans = motion_range(rotation, "rotation"), motion_range(translation, "translation")
     H, W = size
     out = Path(root) / "Flow360" / split / scene_name
     if not overwrite:                                  # refuse before rendering anything
@@ -132,72 +158,86 @@ def write_dataset(
             return it
 
     for s in tqdm(range(sequences), desc="sequences", disable=not progress):
-        seq = f"{s:03d}"
-        img_dir, flow_dir = out / "img" / seq, out / "flow" / seq
-        img_dir.mkdir(parents=True, exist_ok=True)
-        flow_dir.mkdir(parents=True, exist_ok=True)
-        ortho_dir = out / "flow_orthogonal" / seq
-        if orthogonal:
-            ortho_dir.mkdir(parents=True, exist_ok=True)
+        images, flows, ortho = _sequence_files(out, s, int(frames), image_format, orthogonal)
+        for p in {f.parent for f in images + flows + ortho}:
+            p.mkdir(parents=True, exist_ok=True)
         rng = np.random.default_rng([int(seed), s])
         C, o = sequence_poses(rng, int(frames), rot, trans)
         sc = make_scene(rng, scene, cameras=o, texture_size=texture_size)
-        for k in tqdm(range(frames), desc=f"seq {seq}", leave=False, disable=not progress):
+        for k in tqdm(range(frames), desc=f"seq {s:03d}", leave=False, disable=not progress):
             img = render_view(sc, H, W, rotation=C[k], position=o[k], supersample=supersample)
-            _save_image(img_dir / f"{k:06d}.{image_format}", img, quality)
+            _save_image(images[k], img, quality)
             if k + 1 < frames:
                 f = camera_flow(sc, H, W, rotation1=C[k], position1=o[k], rotation2=C[k + 1], position2=o[k + 1])
-                write_flow(flow_dir / f"{k:06d}.flo", f["flow"])
+                write_flow(flows[k], f["flow"])
                 if orthogonal:
                     fo = camera_flow(sc, H, W, rotation1=C[k], position1=o[k], rotation2=C[k + 1],
                                      position2=o[k + 1], view=R_ORTHO)
-                    write_flow(ortho_dir / f"{k:06d}.flo", fo["flow"])
+                    write_flow(ortho[k], fo["flow"])
     return out
 
 
 def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
-    """The ``make-dataset`` argument parser (pass a sub-parser to hook it into another CLI)."""
-    p = parser or argparse.ArgumentParser(prog="spherekit make-dataset", description=__doc__.split("\n\n")[0])
-    p.add_argument("root", help="output directory (Flow360/ is created inside)")
+    """The `make-dataset` options, added to `parser` (a `spherekit.cli` parser; see `spherekit.cli.run_command`)."""
+    from spherekit.cli import ArgumentParser, HelpFormatter, float_option, int_option
+
+    p = parser or ArgumentParser(prog="spherekit make-dataset", formatter_class=HelpFormatter)
+    p.description = __doc__.split("\n\n")[0]
+    p.epilog = ("example:\n  spherekit make-dataset data/ --sequences 2 --frames 4 --height 128 --orthogonal\n"
+                "  (writes data/Flow360/train/synthetic/{img,flow,flow_orthogonal}/000/...)")
+    p.add_argument("root", metavar="ROOT", help="output directory (Flow360/ is created inside)")
     p.add_argument("--split", default="train", choices=("train", "test"))
     p.add_argument("--scene-name", default="synthetic", help="scene folder name (default: synthetic)")
-    p.add_argument("--sequences", type=int, default=4)
-    p.add_argument("--frames", type=int, default=8, help="frames per sequence (>= 2)")
-    p.add_argument("--height", type=int, default=512)
-    p.add_argument("--width", type=int, default=None, help="default: 2 * height")
-    p.add_argument("--max-rotation", type=float, default=5.0, help="per-frame rotation angle, degrees")
-    p.add_argument("--max-translation", type=float, default=0.2, help="per-frame translation, metres")
+    p.add_argument("--sequences", type=int_option(1), default=4, help="number of sequences (default: 4)")
+    p.add_argument("--frames", type=int_option(2), default=8, help="frames per sequence (>= 2, default: 8)")
+    p.add_argument("--height", type=int_option(8), default=512, help="image height (>= 8, default: 512)")
+    p.add_argument("--width", type=int_option(8), default=None, help="image width (default: 2 * height)")
+    p.add_argument("--max-rotation", type=float_option(0.0, 180.0), default=5.0,
+                   help="per-frame rotation angle, degrees (default: 5)")
+    p.add_argument("--max-translation", type=float_option(0.0), default=0.2,
+                   help="per-frame translation, metres (default: 0.2)")
     p.add_argument("--kind", default="room", choices=SCENE_KINDS, help="room (no occlusion) or objects")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int_option(0), default=0)
     p.add_argument("--format", default="jpg", choices=("jpg", "png"))
-    p.add_argument("--quality", type=int, default=95, help="JPEG quality")
+    p.add_argument("--quality", type=int_option(1, 100), default=95, help="JPEG quality, 1 to 100 (default: 95)")
     p.add_argument("--orthogonal", action="store_true", help="also write flow_orthogonal/")
-    p.add_argument("--overwrite", action="store_true")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--force", "--overwrite", dest="force", action="store_true",
+                   help="overwrite the files of an earlier run")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars (there are none off a terminal)")
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``make-dataset`` from parsed arguments; returns the exit status."""
+    """Run `make-dataset` from parsed options: the size and every output are checked before rendering."""
+    import PIL.Image  # noqa: F401 - the frames are written with pillow: fail before rendering without it
+
+    from spherekit.cli import check_memory, check_output_folder, check_outputs
+
+    H, W = args.height, args.width or 2 * args.height
+    check_memory(f"--height {H}", f"rendering {H} x {W} frames", BYTES_PER_PIXEL * H * W)
+    check_output_folder("ROOT", args.root)
+    files = dataset_files(args.root, split=args.split, scene_name=args.scene_name, sequences=args.sequences,
+                          frames=args.frames, image_format=args.format, orthogonal=args.orthogonal)
+    check_outputs([("ROOT", f) for f in files], force=args.force)
     out = write_dataset(
         args.root, split=args.split, scene_name=args.scene_name, sequences=args.sequences, frames=args.frames,
-        size=(args.height, args.width or 2 * args.height), rotation=args.max_rotation,
-        translation=args.max_translation, scene=args.kind, seed=args.seed, image_format=args.format,
-        quality=args.quality, orthogonal=args.orthogonal, progress=not args.no_progress, overwrite=args.overwrite,
+        size=(H, W), rotation=args.max_rotation, translation=args.max_translation, scene=args.kind, seed=args.seed,
+        image_format=args.format, quality=args.quality, orthogonal=args.orthogonal,
+        progress=not args.no_progress and sys.stderr.isatty(), overwrite=args.force,
     )
-    print(f"wrote {args.sequences} sequence(s) of {args.frames} frames to {out}")
+    print(f"wrote {args.sequences} sequence(s) of {args.frames} frames ({H} x {W}) to {out}")
     return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point: ``python -m spherekit.data.writer ROOT [options]`` / ``spherekit make-dataset``."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except (ValueError, FileExistsError) as e:
-        parser.error(str(e))
-        return 2  # pragma: no cover - parser.error exits
+    """Entry point: `python -m spherekit.data.writer ROOT [options]`, the same as `spherekit make-dataset`.
+
+    Returns:
+        The exit code (user errors are one line on stderr and exit code 2).
+    """
+    from spherekit.cli import run_command
+
+    return run_command("spherekit make-dataset", build_parser, run, list(sys.argv[1:] if argv is None else argv))
 
 
 if __name__ == "__main__":  # pragma: no cover

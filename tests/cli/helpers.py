@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -63,3 +64,32 @@ def rotation_flow_field(H: int = 16, W: int = 32, deg: tuple[float, float, float
 
     Q = sk.euler_to_matrix(np.array(deg), "zyx", frame="intrinsic", degrees=True)
     return np.asarray(rotation_flow(Q, H, W), dtype=np.float32)
+
+
+def run_without(modules: tuple[str, ...], argv: list[object], cwd: Path | None = None,
+                timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    """``spherekit ARGV`` in a fresh interpreter where ``modules`` are not installed.
+
+    An import finder answers every import of them as Python does for a package that is not
+    installed (``ModuleNotFoundError: No module named ...``). Its stdout ends with the names of
+    the blocked modules that were imported anyway (none, unless the shim failed).
+    """
+    import sys
+    import textwrap
+
+    script = textwrap.dedent(f"""
+        import sys
+
+        class _NotInstalled:
+            def find_spec(self, name, path=None, target=None):
+                if name.split(".")[0] in {modules!r}:
+                    raise ModuleNotFoundError(f"No module named {{name!r}}", name=name)
+                return None
+
+        sys.meta_path.insert(0, _NotInstalled())
+        from spherekit.cli import main
+        code = main({[str(a) for a in argv]!r})
+        print("imported:", sorted(m for m in sys.modules if m.split(".")[0] in {modules!r}))
+        raise SystemExit(code)
+    """)
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=timeout, cwd=cwd)

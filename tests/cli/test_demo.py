@@ -63,9 +63,14 @@ def test_demo_refuses_to_overwrite(tmp_path, capsys):
 
 def test_demo_bad_arguments(tmp_path, capsys):
     code, _, err = run_cli(capsys, "demo", "--out", tmp_path, "--size", 4)
-    assert_user_error(code, err, "--size must be an integer >= 8")
+    assert_user_error(code, err, "argument --size: must be an integer >= 8, got 4")
     code, _, err = run_cli(capsys, "demo", "--out", tmp_path, "--size", "big")
-    assert_user_error(code, err, "invalid int value")
+    assert_user_error(code, err, "argument --size: must be an integer, got 'big'")
+    code, _, err = run_cli(capsys, "demo", "--out", tmp_path, "--seed", -1)
+    assert_user_error(code, err, "argument --seed: must be an integer >= 0, got -1")
+    code, _, err = run_cli(capsys, "demo", "--out", tmp_path, "--size", 100000)
+    assert_user_error(code, err, "--size 100000:", "needs about", "TiB of memory")
+    assert list(tmp_path.iterdir()) == []
     (tmp_path / "file").write_text("x")
     code, _, err = run_cli(capsys, "demo", "--out", tmp_path / "file", "--size", 8)
     assert_user_error(code, err, "must be a folder")

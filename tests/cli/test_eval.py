@@ -49,6 +49,39 @@ def test_table_matches_the_metrics_module(tmp_path, capsys, protocol):
         assert {"all", "equator", "poles"} <= set(ref.values)
 
 
+@pytest.mark.parametrize("protocol", ["spherekit", "default"])
+def test_every_protocol_of_the_metrics_module(tmp_path, capsys, protocol):
+    from spherekit.metrics import PROTOCOLS
+
+    assert protocol in PROTOCOLS
+    pred_dir, gt_dir, preds, gts = _dataset(tmp_path)
+    code, out, err = run_cli(capsys, "eval", pred_dir, gt_dir, "--protocol", protocol)
+    assert code == 0, err
+    acc = FlowMetricAccumulator(protocol)
+    acc.update(preds, gts)
+    row = next(line for line in out.splitlines() if line.startswith("all "))
+    assert f"{acc.compute().values['all']['sepe']:.4f}" in row
+
+
+def test_two_flow_files(tmp_path, capsys):
+    pred_dir, gt_dir, preds, gts = _dataset(tmp_path)
+    code, out, err = run_cli(capsys, "eval", pred_dir / "0001.flo", gt_dir / "0001.flo", "--protocol", "spherekit",
+                             "--csv", tmp_path / "one.csv")
+    assert code == 0, err
+    acc = FlowMetricAccumulator("spherekit")
+    acc.update(preds[1:2], gts[1:2])
+    values = acc.compute().values
+    row = next(line for line in out.splitlines() if line.startswith("all "))
+    assert f"{values['all']['epe']:.4f}" in row and f"{values['all']['sepe']:.4f}" in row
+    rows = list(csv.DictReader((tmp_path / "one.csv").open()))
+    assert {r["image"] for r in rows} == {"0001"}
+    code, _, err = run_cli(capsys, "eval", pred_dir / "0001.flo", gt_dir)
+    assert_user_error(code, err, "PRED and GT must be two flow files or two folders", "GT", "is a folder")
+    (tmp_path / "notes.txt").write_text("x")
+    code, _, err = run_cli(capsys, "eval", tmp_path / "notes.txt", gt_dir / "0001.flo")
+    assert_user_error(code, err, "PRED", "notes.txt")
+
+
 def test_csv_per_image_and_mixed_formats(tmp_path, capsys):
     pred_dir, gt_dir, preds, gts = _dataset(tmp_path, ext_pred=".npy", ext_gt=".pfm")
     csv_path = tmp_path / "rows.csv"
@@ -96,8 +129,8 @@ def test_sets_that_differ(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("case, fragment", [
-    ("missing", "PRED_DIR not found"),
-    ("file", "PRED_DIR is not a folder"),
+    ("missing", "PRED not found"),
+    ("file", "PRED and GT must be two flow files or two folders"),
     ("empty", "no flow files"),
     ("duplicate", "two flows named '0000'"),
     ("size", "0000: the prediction is 8x16"),

@@ -167,8 +167,24 @@ def test_make_dataset_command(tmp_path, capsys):
     flows = list((tmp_path / "d").rglob("*.flo"))
     assert len(flows) == 1
     code, _, err = run_cli(capsys, *args)
-    assert_user_error(code, err, "already holds files")
+    assert_user_error(code, err, "already exists", "--force")
     assert run_cli(capsys, *args, "--force")[0] == 0
+    assert run_cli(capsys, *args, "--overwrite")[0] == 0  # the module's own name for --force
+
+
+@pytest.mark.parametrize("extra, fragments", [
+    (["--height", "0"], ("argument --height: must be an integer >= 8, got 0",)),
+    (["--height", "100000"], ("--height 100000: rendering 100000 x 200000 frames needs about", "of memory")),
+    (["--quality", "500"], ("argument --quality: must be an integer in [1, 100], got 500",)),
+    (["--max-rotation", "nan"], ("argument --max-rotation: must be a finite number",)),
+    (["--seed", "-1"], ("argument --seed: must be an integer >= 0, got -1",)),
+])
+def test_make_dataset_bad_options(tmp_path, capsys, extra, fragments):
+    if "make-dataset" not in cli.available_external_commands():
+        pytest.skip("spherekit.data.writer is not installed")
+    code, _, err = run_cli(capsys, "make-dataset", tmp_path / "d", "--sequences", 1, "--frames", 2, *extra)
+    assert_user_error(code, err, *fragments)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_flow_command_help():

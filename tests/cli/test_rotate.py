@@ -111,6 +111,32 @@ def test_flow_is_converted_not_resampled(tmp_path, capsys):
     assert np.abs(as_image - exact).max() > 1.0
 
 
+def test_kitti_flow_png_is_converted_as_a_flow(tmp_path, capsys):
+    """A 16-bit KITTI flow PNG is detected by its content and converted, never resampled like an image."""
+    from spherekit.io import read_kitti_flow, write_kitti_flow
+
+    H, W = 16, 32
+    flow = rotation_flow_field(H, W)
+    valid = np.ones((H, W), bool)
+    valid[3, 5] = False
+    write_kitti_flow(tmp_path / "k.png", flow, valid=valid)
+    stored = read_flow(tmp_path / "k.png")  # as the file holds it: quantised, NaN where invalid
+    for out in ("o.flo", "o.png"):
+        code, text, err = run_cli(capsys, "rotate", tmp_path / "k.png", tmp_path / out, "--ortho")
+        assert code == 0, err
+        assert "KITTI flow, converted" in text
+    expected = np.asarray(convert_flow(stored, sk.R_ORTHO))
+    got = read_flow(tmp_path / "o.flo")
+    np.testing.assert_allclose(got[np.isfinite(expected)], expected[np.isfinite(expected)], atol=1e-5)
+    assert np.isnan(got).sum() == np.isnan(expected).sum() > 0  # the invalid pixel stays invalid
+    kitti, kitti_valid = read_kitti_flow(tmp_path / "o.png")
+    assert kitti_valid.sum() == np.isfinite(expected).all(0).sum()
+    np.testing.assert_allclose(kitti[:, kitti_valid], expected[:, kitti_valid], atol=1 / 64)
+    # resampled as an image, the 16-bit channels would be the rotated picture of the encoded flow
+    code, _, err = run_cli(capsys, "rotate", tmp_path / "k.png", tmp_path / "o.jpg", "--ortho")
+    assert_user_error(code, err, "k.png is a flow, so OUT must be one too (got o.jpg)")
+
+
 def test_folder_recursive_with_progress_and_skips(tmp_path, capsys):
     src = tmp_path / "in"
     (src / "seq").mkdir(parents=True)

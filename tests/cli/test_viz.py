@@ -93,10 +93,12 @@ def test_force_checks_both_outputs_first(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("extra, fragment", [
-    (["--max-radius", "0"], "--max-radius must be"),
-    (["--max-radius", "x"], "invalid float value"),
+    (["--max-radius", "0"], "argument --max-radius: must be a finite number > 0, got 0"),
+    (["--max-radius", "x"], "argument --max-radius: must be a number, got 'x'"),
+    (["--max-radius", "nan"], "argument --max-radius: must be a finite number"),
+    (["--error-scale", "-1"], "argument --error-scale: must be a finite number > 0"),
     (["--error-out", "e.png"], "--error-out needs --gt"),
-    (["--gt", "missing.flo"], "ground-truth flow not found"),
+    (["--gt", "missing.flo"], "--gt not found"),
     (["--gt", "f.flo", "--error-metric", "angular"], "invalid choice: 'angular'"),
 ])
 def test_bad_options(tmp_path, capsys, extra, fragment):
@@ -107,7 +109,7 @@ def test_bad_options(tmp_path, capsys, extra, fragment):
 
 def test_wrong_inputs(tmp_path, capsys):
     code, _, err = run_cli(capsys, "viz", tmp_path / "nope.flo", tmp_path / "f.png")
-    assert_user_error(code, err, "flow file not found")
+    assert_user_error(code, err, "FLOW not found")
     write_flow(tmp_path / "f.flo", rotation_flow_field(H, W))
     code, _, err = run_cli(capsys, "viz", tmp_path / "f.flo", tmp_path / "f.flo2")
     assert_user_error(code, err, "OUT must be a .png or .jpg")

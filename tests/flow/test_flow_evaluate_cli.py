@@ -34,11 +34,10 @@ def test_main_synthetic_writes_per_image_csv(tmp_path) -> None:
         mine = [r for r in rows if r["region"] == region]
         assert np.mean([float(r["sepe_mrad"]) for r in mine]) == pytest.approx(summary[region]["sepe"], rel=1e-9)
         assert np.mean([float(r["epe_px"]) for r in mine]) == pytest.approx(summary[region]["epe"], rel=1e-9)
-    with pytest.raises(FileExistsError):
-        main(args)
+    assert main(args) == 2  # the --csv and --json files exist: refused without --force
 
 
-def test_per_image_list_and_errors() -> None:
+def test_per_image_list_and_errors(capsys) -> None:
     ds = build_dataset("synthetic", None, "test", None, size=64, length=3, seed=1)
     per: list = []
     torch.manual_seed(0)
@@ -47,5 +46,5 @@ def test_per_image_list_and_errors() -> None:
     assert per[0]["all"]["epe"] != per[1]["all"]["epe"]
     with pytest.raises(ValueError, match="root"):
         build_dataset("mpf", None, "test", None)
-    with pytest.raises(SystemExit):
-        main(["--checkpoint", "x.pth", "--dataset", "mpf"])  # --root missing
+    assert main(["--checkpoint", "x.pth", "--dataset", "mpf"]) == 2
+    assert "--root is required for --dataset mpf" in capsys.readouterr().err

@@ -108,7 +108,7 @@ def test_entry_points_resolve_models_through_the_registry() -> None:
                 assert "RAFT" not in ast.unparse(node.args[1]), f"{name}: {ast.unparse(node)}"
 
 
-def test_command_lines_take_any_registered_model(tmp_path) -> None:
+def test_command_lines_take_any_registered_model(tmp_path, capsys) -> None:
     from spherekit.flow import infer
 
     pil = pytest.importorskip("PIL.Image")
@@ -120,13 +120,14 @@ def test_command_lines_take_any_registered_model(tmp_path) -> None:
     base = [str(tmp_path / "a.png"), str(tmp_path / "b.png")]
     assert infer.main([*base, str(tmp_path / "f.flo"), "--model", "prior-raft", "--view", "y90", "--iters", "1",
                        "--device", "cpu"]) == 0
-    with pytest.raises(SystemExit):
-        infer.main([*base, str(tmp_path / "g.flo"), "--model", "raft", "--view", "x45", "--device", "cpu"])
-    with pytest.raises(SystemExit):
-        infer.main([*base, str(tmp_path / "g.flo"), "--model", "raft", "--orthogonal", str(tmp_path / "o.flo"),
-                    "--device", "cpu"])
-    with pytest.raises(SystemExit):
-        infer.main([*base, str(tmp_path / "g.flo"), "--model", "no-such-model"])
+    capsys.readouterr()
+    assert infer.main([*base, str(tmp_path / "g.flo"), "--model", "raft", "--view", "x45", "--device", "cpu"]) == 2
+    assert "--view needs a dual-view model" in capsys.readouterr().err
+    assert infer.main([*base, str(tmp_path / "g.flo"), "--model", "raft", "--orthogonal", str(tmp_path / "o.flo"),
+                       "--device", "cpu"]) == 2
+    assert "--orthogonal needs a dual-view model" in capsys.readouterr().err
+    assert infer.main([*base, str(tmp_path / "g.flo"), "--model", "no-such-model"]) == 2
+    assert "invalid choice: 'no-such-model'" in capsys.readouterr().err
 
 
 def test_models_declare_the_interface() -> None:

@@ -39,11 +39,13 @@ def test_main_on_synthetic_data_with_workers(tmp_path) -> None:
     assert not any(k.startswith("module.") for k in state) and len(state) == 217
 
 
-def test_main_argument_errors(tmp_path) -> None:
-    with pytest.raises(SystemExit):
-        train_mod.main(["--dataset", "mpf", "--save-dir", str(tmp_path)])  # --root missing
-    with pytest.raises(SystemExit):
-        train_mod.main([*_ARGS[:2], "--size", "60", "--save-dir", str(tmp_path)])  # not a multiple of 8
+def test_main_argument_errors(tmp_path, capsys) -> None:
+    assert train_mod.main(["--dataset", "mpf", "--save-dir", str(tmp_path)]) == 2
+    assert "--root is required for --dataset mpf" in capsys.readouterr().err
+    assert train_mod.main([*_ARGS[:2], "--size", "60", "--save-dir", str(tmp_path)]) == 2
+    assert "argument --size: must be an integer >= 64, got 60" in capsys.readouterr().err
+    assert train_mod.main([*_ARGS[:2], "--size", "68", "--save-dir", str(tmp_path)]) == 2
+    assert "--size must be a multiple of 8" in capsys.readouterr().err
 
 
 def _batch(H: int = 64, W: int = 128) -> dict:
