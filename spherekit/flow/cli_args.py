@@ -161,8 +161,12 @@ def iteration_progress(model: Any, iters: int, desc: str) -> Iterator[Any]:
     planar and the dual-view drivers); a model without one shows the bar without steps.
     """
     bar = progress_bar(iters, desc=desc, unit="iter")
+
+    def step(*_: Any) -> None:  # a forward hook returning a value would replace the block's output
+        bar.update(1)
+
     block = getattr(model, "update_block", None)
-    hook = block.register_forward_hook(lambda *_: bar.update(1)) if isinstance(block, torch.nn.Module) else None
+    hook = block.register_forward_hook(step) if isinstance(block, torch.nn.Module) else None
     try:
         yield bar
     finally:

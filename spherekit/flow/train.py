@@ -384,6 +384,13 @@ def run(args: argparse.Namespace) -> int:
     rank, world, device = _init_distributed(device)
     main_rank = rank == 0
     torch.manual_seed(args.seed)
+    # the model and its initial weights first: a --restore-ckpt that does not fit fails before the data loads
+    model = build_model(args, mixed_precision=args.mixed_precision)
+    if args.restore_ckpt:
+        report = load_weights(model, args.restore_ckpt, "--restore-ckpt", args.model)
+        if main_rank:
+            print(f"restored {len(report.loaded)} tensors, copied {len(report.copied)}, left "
+                  f"{len(report.missing)} at initialisation (from a {report.source} checkpoint)")
     ds = _build_train_dataset(args)
     if args.augment:
         aug = getattr(data, "SphericalAugment", None)
@@ -396,12 +403,6 @@ def run(args: argparse.Namespace) -> int:
     loader = torch.utils.data.DataLoader(ds, batch_size=args.batch_size, shuffle=sampler is None, sampler=sampler,
                                          drop_last=True, num_workers=args.num_workers,
                                          persistent_workers=args.num_workers > 0)
-    model = build_model(args, mixed_precision=args.mixed_precision)
-    if args.restore_ckpt:
-        report = load_weights(model, args.restore_ckpt, "--restore-ckpt", args.model)
-        if main_rank:
-            print(f"restored {len(report.loaded)} tensors, copied {len(report.copied)}, left "
-                  f"{len(report.missing)} at initialisation (from a {report.source} checkpoint)")
     model.to(device)
     net: nn.Module = model
     if world > 1:

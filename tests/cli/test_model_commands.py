@@ -247,25 +247,34 @@ def test_no_progress_bars_off_a_terminal(frames, argv):
 def test_make_dataset_shows_progress_on_a_terminal(tmp_path):
     pytest.importorskip("tqdm")
     pty = pytest.importorskip("pty")
+    import threading
+
+    import termios
+
     leader, follower = pty.openpty()
-    try:
-        res = subprocess.run([sys.executable, "-m", "spherekit", "make-dataset", str(tmp_path / "d"),
-                              "--sequences", "2", "--frames", "2", "--height", "8"],
-                             stdout=subprocess.PIPE, stderr=follower, text=True, timeout=300)
-        os.close(follower)
-        follower = -1
-        shown = b""
+    termios.tcsetwinsize(follower, (24, 80))  # a new terminal is 0 columns wide: no room for a bar
+    chunks: list[bytes] = []
+
+    def read() -> None:  # drain the terminal while the command runs (its buffer is small)
         while True:
             try:
                 chunk = os.read(leader, 65536)
             except OSError:
-                break
+                return
             if not chunk:
-                break
-            shown += chunk
+                return
+            chunks.append(chunk)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        res = subprocess.run([sys.executable, "-m", "spherekit", "make-dataset", str(tmp_path / "d"),
+                              "--sequences", "2", "--frames", "2", "--height", "8"],
+                             stdout=subprocess.PIPE, stderr=follower, text=True, timeout=300)
     finally:
+        os.close(follower)
+        reader.join(timeout=30)
         os.close(leader)
-        if follower != -1:
-            os.close(follower)
-    assert res.returncode == 0
-    assert b"sequences: 100%" in shown and b"2/2" in shown
+    shown = b"".join(chunks)
+    assert res.returncode == 0, shown
+    assert b"sequences: 100%" in shown and b"2/2" in shown, shown
