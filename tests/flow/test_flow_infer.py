@@ -49,7 +49,7 @@ def test_estimate_flow_any_size(cls) -> None:
             estimate_flow(model, im1, im2, iters=1, orthogonal=True)
 
 
-def test_main_writes_flow(tmp_path) -> None:
+def test_main_writes_flow(tmp_path, capsys) -> None:
     pil = pytest.importorskip("PIL.Image")
     from spherekit.io import read_flow
 
@@ -67,8 +67,10 @@ def test_main_writes_flow(tmp_path) -> None:
     with pil.open(tmp_path / "out.png") as im:
         assert im.size == (128, 64) and im.mode == "RGB"
     assert read_flow(tmp_path / "out_b.flo").shape == (2, 64, 128)
-    with pytest.raises(FileExistsError, match="--force"):
-        main(args)
+    capsys.readouterr()
+    assert main(args) == 2  # the outputs exist: refused, one line on stderr
+    assert "already exists; pass --force to overwrite" in capsys.readouterr().err
+    assert main([*args, "--force"]) == 0
 
 
 def test_pad_erp_to_multiple_wraps_columns_and_crosses_poles() -> None:
