@@ -39,10 +39,10 @@ from ._tiles import TiledProjection
 from .base import Projection
 from .cubemap import Cubemap
 from .erp import ERP
-from .perspective import Perspective
+from .perspective import Perspective, const_like
 
 __all__ = ["resample_flow", "erp_flow_to_perspective", "perspective_flow_to_erp", "erp_flow_to_tiles",
-           "tiles_flow_to_erp", "erp_flow_to_cubemap", "cubemap_flow_to_erp"]
+           "tiles_flow_to_erp", "erp_flow_to_cubemap", "cubemap_flow_to_erp", "ray_fields", "tile_ray_fields"]
 
 
 def _check_flow(flow: Any, size: tuple[int, int], name: str = "flow") -> None:
@@ -57,8 +57,13 @@ def _check_valid(valid: Any, shape: tuple[int, ...], name: str = "valid") -> Non
         raise ValueError(f"{name} must have shape (..., {', '.join(map(str, shape))}), got shape {tuple(valid.shape)}")
 
 
-def _ray_fields(flow: Any, proj: Projection) -> Any:
-    """Ray displacements and start rays, ``(..., 6, H, W)``, of a flow given in ``proj``'s pixels."""
+def ray_fields(flow: Any, proj: Projection) -> Any:
+    """The ray displacements and start rays `(..., 6, H, W)` of a flow `(..., 2, H, W)` in `proj`'s pixels.
+
+    Channels 0-2: `ray(p + flow(p)) − ray(p)` (world frame; for ERP computed without
+    cancellation), channels 3-5: `ray(p)`. These are the fields the conversions of this
+    module interpolate (step 1 of the module docs).
+    """
     xp = array_namespace(flow)
     x, y = pixel_grid(*proj.size, like=flow, dtype=flow.dtype)
     d = proj.pixel_to_ray(x, y)
@@ -158,7 +163,7 @@ def resample_flow(flow: Any, src: Projection, dst: Projection, R: Any = None, *,
     if valid is not None:
         _check_valid(valid, src.size)
     flow, like = _prepare(flow)
-    return _sample_and_project(_ray_fields(flow, src), src, dst, R, valid, like)
+    return _sample_and_project(ray_fields(flow, src), src, dst, R, valid, like)
 
 
 def erp_flow_to_perspective(flow: Any, camera: Perspective, *, valid: Any = None) -> tuple[Any, Any]:
@@ -198,7 +203,7 @@ def erp_flow_to_tiles(flow: Any, tiles: TiledProjection, *, valid: Any = None) -
         _check_valid(valid, src.size)
     flow, like = _prepare(flow)
     xp = array_namespace(flow)
-    fields = _ray_fields(flow, src)
+    fields = ray_fields(flow, src)
     res = [_sample_and_project(fields, src, cam, None, valid, like) for cam in tiles.cameras()]
     return xp.stack([r[0] for r in res], axis=-4), xp.stack([r[1] for r in res], axis=-3)
 
@@ -220,12 +225,33 @@ def tiles_flow_to_erp(flows: Any, tiles: TiledProjection, H: int, W: int, *, val
         _check_valid(valid, (N, S, S))
     flows, like = _prepare(flows)
     xp = array_namespace(flows)
-    fields = xp.stack([_ray_fields(flows[..., t, :, :, :], cam) for t, cam in enumerate(tiles.cameras())], axis=-4)
-    layout = tiles.from_tiles(fields)
+    layout = tiles.from_tiles(tile_ray_fields(flows, tiles))
     lvalid = None
     if valid is not None:
         lvalid = tiles.from_tiles(xp.astype(valid, flows.dtype)[..., None, :, :])[..., 0, :, :] > 0.5
     return _sample_and_project(layout, tiles, ERP(H, W), None, lvalid, like)
+
+
+def tile_ray_fields(flows: Any, tiles: TiledProjection) -> Any:
+    """`ray_fields` of per-tile flows `(..., N, 2, S, S)`, each in its tile's camera: `(..., N, 6, S, S)`.
+
+    All tiles at once: the rays of the unrotated tile camera, turned by each tile's rotation.
+    """
+    xp = array_namespace(flows)
+    N, S = tiles.num_tiles, tiles.S
+    camera = Perspective(S, K=tiles.cameras()[0].K)
+    x, y = pixel_grid(S, S, like=flows, dtype=flows.dtype)
+    d = camera.pixel_to_ray(x, y)  # (S, S, 3), camera frame
+    e = camera.pixel_to_ray(x + flows[..., 0, :, :], y + flows[..., 1, :, :])  # (..., N, S, S, 3)
+    Rt = xp.matrix_transpose(const_like(tiles.rotations, flows))  # (N, 3, 3)
+    lead = tuple(e.shape[:-4])
+
+    def world(v: Any) -> Any:  # (..., N, S, S, 3) camera rays → (..., N, 3, S, S) world rays R_t · v
+        v = xp.reshape(v, tuple(v.shape[:-3]) + (S * S, 3)) @ Rt
+        return xp.reshape(xp.moveaxis(v, -1, -2), tuple(v.shape[:-2]) + (3, S, S))
+
+    start = xp.broadcast_to(world(xp.broadcast_to(d, (N, S, S, 3))), lead + (N, 3, S, S))
+    return xp.concat([world(e - d), start], axis=-3)
 
 
 def erp_flow_to_cubemap(flow: Any, face_size: int, *, valid: Any = None) -> tuple[Any, Any]:
