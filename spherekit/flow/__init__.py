@@ -11,6 +11,9 @@ Public API:
     * `DCCL`, `ODDC` — PriOr-RAFT's cost lookup and update cell;
     * `load_checkpoint` — official checkpoints, planar → dual-view transfer;
     * `sequence_loss`, `prior_sequence_loss`, `orthogonal_ground_truth` — the training losses (Eq. 17–18);
+    * `planar_on_sphere` — any planar flow model (`adapters`: spherekit's networks, torchvision's RAFT) run on
+      tangent images, cubemap faces or perspective views and merged on the sphere; registered as
+      `"tanimg-raft"` and `"cubemap-raft"` (`TanImgRAFT`, `CubemapRAFT`; see `docs/planar-on-sphere.md`);
     * `estimate_flow` (any panorama size), `evaluate` (spherekit metrics), `train` / `TrainConfig` (the
       official recipe); command-line entry points `spherekit flow` / `evaluate` / `train`
       (`infer.main`, `evaluate.main`, `train.main`), each with `--model NAME`.
@@ -32,6 +35,8 @@ from .raft import RAFT
 from .skflow import SKFlow
 from .registry import ModelSpec, get_model, list_models, model_spec, register_model
 from .spherical import SphericalGeometry
+from .adapters import FlowModelAdapter, TorchvisionRAFTAdapter, as_planar_model, torchvision_raft
+from .planar import CubemapRAFT, PlanarOnSphereModel, TanImgRAFT, planar_on_sphere, render_views
 
 __all__ = [
     "get_model", "list_models", "register_model", "model_spec", "ModelSpec",
@@ -40,6 +45,8 @@ __all__ = [
     "resolve_geometry", "resolve_view", "DCCL", "DCCLPyramids", "ODDC", "ODDCMotionEncoder",
     "load_checkpoint", "LoadReport", "sequence_loss", "prior_sequence_loss", "orthogonal_ground_truth",
     "estimate_flow", "evaluate", "train", "TrainConfig",
+    "planar_on_sphere", "render_views", "PlanarOnSphereModel", "TanImgRAFT", "CubemapRAFT",
+    "FlowModelAdapter", "TorchvisionRAFTAdapter", "as_planar_model", "torchvision_raft",
 ]
 
 # The entry-point modules load on first use, so that ``python -m spherekit.flow.train`` (and ``evaluate``)
