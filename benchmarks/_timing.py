@@ -8,6 +8,7 @@ slow period then hits all of them alike and the ratios stay meaningful.
 
 from __future__ import annotations
 
+import argparse
 import os
 import time
 import tracemalloc
@@ -43,6 +44,31 @@ def peak_extra_mb(fn: Callable[[], Any]) -> tuple[float, Any]:
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     return peak / 1e6, out
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """An `argparse` type: `"HxW"` → `(H, W)`, both multiples of 8 and at least 128 (the official RAFT geometry's rule)."""
+    try:
+        h, w = (int(v) for v in text.lower().split("x"))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"size must look like 128x256, got {text!r}") from exc
+    if h % 8 or w % 8 or h < 128 or w < 128:
+        raise argparse.ArgumentTypeError(f"size must be multiples of 8 and at least 128x128 (official geometry), "
+                                         f"got {text!r}")
+    return h, w
+
+
+def set_threads(threads: int) -> None:
+    """Use `threads` CPU threads in torch and numba (numba: at most its configured number)."""
+    import torch
+
+    torch.set_num_threads(threads)
+    try:
+        import numba
+
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    except ImportError:  # pragma: no cover - numba is optional
+        pass
 
 
 def load_note() -> str:

@@ -36,32 +36,9 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import report_checks, table  # noqa: E402
+from _timing import parse_size, report_checks, set_threads, table  # noqa: E402
 
 GEOMETRIES = ("official", "spherical")
-
-
-def _parse_size(text: str) -> tuple[int, int]:
-    try:
-        h, w = (int(v) for v in text.lower().split("x"))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"size must look like 128x256, got {text!r}") from exc
-    if h % 8 or w % 8 or h < 128 or w < 128:
-        raise argparse.ArgumentTypeError(f"size must be multiples of 8 and at least 128x128 (official geometry), "
-                                         f"got {text!r}")
-    return h, w
-
-
-def _setup(threads: int) -> None:
-    import torch
-
-    torch.set_num_threads(threads)
-    try:
-        import numba
-
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-    except ImportError:  # pragma: no cover - numba is optional
-        pass
 
 
 def _models(name: str, device: str) -> dict:
@@ -129,7 +106,7 @@ def memory_worker(cfg: dict) -> dict:
     """Peak memory of one forward of one configuration (run in a fresh subprocess)."""
     import torch
 
-    _setup(cfg["threads"])
+    set_threads(cfg["threads"])
     device = cfg["device"]
     cuda = device.startswith("cuda")
     start = 0 if cuda else _status("VmRSS:")
@@ -172,7 +149,7 @@ def memory(name: str, geometry: str, size: tuple[int, int], args: argparse.Names
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--sizes", type=_parse_size, nargs="+", default=[(128, 256), (256, 512)], help="HxW, e.g. 128x256")
+    p.add_argument("--sizes", type=parse_size, nargs="+", default=[(128, 256), (256, 512)], help="HxW, e.g. 128x256")
     p.add_argument("--iters", type=int, default=12)
     p.add_argument("--batch", type=int, default=1)
     p.add_argument("--repeats", type=int, default=7)
@@ -198,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         print(f"--device {args.device}: CUDA is not available here; nothing to benchmark (skipped).")
         return 0
-    _setup(args.threads)
+    set_threads(args.threads)
     device_name = torch.cuda.get_device_name(args.device) if args.device.startswith("cuda") else "cpu"
     print(f"device {device_name}, torch {torch.__version__}, threads {args.threads}, batch {args.batch}, "
           f"iters {args.iters}, median of {args.repeats} interleaved repeats after 1 warm-up, no_grad, test_mode; "
