@@ -445,14 +445,6 @@ class TiledProjection(Projection):
         return hash(self._key())
 
 
-def _put_last(dest: Any, index: Any, values: Any) -> None:
-    """`dest[..., index] = values` (torch: `index_copy_`, several times faster than indexed assignment there)."""
-    if is_torch(dest):
-        dest.index_copy_(-1, index, values)
-    else:
-        dest[..., index] = values
-
-
 def _is_float(a: Any) -> bool:
     return bool(a.dtype.is_floating_point) if is_torch(a) else a.dtype.kind == "f"
 
@@ -463,6 +455,14 @@ def _work_dtype(a: Any) -> Any:
 
         return torch.float32
     return np.float32
+
+
+def _put_last(dest: Any, index: Any, values: Any) -> None:
+    """`dest[..., index] = values` (torch: `index_copy_`, several times faster than indexed assignment there)."""
+    if is_torch(dest):
+        dest.index_copy_(-1, index, values)
+    else:
+        dest[..., index] = values
 
 
 class TiledSamplingGrid(SamplingGrid):
