@@ -18,6 +18,7 @@ nav:
   - PriOr-RAFT: prior-raft.md
   - Flow models: models.md
   - GMA and SKFlow: baselines.md
+  - Planar models on panoramas: planar-on-sphere.md
   - Command line: cli.md
   - Hypothesis strategies: api/strategies.md
   - Performance: performance.md
@@ -39,3 +40,4 @@ markdown_extensions:
   - fenced_code
 exclude_docs: |
   make_figures.py
+  make_planar_figure.py
