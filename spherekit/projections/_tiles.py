@@ -425,12 +425,12 @@ class TiledProjection(Projection):
             if vals is None:
                 vals = xp.zeros(lead + (4, ring.size), dtype=got.dtype) if not is_torch(got) else \
                     got.new_zeros(lead + (4, ring.size))
-            _put_last(vals, _int_const(sel, work), xp.reshape(got, lead + (4, sel.size)))
+            vals[..., _int_const(sel, work)] = xp.reshape(got, lead + (4, sel.size))
         acc = vals[..., 0, :] * ww[0] + vals[..., 1, :] * ww[1] + vals[..., 2, :] * ww[2] + vals[..., 3, :] * ww[3]
         if not floating:
             acc = round_to_dtype(acc, first)
         flat_atlas = atlas.reshape(lead + (N * P * P,))  # a view: writes go to the atlas
-        _put_last(flat_atlas, _int_const(ring, work), acc)
+        flat_atlas[..., _int_const(ring, work)] = acc
         return atlas
 
     # ------------------------------------------------------------------ identity
@@ -455,14 +455,6 @@ def _work_dtype(a: Any) -> Any:
 
         return torch.float32
     return np.float32
-
-
-def _put_last(dest: Any, index: Any, values: Any) -> None:
-    """`dest[..., index] = values` (torch: `index_copy_`, several times faster than indexed assignment there)."""
-    if is_torch(dest):
-        dest.index_copy_(-1, index, values)
-    else:
-        dest[..., index] = values
 
 
 class TiledSamplingGrid(SamplingGrid):
