@@ -19,6 +19,7 @@ nav:
   - Flow models: models.md
   - GMA and SKFlow: baselines.md
   - Ablations: ablations.md
+  - Planar models on panoramas: planar-on-sphere.md
   - Command line: cli.md
   - Hypothesis strategies: api/strategies.md
   - Performance: performance.md
@@ -40,3 +41,4 @@ markdown_extensions:
   - fenced_code
 exclude_docs: |
   make_figures.py
+  make_planar_figure.py
