@@ -1,7 +1,7 @@
 """spherekit: spherical geometry for panoramic (equirectangular) images and optical flow.
 
 The contract for coordinates, rotations, flows, areas and metrics is documented
-in ``docs/conventions.md``. numpy arrays and torch tensors are accepted
+in `docs/conventions.md`. numpy arrays and torch tensors are accepted
 everywhere; results keep the caller's array type, device and dtype.
 
 Subpackages (`spherekit.data`, `spherekit.flow`, `spherekit.strategies`, ...) are

@@ -1,4 +1,4 @@
-"""``python -m spherekit …``: the ``spherekit`` command line (see :mod:`spherekit.cli`)."""
+"""`python -m spherekit …`: the `spherekit` command line (see `spherekit.cli`)."""
 
 from spherekit.cli import main
 

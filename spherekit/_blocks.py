@@ -32,12 +32,12 @@ def _workers() -> int:
 
 
 def run_row_blocks(fn: Any, rows: int, row_elems: int, block_elems: int = _BLOCK_ELEMS) -> None:
-    """Call ``fn(r0, r1)`` over consecutive row blocks covering ``range(rows)``.
+    """Call `fn(r0, r1)` over consecutive row blocks covering `range(rows)`.
 
-    Blocks hold about ``block_elems`` elements so that a chain of in-place numpy
+    Blocks hold about `block_elems` elements so that a chain of in-place numpy
     operations stays in cache (short chains of long numpy calls do better with
     larger blocks: each call hands the GIL over once). With more than one block, the calling thread and
-    ``n - 1`` pool threads (``n`` as many as numba uses) take blocks from a shared
+    `n - 1` pool threads (`n` as many as numba uses) take blocks from a shared
     counter until none are left: one task per thread rather than one per block,
     since waking a pool thread costs tens of microseconds on a busy machine. numpy
     releases the GIL inside its loops, so the blocks run in parallel.

@@ -1,31 +1,31 @@
 """Solid angles and quadrature weights of ERP pixels.
 
-Three per-pixel weightings, each ``(H, W)``:
+Three per-pixel weightings, each `(H, W)`:
 
-* :func:`pixel_area` — the exact solid angle of each pixel cell,
-  ``(2π/W)·(sin φ_top − sin φ_bottom)``; sums to ``4π``. Use it for area
+* [`pixel_area`][spherekit.area.pixel_area] — the exact solid angle of each pixel cell,
+  `(2π/W)·(sin φ_top − sin φ_bottom)`; sums to `4π`. Use it for area
   weighted means and losses: a mean weighted by cell area treats every
   steradian of the sphere alike.
-* :func:`pixel_weights` — the same, normalised to sum to 1 (``pixel_area / 4π``).
-  Up to rounding it equals the official PriOr-Flow ``spherical_mask``
-  (``cos φ_centre / Σ cos φ_centre``), because the cell area is exactly
-  ``(4π/W)·sin(π/2H)·cos φ_centre``.
-* :func:`quadrature_weights` — Fejér's first quadrature rule, whose nodes are
-  exactly the ERP row centres, times ``2π/W`` per column. Use it to
+* [`pixel_weights`][spherekit.area.pixel_weights] — the same, normalised to sum to 1 (`pixel_area / 4π`).
+  Up to rounding it equals the official PriOr-Flow `spherical_mask`
+  (`cos φ_centre / Σ cos φ_centre`), because the cell area is exactly
+  `(4π/W)·sin(π/2H)·cos φ_centre`.
+* [`quadrature_weights`][spherekit.area.quadrature_weights] — Fejér's first quadrature rule, whose nodes are
+  exactly the ERP row centres, times `2π/W` per column. Use it to
   *integrate a smooth function* sampled at pixel centres: it is exact for
-  polynomials in ``z = sin φ`` up to degree ``H − 1`` (times trigonometric
-  polynomials in longitude of degree < ``W``), where cell areas (a midpoint
-  rule) have an ``O(1/H²)`` error. The weights are not all proportional to
+  polynomials in `z = sin φ` up to degree `H − 1` (times trigonometric
+  polynomials in longitude of degree < `W`), where cell areas (a midpoint
+  rule) have an `O(1/H²)` error. The weights are not all proportional to
   the cell areas, so they are *not* the right weights for averaging a
   per-pixel error (they can be slightly oscillatory); use
-  :func:`pixel_area` for that.
+  [`pixel_area`][spherekit.area.pixel_area] for that.
 
-Measured at 512×1024 (float64), for ``∫ z² dΩ = 4π/3``: relative error
-``2e-16`` with :func:`quadrature_weights`, ``3.1e-6`` with :func:`pixel_area`.
+Measured at 512×1024 (float64), for `∫ z² dΩ = 4π/3`: relative error
+`2e-16` with [`quadrature_weights`][spherekit.area.quadrature_weights], `3.1e-6` with [`pixel_area`][spherekit.area.pixel_area].
 
 All functions compute in float64 and return a numpy array, or a tensor of
-``like``'s type and device; ``dtype`` defaults to float64 for numpy and to
-``like``'s floating dtype (float32 for integer tensors) for torch.
+`like`'s type and device; `dtype` defaults to float64 for numpy and to
+`like`'s floating dtype (float32 for integer tensors) for torch.
 """
 
 from __future__ import annotations
@@ -41,10 +41,10 @@ __all__ = ["pixel_area", "pixel_weights", "quadrature_weights", "row_areas"]
 
 
 def _output(rows: Any, H: int, W: int, like: Any, dtype: Any) -> Any:
-    """A fresh ``(H, W)`` array of the requested kind holding ``rows()`` (float64 ``(H,)``) in every column.
+    """A fresh `(H, W)` array of the requested kind holding `rows()` (float64 `(H,)`) in every column.
 
-    The result is allocated before ``rows`` is computed, so a size that does not fit in
-    memory fails at once (``MemoryError``), not after the work.
+    The result is allocated before `rows` is computed, so a size that does not fit in
+    memory fails at once (`MemoryError`), not after the work.
     """
     if like is not None and is_torch(like):
         import torch
@@ -69,10 +69,10 @@ def _output(rows: Any, H: int, W: int, like: Any, dtype: Any) -> Any:
 
 
 def row_areas(H: int, W: int) -> np.ndarray:
-    """Solid angle of one pixel in each row, shape ``(H,)``, float64, north first.
+    """Solid angle of one pixel in each row, shape `(H,)`, float64, north first.
 
-    ``(2π/W)·(sin φ_top − sin φ_bottom) = (4π/W)·sin(π/(2H))·cos φ_centre``; the
-    product form has no cancellation, so ``W · sum`` is ``4π`` to a few ulps.
+    `(2π/W)·(sin φ_top − sin φ_bottom) = (4π/W)·sin(π/(2H))·cos φ_centre`; the
+    product form has no cancellation, so `W · sum` is `4π` to a few ulps.
     """
     H, W = check_size(H, W)
     lat = math.pi / 2 - (np.arange(H, dtype=np.float64) + 0.5) * (math.pi / H)
@@ -80,16 +80,16 @@ def row_areas(H: int, W: int) -> np.ndarray:
 
 
 def pixel_area(H: int, W: int, *, like: Any = None, dtype: Any = None) -> Any:
-    """Exact solid angle (steradians) of every ERP pixel, shape ``(H, W)``; sums to ``4π``.
+    """Exact solid angle (steradians) of every ERP pixel, shape `(H, W)`; sums to `4π`.
 
     Args:
         H: image height.
         W: image width.
-        like: array whose type and device the result takes (numpy when ``None``).
+        like: array whose type and device the result takes (numpy when `None`).
         dtype: floating dtype of the result (computed in float64, then cast).
 
     Returns:
-        ``(H, W)`` solid angles; every row is constant.
+        `(H, W)` solid angles; every row is constant.
 
     Examples:
         >>> a = pixel_area(4, 8)
@@ -101,10 +101,10 @@ def pixel_area(H: int, W: int, *, like: Any = None, dtype: Any = None) -> Any:
 
 
 def pixel_weights(H: int, W: int, *, like: Any = None, dtype: Any = None) -> Any:
-    """Pixel solid angles normalised to sum to 1 (``pixel_area / 4π``), shape ``(H, W)``.
+    """Pixel solid angles normalised to sum to 1 (`pixel_area / 4π`), shape `(H, W)`.
 
-    Equal (to float32 rounding) to the official ``spherical_mask(H, W)`` of
-    PriOr-Flow, which normalises ``cos φ`` at the pixel centres.
+    Equal (to float32 rounding) to the official `spherical_mask(H, W)` of
+    PriOr-Flow, which normalises `cos φ` at the pixel centres.
 
     Examples:
         >>> w = pixel_weights(4, 8)
@@ -116,7 +116,7 @@ def pixel_weights(H: int, W: int, *, like: Any = None, dtype: Any = None) -> Any
 
 
 def _fejer1_nodes_weights(H: int) -> tuple[np.ndarray, np.ndarray]:
-    """Fejér's first rule on ``[−1, 1]``: nodes ``cos θ_k``, ``θ_k = (k + ½)π/H`` (the ERP row colatitudes)."""
+    """Fejér's first rule on `[−1, 1]`: nodes `cos θ_k`, `θ_k = (k + ½)π/H` (the ERP row colatitudes)."""
     theta = (np.arange(H, dtype=np.float64) + 0.5) * (math.pi / H)
     j = np.arange(1, H // 2 + 1, dtype=np.float64)
     coef = 2.0 / (4.0 * j * j - 1.0)
@@ -129,21 +129,21 @@ def _fejer1_nodes_weights(H: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def quadrature_weights(H: int, W: int, *, like: Any = None, dtype: Any = None) -> Any:
-    """Quadrature weights at the ERP pixel centres (Fejér's first rule in ``z``, ``2π/W`` per column).
+    """Quadrature weights at the ERP pixel centres (Fejér's first rule in `z`, `2π/W` per column).
 
-    ``Σ w · f(pixel centres) ≈ ∫ f dΩ``, exactly for ``f`` a polynomial in
-    ``z = sin φ`` of degree ``≤ H − 1`` times a trigonometric polynomial in
-    longitude of degree ``< W``. The weights sum to ``4π``. For averaging
-    per-pixel errors prefer :func:`pixel_area` (see the module docstring).
+    `Σ w · f(pixel centres) ≈ ∫ f dΩ`, exactly for `f` a polynomial in
+    `z = sin φ` of degree `≤ H − 1` times a trigonometric polynomial in
+    longitude of degree `< W`. The weights sum to `4π`. For averaging
+    per-pixel errors prefer [`pixel_area`][spherekit.area.pixel_area] (see the module docstring).
 
     Args:
         H: image height (number of Fejér nodes).
         W: image width.
-        like: array whose type and device the result takes (numpy when ``None``).
+        like: array whose type and device the result takes (numpy when `None`).
         dtype: floating dtype of the result (computed in float64, then cast).
 
     Returns:
-        ``(H, W)`` weights.
+        `(H, W)` weights.
 
     Examples:
         >>> from spherekit.coords import erp_rays

@@ -1,13 +1,14 @@
 """ERP pixel ⇄ longitude/latitude ⇄ unit-vector (ray) maps.
 
-Convention (``shared/CONVENTIONS.md``):
-    Continuous pixel coordinates ``(x, y)`` put the centre of pixel
-    ``(column m, row n)`` at ``(m, n)``; row 0 is the top (north).
+Convention (`docs/conventions.md`):
 
-    * longitude ``θ = 2π (x + 0.5) / W − π``  (``θ ∈ [−π, π)`` over the image),
-    * latitude  ``φ = π/2 − π (y + 0.5) / H`` (``+π/2`` = north),
-    * ray ``d = (cos φ cos θ, cos φ sin θ, sin φ)``: the image centre looks
-      along ``+x``, ``z`` is up.
+Continuous pixel coordinates `(x, y)` put the centre of pixel
+`(column m, row n)` at `(m, n)`; row 0 is the top (north).
+
+* longitude `θ = 2π (x + 0.5) / W − π`  (`θ ∈ [−π, π)` over the image),
+* latitude  `φ = π/2 − π (y + 0.5) / H` (`+π/2` = north),
+* ray `d = (cos φ cos θ, cos φ sin θ, sin φ)`: the image centre looks
+  along `+x`, `z` is up.
 
 Every function accepts numpy arrays or torch tensors of any batch shape and
 returns the caller's array type, device and floating dtype (integer input
@@ -54,13 +55,13 @@ def pixel_to_lonlat(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
 
     Args:
         x: column coordinates, any shape (pixel centres at integers).
-        y: row coordinates, same shape as ``x`` (or broadcastable).
+        y: row coordinates, same shape as `x` (or broadcastable).
         H: image height in pixels.
         W: image width in pixels.
 
     Returns:
-        ``(lon, lat)``: ``lon = 2π(x + 0.5)/W − π``, ``lat = π/2 − π(y + 0.5)/H``.
-        Coordinates outside the image give longitudes outside ``[−π, π)`` (no wrap).
+        `(lon, lat)`: `lon = 2π(x + 0.5)/W − π`, `lat = π/2 − π(y + 0.5)/H`.
+        Coordinates outside the image give longitudes outside `[−π, π)` (no wrap).
 
     Examples:
         >>> import numpy as np
@@ -76,10 +77,10 @@ def pixel_to_lonlat(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
 
 
 def lonlat_to_pixel(lon: Any, lat: Any, H: int, W: int) -> tuple[Any, Any]:
-    """Longitude/latitude (radians) → continuous ERP pixel coordinates (inverse of :func:`pixel_to_lonlat`).
+    """Longitude/latitude (radians) → continuous ERP pixel coordinates (inverse of [`pixel_to_lonlat`][spherekit.coords.pixel_to_lonlat]).
 
-    ``x = W(θ + π)/(2π) − 0.5`` and ``y = H(π/2 − φ)/π − 0.5``; no wrapping is applied
-    (use :func:`wrap_x` for the canonical column range ``[−0.5, W − 0.5)``).
+    `x = W(θ + π)/(2π) − 0.5` and `y = H(π/2 − φ)/π − 0.5`; no wrapping is applied
+    (use [`wrap_x`][spherekit.coords.wrap_x] for the canonical column range `[−0.5, W − 0.5)`).
     """
     H, W = check_size(H, W)
     xp, lon, lat = _pair(lon, lat, ("lon", "lat"))
@@ -89,7 +90,7 @@ def lonlat_to_pixel(lon: Any, lat: Any, H: int, W: int) -> tuple[Any, Any]:
 
 
 def wrap_x(x: Any, W: int) -> Any:
-    """Wrap column coordinates into the canonical range ``[−0.5, W − 0.5)`` (period ``W``)."""
+    """Wrap column coordinates into the canonical range `[−0.5, W − 0.5)` (period `W`)."""
     check_array(x, "x", kinds=REAL)
     _, W = check_size(1, W)
     xp = array_namespace(x)
@@ -100,17 +101,17 @@ def wrap_x(x: Any, W: int) -> Any:
 
 
 def lonlat_to_ray(lon: Any, lat: Any) -> Any:
-    """Longitude/latitude (radians) → unit vectors ``(..., 3)``: ``(cos φ cos θ, cos φ sin θ, sin φ)``."""
+    """Longitude/latitude (radians) → unit vectors `(..., 3)`: `(cos φ cos θ, cos φ sin θ, sin φ)`."""
     xp, lon, lat = _pair(lon, lat, ("lon", "lat"))
     c = xp.cos(lat)
     return xp.stack([c * xp.cos(lon), c * xp.sin(lon), xp.sin(lat)], axis=-1)
 
 
 def ray_to_lonlat(ray: Any) -> tuple[Any, Any]:
-    """Rays ``(..., 3)`` (any non-zero length) → ``(lon, lat)`` in radians.
+    """Rays `(..., 3)` (any non-zero length) → `(lon, lat)` in radians.
 
-    ``lon = atan2(y, x) ∈ [−π, π]`` and ``lat = atan2(z, hypot(x, y))``, which is
-    accurate at the poles (``asin`` loses half the digits there).
+    `lon = atan2(y, x) ∈ [−π, π]` and `lat = atan2(z, hypot(x, y))`, which is
+    accurate at the poles (`asin` loses half the digits there).
     """
     check_array(ray, "ray", last_dims=(3,), kinds=REAL)
     xp = array_namespace(ray)
@@ -122,7 +123,7 @@ def ray_to_lonlat(ray: Any) -> tuple[Any, Any]:
 
 
 def pixel_to_ray(x: Any, y: Any, H: int, W: int) -> Any:
-    """Continuous ERP pixel coordinates → unit rays ``(..., 3)``.
+    """Continuous ERP pixel coordinates → unit rays `(..., 3)`.
 
     Examples:
         >>> import numpy as np
@@ -135,9 +136,9 @@ def pixel_to_ray(x: Any, y: Any, H: int, W: int) -> Any:
 
 
 def ray_to_pixel(ray: Any, H: int, W: int) -> tuple[Any, Any]:
-    """Rays ``(..., 3)`` → ERP pixel coordinates ``(x, y)``.
+    """Rays `(..., 3)` → ERP pixel coordinates `(x, y)`.
 
-    ``x`` is canonical, in ``[−0.5, W − 0.5)``; ``y ∈ [−0.5, H − 0.5]``.
+    `x` is canonical, in `[−0.5, W − 0.5)`; `y ∈ [−0.5, H − 0.5]`.
     """
     H, W = check_size(H, W)
     lon, lat = ray_to_lonlat(ray)
@@ -149,7 +150,7 @@ def ray_to_pixel(ray: Any, H: int, W: int) -> tuple[Any, Any]:
 
 
 def column_longitudes(W: int, *, like: Any = None, dtype: Any = None) -> Any:
-    """Longitudes of the ``W`` column centres, shape ``(W,)`` (numpy unless ``like`` is a tensor)."""
+    """Longitudes of the `W` column centres, shape `(W,)` (numpy unless `like` is a tensor)."""
     _, W = check_size(1, W)
     xp, dtype = _space(like, dtype)
     m = _arange(xp, W, dtype, like)
@@ -157,7 +158,7 @@ def column_longitudes(W: int, *, like: Any = None, dtype: Any = None) -> Any:
 
 
 def row_latitudes(H: int, *, like: Any = None, dtype: Any = None) -> Any:
-    """Latitudes of the ``H`` row centres, shape ``(H,)``, north first."""
+    """Latitudes of the `H` row centres, shape `(H,)`, north first."""
     H, _ = check_size(H, 1)
     xp, dtype = _space(like, dtype)
     n = _arange(xp, H, dtype, like)
@@ -165,12 +166,12 @@ def row_latitudes(H: int, *, like: Any = None, dtype: Any = None) -> Any:
 
 
 def pixel_grid(H: int, W: int, *, like: Any = None, dtype: Any = None) -> tuple[Any, Any]:
-    """Pixel-centre coordinates ``(x, y)``, each ``(H, W)``: ``x[n, m] = m``, ``y[n, m] = n``.
+    """Pixel-centre coordinates `(x, y)`, each `(H, W)`: `x[n, m] = m`, `y[n, m] = n`.
 
     Args:
         H: image height.
         W: image width.
-        like: an array whose type and device the result takes (numpy if ``None``).
+        like: an array whose type and device the result takes (numpy if `None`).
         dtype: floating dtype (default: float64 for numpy, float32 for torch).
     """
     H, W = check_size(H, W)
@@ -181,7 +182,7 @@ def pixel_grid(H: int, W: int, *, like: Any = None, dtype: Any = None) -> tuple[
 
 
 def erp_rays(H: int, W: int, *, like: Any = None, dtype: Any = None) -> Any:
-    """Unit rays of every ERP pixel centre, shape ``(H, W, 3)``, built separably (no per-pixel trig)."""
+    """Unit rays of every ERP pixel centre, shape `(H, W, 3)`, built separably (no per-pixel trig)."""
     lon = column_longitudes(W, like=like, dtype=dtype)
     lat = row_latitudes(H, like=like, dtype=dtype)
     xp = array_namespace(lon)

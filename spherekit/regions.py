@@ -1,21 +1,21 @@
 """Region masks of the ERP image: equator / poles / centre, and latitude bands.
 
-The PriOr-Flow tables split every image into "Equator" (``|φ| ≤ 45°``) and
-"Poles" (``|φ| > 45°``), and also report a "Center" region: the pixels that
-are the *poles of the orthogonal view*, i.e. whose ray ``d`` satisfies
-``|d_y| > sin 45°`` (two caps on the equator, centred on columns ``W/4`` and
-``3W/4``), where the orthogonal branch is expected to struggle.
+The PriOr-Flow tables split every image into "Equator" (`|φ| ≤ 45°`) and
+"Poles" (`|φ| > 45°`), and also report a "Center" region: the pixels that
+are the *poles of the orthogonal view*, i.e. whose ray `d` satisfies
+`|d_y| > sin 45°` (two caps on the equator, centred on columns `W/4` and
+`3W/4`), where the orthogonal branch is expected to struggle.
 
-``rounding="center"`` (default) decides each pixel by the latitude of its
+`rounding="center"` (default) decides each pixel by the latitude of its
 centre (and the "center" mask by the ray of its centre): the masks are
-symmetric and exact. ``rounding="official"`` reproduces
-``polemask.generate_polemask`` of the official code bit for bit: the equator
-is the rows ``[round(n(+45°)), round(n(−45°)))`` with ``np.round`` (half to
-even) of the fractional row ``n(φ) = (½ − φ/π)·H − ½``, which makes the polar
-bands asymmetric for ``H = 4k`` with ``k`` odd (``H = 12``: 2 rows at the top,
+symmetric and exact. `rounding="official"` reproduces
+`polemask.generate_polemask` of the official code bit for bit: the equator
+is the rows `[round(n(+45°)), round(n(−45°)))` with `np.round` (half to
+even) of the fractional row `n(φ) = (½ − φ/π)·H − ½`, which makes the polar
+bands asymmetric for `H = 4k` with `k` odd (`H = 12`: 2 rows at the top,
 4 at the bottom); its "center" mask is the pole mask rotated into the
 orthogonal view with bilinear sampling and thresholded at 0.5 (as the
-official code does). For ``H ≡ 0 (mod 8)`` — 32, 64, 512, 1024 — both
+official code does). For `H ≡ 0 (mod 8)` — 32, 64, 512, 1024 — both
 roundings give the same equator/poles masks, and at 32×64 both "center"
 masks equal the official fixture.
 """
@@ -32,7 +32,7 @@ from ._array import REAL, REAL_OR_BOOL, check_array, check_number, check_size, i
 
 __all__ = ["REGIONS", "band_means", "latitude_bands", "official_equator_rows", "region_masks"]
 
-#: Names of the masks returned by :func:`region_masks`.
+#: Names of the masks returned by `region_masks`.
 REGIONS = ("all", "equator", "poles", "center")
 
 
@@ -56,7 +56,7 @@ def _check_polar(polar_lat_deg: Any) -> float:
 
 
 def official_equator_rows(H: int, polar_lat_deg: float = 45.0) -> tuple[int, int]:
-    """Equator rows ``[start, stop)`` as the official ``generate_polemask`` rounds them (``np.round``)."""
+    """Equator rows `[start, stop)` as the official `generate_polemask` rounds them (`np.round`)."""
     H, _ = check_size(H, 1)
     max_phi = math.radians(_check_polar(polar_lat_deg))
 
@@ -69,19 +69,19 @@ def official_equator_rows(H: int, polar_lat_deg: float = 45.0) -> tuple[int, int
 def region_masks(
     H: int, W: int, polar_lat_deg: float = 45.0, *, rounding: str = "center", like: Any = None
 ) -> dict[str, Any]:
-    """Boolean region masks ``"all"``, ``"equator"``, ``"poles"``, ``"center"``, each ``(H, W)``.
+    """Boolean region masks `"all"`, `"equator"`, `"poles"`, `"center"`, each `(H, W)`.
 
     Args:
         H: image height.
         W: image width.
-        polar_lat_deg: latitude (degrees, in ``(0, 90)``) beyond which a pixel is polar.
-        rounding: ``"center"`` (by pixel-centre latitude / ray) or ``"official"``
-            (the official ``generate_polemask`` row rounding and its rotated
+        polar_lat_deg: latitude (degrees, in `(0, 90)`) beyond which a pixel is polar.
+        rounding: `"center"` (by pixel-centre latitude / ray) or `"official"`
+            (the official `generate_polemask` row rounding and its rotated
             "Center" mask; see the module docstring).
-        like: array whose type and device the masks take (numpy when ``None``).
+        like: array whose type and device the masks take (numpy when `None`).
 
     Returns:
-        dict of boolean masks; ``"equator"`` and ``"poles"`` partition the image.
+        dict of boolean masks; `"equator"` and `"poles"` partition the image.
 
     Examples:
         >>> m = region_masks(8, 16)
@@ -122,21 +122,21 @@ def latitude_bands(
 ) -> tuple[Any, np.ndarray]:
     """Masks of latitude bands for error-vs-latitude curves.
 
-    Pixel ``(m, n)`` belongs to band ``i`` when ``edges[i] ≤ φ_centre < edges[i+1]``
-    (the last band also includes ``+90°``). Give either ``n_bands`` (equal
-    bands from −90° to +90°) or explicit ascending ``edges_deg``; pixels
-    outside ``[edges[0], edges[-1]]`` belong to no band.
+    Pixel `(m, n)` belongs to band `i` when `edges[i] ≤ φ_centre < edges[i+1]`
+    (the last band also includes `+90°`). Give either `n_bands` (equal
+    bands from −90° to +90°) or explicit ascending `edges_deg`; pixels
+    outside `[edges[0], edges[-1]]` belong to no band.
 
     Args:
         H: image height.
         W: image width.
         n_bands: number of equal-width bands.
-        edges_deg: ascending band edges in degrees (``len ≥ 2``), instead of ``n_bands``.
-        like: array whose type and device the masks take (numpy when ``None``).
+        edges_deg: ascending band edges in degrees (`len ≥ 2`), instead of `n_bands`.
+        like: array whose type and device the masks take (numpy when `None`).
 
     Returns:
-        ``(masks, edges)``: boolean ``(n, H, W)`` masks, south band first, and the
-        float64 edges in degrees, shape ``(n + 1,)``.
+        `(masks, edges)`: boolean `(n, H, W)` masks, south band first, and the
+        float64 edges in degrees, shape `(n + 1,)`.
 
     Examples:
         >>> masks, edges = latitude_bands(6, 12, 3)
@@ -168,17 +168,17 @@ def latitude_bands(
 
 
 def band_means(error: Any, masks: Any, *, weights: Any = None) -> np.ndarray:
-    """Mean of a per-pixel error map in each band (``nan`` for an empty band).
+    """Mean of a per-pixel error map in each band (`nan` for an empty band).
 
     Args:
-        error: ``(..., H, W)`` per-pixel errors (numpy or torch); leading
+        error: `(..., H, W)` per-pixel errors (numpy or torch); leading
             dimensions (images) are pooled.
-        masks: ``(n, H, W)`` boolean band masks (:func:`latitude_bands`).
-        weights: optional ``(H, W)`` or ``(..., H, W)`` pixel weights (e.g.
-            :func:`spherekit.area.pixel_area` for area-weighted means).
+        masks: `(n, H, W)` boolean band masks ([`latitude_bands`][spherekit.regions.latitude_bands]).
+        weights: optional `(H, W)` or `(..., H, W)` pixel weights (e.g.
+            [`spherekit.area.pixel_area`][spherekit.area.pixel_area] for area-weighted means).
 
     Returns:
-        float64 numpy array ``(n,)``.
+        float64 numpy array `(n,)`.
 
     Examples:
         >>> import numpy as np

@@ -1,12 +1,12 @@
 """Rotation matrices: constructors, converters, validation and the PriOr orthogonal rotation.
 
-All functions broadcast over leading ``(...)`` dimensions and accept numpy
+All functions broadcast over leading `(...)` dimensions and accept numpy
 arrays or torch tensors (torch keeps device and autograd). Rotations are
-``(..., 3, 3)`` matrices acting on column vectors: ``v' = R @ v``.
+`(..., 3, 3)` matrices acting on column vectors: `v' = R @ v`.
 
-Composition in words: ``R1 @ R2`` applies ``R2`` to a vector first, then ``R1``.
-For rotated ERP views (see :func:`spherekit.rotate_erp`) rotating by ``R1`` and
-then by ``R2`` equals rotating once by ``R1 @ R2``.
+Composition in words: `R1 @ R2` applies `R2` to a vector first, then `R1`.
+For rotated ERP views (see [`spherekit.rotate_erp`][spherekit.views.rotate_erp]) rotating by `R1` and
+then by `R2` equals rotating once by `R1 @ R2`.
 """
 
 from __future__ import annotations
@@ -35,8 +35,8 @@ __all__ = [
     "check_rotation",
 ]
 
-#: The PriOr-Flow orthogonal-view rotation ``R_o = R_x(−90°)`` (float64).
-#: ``orthogonal_view(I) = rotate_erp(I, R_ORTHO)``: output ray ``d`` shows ``R_o d = (x, z, −y)``.
+#: The PriOr-Flow orthogonal-view rotation `R_o = R_x(−90°)` (float64).
+#: `orthogonal_view(I) = rotate_erp(I, R_ORTHO)`: output ray `d` shows `R_o d = (x, z, −y)`.
 R_ORTHO: np.ndarray = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 R_ORTHO.setflags(write=False)
 
@@ -63,20 +63,20 @@ def _axis_rotation(angle: Any, axis: int) -> Any:
 
 
 def rotation_x(angle: Any) -> Any:
-    """``R_x(α) = [[1,0,0],[0,cos α,−sin α],[0,sin α,cos α]]``, angle in radians, shape ``(..., 3, 3)``."""
+    """`R_x(α) = [[1,0,0],[0,cos α,−sin α],[0,sin α,cos α]]`, angle in radians, shape `(..., 3, 3)`."""
     return _axis_rotation(angle, 0)
 
 
 def rotation_y(angle: Any) -> Any:
-    """``R_y(α) = [[cos α,0,sin α],[0,1,0],[−sin α,0,cos α]]``, angle in radians."""
+    """`R_y(α) = [[cos α,0,sin α],[0,1,0],[−sin α,0,cos α]]`, angle in radians."""
     return _axis_rotation(angle, 1)
 
 
 def rotation_z(angle: Any) -> Any:
-    """``R_z(α) = [[cos α,−sin α,0],[sin α,cos α,0],[0,0,1]]``, angle in radians.
+    """`R_z(α) = [[cos α,−sin α,0],[sin α,cos α,0],[0,0,1]]`, angle in radians.
 
-    For ERP views a rotation about ``z`` by ``α`` is a pure horizontal shift:
-    ``rotate_erp(I, rotation_z(α))`` shows, at longitude ``θ``, what ``I`` shows at ``θ + α``.
+    For ERP views a rotation about `z` by `α` is a pure horizontal shift:
+    `rotate_erp(I, rotation_z(α))` shows, at longitude `θ`, what `I` shows at `θ + α`.
     """
     return _axis_rotation(angle, 2)
 
@@ -97,7 +97,7 @@ def _eye_like(xp: Any, like: Any) -> Any:
 
 
 def axis_angle_to_matrix(rotvec: Any) -> Any:
-    """Rotation vectors (axis × angle in radians) ``(..., 3)`` → matrices ``(..., 3, 3)`` (Rodrigues).
+    """Rotation vectors (axis × angle in radians) `(..., 3)` → matrices `(..., 3, 3)` (Rodrigues).
 
     Accurate and differentiable at zero angle (series expansion below 1e-4 rad).
 
@@ -120,7 +120,7 @@ def axis_angle_to_matrix(rotvec: Any) -> Any:
 
 
 def matrix_to_axis_angle(R: Any) -> Any:
-    """Rotation matrices ``(..., 3, 3)`` → rotation vectors ``(..., 3)`` with angle in ``[0, π]``."""
+    """Rotation matrices `(..., 3, 3)` → rotation vectors `(..., 3)` with angle in `[0, π]`."""
     return _quat_to_rotvec(matrix_to_quaternion(R))
 
 
@@ -139,16 +139,16 @@ _AXIS_FUNCS = {"x": rotation_x, "y": rotation_y, "z": rotation_z}
 
 
 def euler_to_matrix(angles: Any, axes: str, *, frame: str, degrees: bool = False) -> Any:
-    """Euler angles ``(..., 3)`` → rotation matrices ``(..., 3, 3)``.
+    """Euler angles `(..., 3)` → rotation matrices `(..., 3, 3)`.
 
     Args:
-        angles: the three angles, in the order of ``axes``.
-        axes: three lower-case letters from ``"xyz"``, e.g. ``"zyx"`` (scipy's sign rule; for a
-            camera's yaw, pitch and roll use :func:`yaw_pitch_roll_to_matrix`).
-        frame: ``"extrinsic"`` — rotate about the fixed world axes, the first
-            letter first: ``R = R_{a3}(γ) R_{a2}(β) R_{a1}(α)``; or ``"intrinsic"`` —
+        angles: the three angles, in the order of `axes`.
+        axes: three lower-case letters from `"xyz"`, e.g. `"zyx"` (scipy's sign rule; for a
+            camera's yaw, pitch and roll use [`yaw_pitch_roll_to_matrix`][spherekit.rotations.yaw_pitch_roll_to_matrix]).
+        frame: `"extrinsic"` — rotate about the fixed world axes, the first
+            letter first: `R = R_{a3}(γ) R_{a2}(β) R_{a1}(α)`; or `"intrinsic"` —
             rotate about the moving body axes, the first letter first:
-            ``R = R_{a1}(α) R_{a2}(β) R_{a3}(γ)``. There is no default, on purpose.
+            `R = R_{a1}(α) R_{a2}(β) R_{a3}(γ)`. There is no default, on purpose.
         degrees: angles are in degrees.
 
     Examples:
@@ -174,10 +174,10 @@ def euler_to_matrix(angles: Any, axes: str, *, frame: str, degrees: bool = False
 
 
 def quaternion_to_matrix(q: Any, *, scalar_first: bool = True) -> Any:
-    """Quaternions ``(..., 4)`` → rotation matrices ``(..., 3, 3)``.
+    """Quaternions `(..., 4)` → rotation matrices `(..., 3, 3)`.
 
     Args:
-        q: quaternions, ``(w, x, y, z)`` if ``scalar_first`` else ``(x, y, z, w)``
+        q: quaternions, `(w, x, y, z)` if `scalar_first` else `(x, y, z, w)`
             (scipy's order). Normalised internally; zero quaternions raise.
     """
     check_array(q, "q", last_dims=(4,), kinds=REAL)
@@ -199,7 +199,7 @@ def quaternion_to_matrix(q: Any, *, scalar_first: bool = True) -> Any:
 
 
 def matrix_to_quaternion(R: Any, *, scalar_first: bool = True) -> Any:
-    """Rotation matrices ``(..., 3, 3)`` → unit quaternions ``(..., 4)`` with ``w ≥ 0``.
+    """Rotation matrices `(..., 3, 3)` → unit quaternions `(..., 4)` with `w ≥ 0`.
 
     Uses the numerically stable branch (largest diagonal term) for every element.
     """
@@ -236,7 +236,7 @@ def _arange_like(xp: Any, n: int, like: Any) -> Any:
 
 
 def from_scipy(rotation: Any) -> np.ndarray:
-    """A ``scipy.spatial.transform.Rotation`` → float64 matrices ``(3, 3)`` or ``(N, 3, 3)``."""
+    """A `scipy.spatial.transform.Rotation` → float64 matrices `(3, 3)` or `(N, 3, 3)`."""
     from scipy.spatial.transform import Rotation
 
     if not isinstance(rotation, Rotation):
@@ -245,7 +245,7 @@ def from_scipy(rotation: Any) -> np.ndarray:
 
 
 def to_scipy(R: Any) -> Any:
-    """Rotation matrices ``(3, 3)`` or ``(N, 3, 3)`` (numpy or torch) → ``scipy.spatial.transform.Rotation``."""
+    """Rotation matrices `(3, 3)` or `(N, 3, 3)` (numpy or torch) → `scipy.spatial.transform.Rotation`."""
     from scipy.spatial.transform import Rotation
 
     R = check_rotation(R)
@@ -260,12 +260,12 @@ def to_scipy(R: Any) -> Any:
 def random_rotation(
     n: int | None = None, *, max_angle: float | None = None, seed: int | np.random.Generator | None = None
 ) -> np.ndarray:
-    """Random rotations (float64 numpy): uniform on SO(3), or with angle uniform in ``[0, max_angle]``.
+    """Random rotations (float64 numpy): uniform on SO(3), or with angle uniform in `[0, max_angle]`.
 
     Args:
-        n: number of rotations (``None`` → one ``(3, 3)`` matrix, else ``(n, 3, 3)``).
-        max_angle: if given (radians), a uniformly random axis and an angle uniform in ``[0, max_angle]``.
-        seed: seed or ``numpy.random.Generator``.
+        n: number of rotations (`None` → one `(3, 3)` matrix, else `(n, 3, 3)`).
+        max_angle: if given (radians), a uniformly random axis and an angle uniform in `[0, max_angle]`.
+        seed: seed or `numpy.random.Generator`.
     """
     k = 1 if n is None else check_number(n, "n", integer=True, minimum=0)
     if max_angle is not None:
@@ -283,7 +283,7 @@ def random_rotation(
 
 
 def rotation_angle(R: Any) -> Any:
-    """Rotation angle in radians (``[0, π]``) of ``(..., 3, 3)`` matrices, accurate for tiny angles."""
+    """Rotation angle in radians (`[0, π]`) of `(..., 3, 3)` matrices, accurate for tiny angles."""
     check_array(R, "R", last_dims=(3, 3), kinds=REAL)
     xp = array_namespace(R)
     q = matrix_to_quaternion(R)
@@ -295,11 +295,11 @@ def check_rotation(R: Any, name: str = "R", *, batch: bool = True, atol: float |
     """Validate rotation matrices and return them as a floating array.
 
     Args:
-        R: ``(3, 3)`` or ``(B, 3, 3)`` (``(..., 3, 3)`` if ``batch``), numpy/torch/nested lists;
-            an empty batch ``(0, 3, 3)`` is returned as is.
+        R: `(3, 3)` or `(B, 3, 3)` (`(..., 3, 3)` if `batch`), numpy/torch/nested lists;
+            an empty batch `(0, 3, 3)` is returned as is.
         name: argument name for messages.
         batch: allow leading batch dimensions.
-        atol: tolerance (a finite number ``>= 0``) on ``‖RᵀR − I‖_max`` and ``|det R − 1|``.
+        atol: tolerance (a finite number `>= 0`) on `‖RᵀR − I‖_max` and `|det R − 1|`.
             Default: 1e-4 for float32 entries and 1e-8 for float64 ones; a float64 matrix whose
             entries are all float32 values (a float32 rotation cast up) gets the float32 tolerance.
 
@@ -336,7 +336,7 @@ def check_rotation(R: Any, name: str = "R", *, batch: bool = True, atol: float |
 
 
 def _float32_entries(xp: Any, R: Any) -> bool:
-    """True when every entry of the float64 matrices ``R`` is a float32 value (a float32 matrix cast up)."""
+    """True when every entry of the float64 matrices `R` is a float32 value (a float32 matrix cast up)."""
     return bool(xp.all(xp.astype(xp.astype(R, xp.float32), R.dtype) == R))
 
 

@@ -9,8 +9,8 @@ Examples:
     ...     assert abs(np.linalg.norm(R @ d) - 1) < 1e-12
     >>> test_rotation_keeps_length()
 
-Everything is float64 numpy; convert with ``torch.from_numpy`` for torch code.
-Needs ``hypothesis`` (``pip install 'spherekit[test]'``).
+Everything is float64 numpy; convert with `torch.from_numpy` for torch code.
+Needs `hypothesis` (`pip install 'spherekit[test]'`).
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ _finite = dict(allow_nan=False, allow_infinity=False)
 
 @st.composite
 def unit_vectors(draw: Any, *, min_abs_z: float = 0.0, max_abs_z: float = 1.0) -> np.ndarray:
-    """Unit vectors ``(3,)``, optionally restricted by ``|z|`` (e.g. ``max_abs_z=0.99`` avoids the poles)."""
+    """Unit vectors `(3,)`, optionally restricted by `|z|` (e.g. `max_abs_z=0.99` avoids the poles)."""
     while True:
         v = np.array([draw(st.floats(-1.0, 1.0, **_finite)) for _ in range(3)])
         n = np.linalg.norm(v)
@@ -65,7 +65,7 @@ def unit_vectors(draw: Any, *, min_abs_z: float = 0.0, max_abs_z: float = 1.0) -
 
 @st.composite
 def rotations(draw: Any, *, max_angle: float | None = None) -> np.ndarray:
-    """Rotation matrices ``(3, 3)`` float64: uniform-ish over SO(3), or with angle ≤ ``max_angle`` (radians)."""
+    """Rotation matrices `(3, 3)` float64: uniform-ish over SO(3), or with angle ≤ `max_angle` (radians)."""
     if max_angle is None:
         q = np.array([draw(st.floats(-1.0, 1.0, **_finite)) for _ in range(4)])
         if np.linalg.norm(q) < 1e-3:
@@ -77,12 +77,12 @@ def rotations(draw: Any, *, max_angle: float | None = None) -> np.ndarray:
 
 
 def small_rotations(max_deg: float = 10.0) -> st.SearchStrategy[np.ndarray]:
-    """Rotations by at most ``max_deg`` degrees (typical camera motion between frames)."""
+    """Rotations by at most `max_deg` degrees (typical camera motion between frames)."""
     return rotations(max_angle=np.radians(max_deg))
 
 
 def erp_sizes(min_height: int = 4, max_height: int = 64, *, ratio: int | None = 2) -> st.SearchStrategy[tuple[int, int]]:
-    """ERP sizes ``(H, W)``: ``W = ratio · H`` (default 2), or any even ``W`` if ``ratio`` is None."""
+    """ERP sizes `(H, W)`: `W = ratio · H` (default 2), or any even `W` if `ratio` is None."""
     if ratio is not None:
         return st.integers(min_height, max_height).map(lambda h: (h, ratio * h))
     return st.tuples(st.integers(min_height, max_height), st.integers(min_height // 2 or 1, max_height).map(lambda k: 2 * k))
@@ -90,7 +90,7 @@ def erp_sizes(min_height: int = 4, max_height: int = 64, *, ratio: int | None = 
 
 @st.composite
 def pixel_positions(draw: Any, H: int, W: int, *, margin: float = 0.0) -> tuple[float, float]:
-    """A continuous pixel position ``(x, y)`` with ``x ∈ [−0.5, W − 0.5)`` and ``y`` at least ``margin`` inside the poles."""
+    """A continuous pixel position `(x, y)` with `x ∈ [−0.5, W − 0.5)` and `y` at least `margin` inside the poles."""
     x = draw(st.floats(-0.5, W - 0.5, exclude_max=True, **_finite))
     y = draw(st.floats(-0.5 + margin, H - 0.5 - margin, **_finite))
     return x, y
@@ -98,10 +98,10 @@ def pixel_positions(draw: Any, H: int, W: int, *, margin: float = 0.0) -> tuple[
 
 @dataclass(frozen=True)
 class SphericalPolynomial:
-    """A smooth function on the sphere: ``f(d) = c + a·d + dᵀ B d`` per channel.
+    """A smooth function on the sphere: `f(d) = c + a·d + dᵀ B d` per channel.
 
     Attributes:
-        c: ``(C,)`` constants; ``a``: ``(C, 3)``; ``B``: ``(C, 3, 3)`` symmetric.
+        c: `(C,)` constants; `a`: `(C, 3)`; `B`: `(C, 3, 3)` symmetric.
     """
 
     c: np.ndarray
@@ -113,27 +113,27 @@ class SphericalPolynomial:
         return int(self.c.shape[0])
 
     def __call__(self, rays: np.ndarray) -> np.ndarray:
-        """Values at rays ``(..., 3)`` → ``(C, ...)``."""
+        """Values at rays `(..., 3)` → `(C, ...)`."""
         lin = np.einsum("ck,...k->c...", self.a, rays)
         quad = np.einsum("...i,cij,...j->c...", rays, self.B, rays)
         return self.c.reshape((-1,) + (1,) * (rays.ndim - 1)) + lin + quad
 
     def image(self, H: int, W: int) -> np.ndarray:
-        """The function sampled at ERP pixel centres, ``(C, H, W)`` float64."""
+        """The function sampled at ERP pixel centres, `(C, H, W)` float64."""
         return self(erp_rays(H, W))
 
     def at_pixels(self, x: np.ndarray, y: np.ndarray, H: int, W: int) -> np.ndarray:
-        """The function at continuous ERP pixel positions, ``(C, *x.shape)``."""
+        """The function at continuous ERP pixel positions, `(C, *x.shape)`."""
         return self(pixel_to_ray(x, y, H, W))
 
     def gradient_bound(self) -> float:
-        """An upper bound of ``|∇f|`` on the sphere (per radian), used for error budgets."""
+        """An upper bound of `|∇f|` on the sphere (per radian), used for error budgets."""
         return float(np.max(np.linalg.norm(self.a, axis=-1) + 2 * np.linalg.norm(self.B, ord=2, axis=(-2, -1))))
 
 
 @st.composite
 def spherical_polynomials(draw: Any, channels: int = 1, *, scale: float = 1.0) -> SphericalPolynomial:
-    """Random :class:`SphericalPolynomial` with coefficients in ``[−scale, scale]``."""
+    """Random [`SphericalPolynomial`][spherekit.strategies.SphericalPolynomial] with coefficients in `[−scale, scale]`."""
     f = st.floats(-scale, scale, **_finite)
     c = np.array([draw(f) for _ in range(channels)])
     a = np.array([[draw(f) for _ in range(3)] for _ in range(channels)])
@@ -143,5 +143,5 @@ def spherical_polynomials(draw: Any, channels: int = 1, *, scale: float = 1.0) -
 
 @st.composite
 def smooth_images(draw: Any, H: int, W: int, channels: int = 3) -> np.ndarray:
-    """Smooth ERP images ``(C, H, W)`` float64: a random :class:`SphericalPolynomial` at pixel centres."""
+    """Smooth ERP images `(C, H, W)` float64: a random [`SphericalPolynomial`][spherekit.strategies.SphericalPolynomial] at pixel centres."""
     return draw(spherical_polynomials(channels)).image(H, W)

@@ -1,10 +1,10 @@
-"""Rotated ERP views: ``rotate_erp``, the PriOr orthogonal/primitive views and their cached grids.
+"""Rotated ERP views: `rotate_erp`, the PriOr orthogonal/primitive views and their cached grids.
 
-Convention (``docs/conventions.md``): the view rotated by ``R`` is the
-panorama seen by a camera rotated by ``R``; for every output ray ``d``,
-``J(d) = I(R · d)``. Rotating by ``R1`` then by ``R2`` equals rotating by
-``R1 @ R2``. The orthogonal view is ``rotate_erp(I, R_ORTHO)`` and the
-primitive view of an orthogonal image ``J`` is ``rotate_erp(J, R_ORTHO.T)``.
+Convention (`docs/conventions.md`): the view rotated by `R` is the
+panorama seen by a camera rotated by `R`; for every output ray `d`,
+`J(d) = I(R · d)`. Rotating by `R1` then by `R2` equals rotating by
+`R1 @ R2`. The orthogonal view is `rotate_erp(I, R_ORTHO)` and the
+primitive view of an orthogonal image `J` is `rotate_erp(J, R_ORTHO.T)`.
 """
 
 from __future__ import annotations

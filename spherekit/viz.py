@@ -50,7 +50,7 @@ SATURATION_PERCENTILE = 95.0
 ERROR_SCALE_PX = 1.0
 #: RGB colour of a non-finite flow pixel (`flow_to_color`) and of an invalid or non-finite error (`error_map`).
 INVALID_COLOR = (0, 0, 0)
-#: Error-map bin edges in units of ``scale_px`` (KITTI devkit palette bins): 0, 1/16, ..., 16, inf.
+#: Error-map bin edges in units of `scale_px` (KITTI devkit palette bins): 0, 1/16, ..., 16, inf.
 ERROR_MAP_EDGES_PX = (0.0, 0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, float("inf"))
 #: RGB colour of each error-map bin, from small (blue) to large (red) errors.
 ERROR_MAP_COLORS = np.array([
@@ -62,7 +62,7 @@ def make_colorwheel() -> np.ndarray:
     """The Middlebury flow colour wheel (Baker et al., 2011).
 
     Returns:
-        ``(55, 3)`` float64 RGB values in ``[0, 255]``: 15 red→yellow, 6
+        `(55, 3)` float64 RGB values in `[0, 255]`: 15 red→yellow, 6
         yellow→green, 4 green→cyan, 11 cyan→blue, 13 blue→magenta and 6
         magenta→red entries.
 
@@ -356,7 +356,7 @@ def _check_pair(pred: Any, gt: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _valid_mask(valid: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """``valid`` broadcast to ``shape`` = ``(..., H, W)`` as bool (None = all valid)."""
+    """`valid` broadcast to `shape` = `(..., H, W)` as bool (None = all valid)."""
     if valid is None:
         return np.ones(shape, bool)
     check_array(valid, "valid")
@@ -496,25 +496,25 @@ def error_by_latitude(pred: Any, gt: Any, *, bins: int = 18, metric: Literal["ep
 def plot_error_vs_latitude(pred: Any, gt: Any, path: str | os.PathLike[str] | None = None, ax: Any = None,
                            bins: int = 18, metric: Literal["epe", "angular", "both"] = "both",
                            valid: Any = None, label: str | None = None) -> Any:
-    """Plot the mean error per latitude band (see :func:`error_by_latitude`).
+    """Plot the mean error per latitude band (see [`error_by_latitude`][spherekit.viz.error_by_latitude]).
 
     Latitude (degrees, south to north) is on the x axis. With
-    ``metric="both"`` the EPE (px) uses the left axis and the angular error
+    `metric="both"` the EPE (px) uses the left axis and the angular error
     (degrees) a twin right axis.
 
     Args:
-        pred: predicted flow ``(..., 2, H, W)``, numpy or torch, px.
+        pred: predicted flow `(..., 2, H, W)`, numpy or torch, px.
         gt: ground-truth flow, same shape.
         path: if given, the figure is saved there (format from the extension).
         ax: matplotlib Axes to draw on; default a new figure (created without
             pyplot, so no display backend is needed).
         bins: number of latitude bands.
-        metric: ``"epe"``, ``"angular"`` or ``"both"``.
-        valid: optional bool mask broadcastable to ``(..., H, W)``.
+        metric: `"epe"`, `"angular"` or `"both"`.
+        valid: optional bool mask broadcastable to `(..., H, W)`.
         label: legend label for the curve(s).
 
     Returns:
-        The matplotlib Axes drawn on (``ax.figure`` is its figure).
+        The matplotlib Axes drawn on (`ax.figure` is its figure).
 
     Raises:
         ImportError: matplotlib is not installed.
@@ -560,8 +560,8 @@ def save_png(path: str | os.PathLike[str], image: Any) -> None:
 
     Args:
         path: file to write (overwritten).
-        image: ``(C, H, W)`` uint8, C = 1 (grey), 3 (RGB) or 4 (RGBA); numpy
-            or torch (e.g. the output of :func:`flow_to_color`).
+        image: `(C, H, W)` uint8, C = 1 (grey), 3 (RGB) or 4 (RGBA); numpy
+            or torch (e.g. the output of [`flow_to_color`][spherekit.viz.flow_to_color]).
 
     Raises:
         ImportError: pillow is not installed.

@@ -23,7 +23,7 @@ def layout_error(dataset: str, root: Path, expected: str, problems: Sequence[str
 
 
 def read_image(path: str | Path) -> np.ndarray:
-    """Read an image file as ``(3, H, W)`` float32 in ``[0, 1]`` (RGB; grey is repeated, alpha dropped)."""
+    """Read an image file as `(3, H, W)` float32 in `[0, 1]` (RGB; grey is repeated, alpha dropped)."""
     from PIL import Image
 
     with Image.open(path) as im:
@@ -43,11 +43,11 @@ def make_sample(
 ) -> dict[str, Any]:
     """The spherekit sample: a dict of float32 torch tensors.
 
-    ``image1``/``image2`` ``(3, H, W)`` in ``[0, image_scale]``; ``flow`` ``(2, H, W)``
-    with ``du`` wrapped into ``[−W/2, W/2)``; ``valid`` ``(H, W)`` 1.0/0.0 (default:
+    `image1`/`image2` `(3, H, W)` in `[0, image_scale]`; `flow` `(2, H, W)`
+    with `du` wrapped into `[−W/2, W/2)`; `valid` `(H, W)` 1.0/0.0 (default:
     finite and both components below 1000 px, as the official loaders);
-    with ``orthogonal``, ``flow_orthogonal`` = ``flow_to_orthogonal(flow)`` and its
-    ``valid_orthogonal`` (the valid mask seen in the orthogonal view, nearest).
+    with `orthogonal`, `flow_orthogonal` = `flow_to_orthogonal(flow)` and its
+    `valid_orthogonal` (the valid mask seen in the orthogonal view, nearest).
     """
     import torch
 
@@ -87,10 +87,10 @@ def _torch_dataset() -> type:
 
 
 class PairDataset(_torch_dataset()):  # type: ignore[misc]
-    """Base of the file-backed loaders: a list of ``(image1, image2, flow)`` paths.
+    """Base of the file-backed loaders: a list of `(image1, image2, flow)` paths.
 
-    Subclasses fill ``self.pairs``; ``__getitem__`` reads the files and returns
-    :func:`make_sample` (plus ``"paths"``), passed through ``transform`` if given.
+    Subclasses fill `self.pairs`; `__getitem__` reads the files and returns
+    `make_sample` (plus `"paths"`), passed through `transform` if given.
     """
 
     name = "dataset"

@@ -1,9 +1,9 @@
-"""Compiled (numba) shading kernel of :func:`spherekit.data.render_view`.
+"""Compiled (numba) shading kernel of [`spherekit.data.render_view`][spherekit.data.render.render_view].
 
-One pass per pixel: cast its ``ss × ss`` sub-rays, texture and shade the hits,
+One pass per pixel: cast its `ss × ss` sub-rays, texture and shade the hits,
 average. It implements exactly the rules of the numpy path in
-:mod:`spherekit.data.render` / :mod:`~spherekit.data.scene` /
-:mod:`~spherekit.data.textures` (tests check that both agree), in float64
+[`spherekit.data.render`][spherekit.data.render] / [`scene`][spherekit.data.scene] /
+[`textures`][spherekit.data.textures] (tests check that both agree), in float64
 scalar arithmetic. Both kernels are row-parallel with a serial twin that
 forked processes (DataLoader workers) run: the fork rule of `spherekit._parallel`.
 """
@@ -49,7 +49,7 @@ def _level(data, offsets, size, tile, u, v, level):
 
 @njit(cache=True, inline="always")
 def _cast(d0, d1, d2, o, lo, hi, sc, sr, blo, bhi, room):
-    """Nearest hit ``(t, surface, box entry axis)``; ``room=False`` casts against the objects only."""
+    """Nearest hit `(t, surface, box entry axis)`; `room=False` casts against the objects only."""
     d = (d0, d1, d2)
     t = np.inf
     surf = -1

@@ -1,20 +1,20 @@
 """Augmentations that respect the sphere, for flow samples (numpy arrays or torch tensors).
 
-A sample is a mapping with ``image1``, ``image2`` ``(C, H, W)`` (or batched
-``(..., C, H, W)``), ``flow`` ``(..., 2, H, W)`` and optionally ``valid`` and
-``depth`` ``(..., H, W)``. Every geometric augmentation here is an exact
+A sample is a mapping with `image1`, `image2` `(C, H, W)` (or batched
+`(..., C, H, W)`), `flow` `(..., 2, H, W)` and optionally `valid` and
+`depth` `(..., H, W)`. Every geometric augmentation here is an exact
 symmetry of the ERP grid (a whole-column yaw roll, a mirror of longitudes or
 of latitudes), applied to both frames and to the flow consistently, so the
 ground truth stays exact. They act on the primitive view only: keys ending in
-``_orthogonal`` are dropped by the geometric augmentations (recompute them
-with :func:`spherekit.flowfields.flow_to_orthogonal` afterwards), and so are
-the motion metadata ``rotation`` / ``translation`` (they describe the pair
+`_orthogonal` are dropped by the geometric augmentations (recompute them
+with [`spherekit.flowfields.flow_to_orthogonal`][spherekit.flowfields.convert.flow_to_orthogonal] afterwards), and so are
+the motion metadata `rotation` / `translation` (they describe the pair
 before the augmentation). Other keys pass through unchanged.
 
-Mirror rule (pixel-centre convention): ``θ → −θ`` maps column ``m`` to
-``W − 1 − m`` (the array reversed along ``W``), so the horizontal flip is the
-plain column reversal with ``du → −du`` (re-wrapped into ``[−W/2, W/2)``);
-likewise the vertical flip (``φ → −φ``) reverses the rows with ``dv → −dv``.
+Mirror rule (pixel-centre convention): `θ → −θ` maps column `m` to
+`W − 1 − m` (the array reversed along `W`), so the horizontal flip is the
+plain column reversal with `du → −du` (re-wrapped into `[−W/2, W/2)`);
+likewise the vertical flip (`φ → −φ`) reverses the rows with `dv → −dv`.
 """
 
 from __future__ import annotations
@@ -90,9 +90,9 @@ def _stack_flow(du: Any, dv: Any) -> Any:
 
 
 def _map_entries(sample: Mapping[str, Any], spatial: Any, flow: Any = None) -> dict[str, Any]:
-    """Apply ``spatial`` to every spatial entry (``flow`` to flows, if given); drop orthogonal-view entries.
+    """Apply `spatial` to every spatial entry (`flow` to flows, if given); drop orthogonal-view entries.
 
-    Geometric augmentations move the primitive view only, so the ``*_orthogonal`` ground truth
+    Geometric augmentations move the primitive view only, so the `*_orthogonal` ground truth
     and the motion metadata would no longer be correct: they are left out.
     """
     out = {}
@@ -112,9 +112,9 @@ def _map_entries(sample: Mapping[str, Any], spatial: Any, flow: Any = None) -> d
 def roll_yaw(sample: Mapping[str, Any], shift: int) -> dict[str, Any]:
     """Rotate both frames about the vertical axis by a whole number of columns (exact).
 
-    Every spatial entry is rolled by ``shift`` columns (content moves right for
-    ``shift > 0``, wrapping at the seam); flow values are unchanged, because
-    both frames turn together. Equivalent to ``rotate_erp(·, rotation_z(−2π shift / W))``.
+    Every spatial entry is rolled by `shift` columns (content moves right for
+    `shift > 0`, wrapping at the seam); flow values are unchanged, because
+    both frames turn together. Equivalent to `rotate_erp(·, rotation_z(−2π shift / W))`.
 
     Examples:
         >>> import numpy as np
@@ -130,7 +130,7 @@ def roll_yaw(sample: Mapping[str, Any], shift: int) -> dict[str, Any]:
 
 
 def flip_horizontal(sample: Mapping[str, Any]) -> dict[str, Any]:
-    """Mirror longitudes (``θ → −θ``): columns reversed, ``du → −du`` (re-wrapped), ``dv`` kept.
+    """Mirror longitudes (`θ → −θ`): columns reversed, `du → −du` (re-wrapped), `dv` kept.
 
     Examples:
         >>> import numpy as np
@@ -149,7 +149,7 @@ def flip_horizontal(sample: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def flip_vertical(sample: Mapping[str, Any]) -> dict[str, Any]:
-    """Mirror latitudes (``φ → −φ``, north ↔ south): rows reversed, ``dv → −dv``, ``du`` kept."""
+    """Mirror latitudes (`φ → −φ`, north ↔ south): rows reversed, `dv → −dv`, `du` kept."""
     _check(sample)
 
     def flow(v: Any) -> Any:
@@ -173,9 +173,9 @@ def color_jitter(
     """Random photometric change of the images (geometry and flow untouched).
 
     Both frames get the same brightness/contrast/saturation/gamma factors, each drawn
-    uniformly in ``[1 − a, 1 + a]``; ``asymmetric > 0`` perturbs frame 2's factors by up
+    uniformly in `[1 − a, 1 + a]`; `asymmetric > 0` perturbs frame 2's factors by up
     to that relative amount (photometric inconsistency, as between real cameras).
-    Results are clipped to ``[0, max_value]`` (``max_value=255`` for 0..255 images).
+    Results are clipped to `[0, max_value]` (`max_value=255` for 0..255 images).
 
     Examples:
         >>> import numpy as np
@@ -219,10 +219,10 @@ class SphericalAugment:
 
     Args:
         yaw: roll by a uniformly random whole number of columns.
-        hflip: probability of :func:`flip_horizontal`.
-        vflip: probability of :func:`flip_vertical`.
-        color: keyword arguments of :func:`color_jitter`, or ``None`` for no colour change.
-        seed: seed of the generator used when ``__call__`` gets no ``rng``.
+        hflip: probability of [`flip_horizontal`][spherekit.data.augment.flip_horizontal].
+        vflip: probability of [`flip_vertical`][spherekit.data.augment.flip_vertical].
+        color: keyword arguments of [`color_jitter`][spherekit.data.augment.color_jitter], or `None` for no colour change.
+        seed: seed of the generator used when `__call__` gets no `rng`.
 
     Examples:
         >>> import numpy as np

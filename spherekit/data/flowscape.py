@@ -1,15 +1,15 @@
-"""FlowScape loader (PanoFlow, T-ITS 2023): ``Flow360/{train,test}/{cloud,fog,rain,sunny}``.
+"""FlowScape loader (PanoFlow, T-ITS 2023): `Flow360/{train,test}/{cloud,fog,rain,sunny}`.
 
-Layout (under the user-supplied ``root``, which holds ``Flow360/`` — or is it)::
+Layout (under the user-supplied `root`, which holds `Flow360/` — or is it):
 
     Flow360/<split>/<scene>/img/<seq>/*.jpg     frames, sorted by name
     Flow360/<split>/<scene>/flow/<seq>/*.flo    forward flows, sorted by name
 
-Pairing (as the official PriOr-Flow loader): in each sequence, pair ``i`` is
-``(img_i, img_{i+1})`` with ``flow_i`` (sorted order), for
-``i = 0 … n_images − 2``; the flow maps frame ``i`` to frame ``i + 1``
-(1024 × 512 ERP). ``scene="all"`` is the four weather scenes; any other folder
-name (e.g. one written by :mod:`spherekit.data.writer`) can be named too.
+Pairing (as the official PriOr-Flow loader): in each sequence, pair `i` is
+`(img_i, img_{i+1})` with `flow_i` (sorted order), for
+`i = 0 … n_images − 2`; the flow maps frame `i` to frame `i + 1`
+(1024 × 512 ERP). `scene="all"` is the four weather scenes; any other folder
+name (e.g. one written by [`spherekit.data.writer`][spherekit.data.writer]) can be named too.
 """
 
 from __future__ import annotations
@@ -30,19 +30,19 @@ class FlowScapeDataset(PairDataset):
     """FlowScape frame pairs with forward ground-truth flow.
 
     Args:
-        root: directory holding ``Flow360/`` (or the ``Flow360`` directory itself).
-        split: ``"train"`` or ``"test"``.
-        scene: ``"all"`` (cloud, fog, rain, sunny), one scene folder name, or a list of names.
-        image_ext: frame file extension (``".jpg"`` in the published data).
-        image_scale: images are returned in ``[0, image_scale]`` (255 for PriOr-RAFT).
-        orthogonal: also return ``flow_orthogonal`` / ``valid_orthogonal``
-            (:func:`spherekit.flowfields.flow_to_orthogonal` of the ground truth).
-        transform: optional callable applied to each sample dict (e.g. :class:`~spherekit.data.SphericalAugment`).
+        root: directory holding `Flow360/` (or the `Flow360` directory itself).
+        split: `"train"` or `"test"`.
+        scene: `"all"` (cloud, fog, rain, sunny), one scene folder name, or a list of names.
+        image_ext: frame file extension (`".jpg"` in the published data).
+        image_scale: images are returned in `[0, image_scale]` (255 for PriOr-RAFT).
+        orthogonal: also return `flow_orthogonal` / `valid_orthogonal`
+            ([`spherekit.flowfields.flow_to_orthogonal`][spherekit.flowfields.convert.flow_to_orthogonal] of the ground truth).
+        transform: optional callable applied to each sample dict (e.g. [`SphericalAugment`][spherekit.data.augment.SphericalAugment]).
 
-    Each sample: ``image1``, ``image2`` ``(3, H, W)``, ``flow`` ``(2, H, W)`` (``du`` wrapped
-    into ``[−W/2, W/2)``), ``valid`` ``(H, W)`` float 0/1 (finite and ``|flow| < 1000``),
-    ``paths``. The layout is checked when the dataset is built: a missing directory, a
-    sequence without flows or with too few flows raises :class:`~spherekit.data.LayoutError`
+    Each sample: `image1`, `image2` `(3, H, W)`, `flow` `(2, H, W)` (`du` wrapped
+    into `[−W/2, W/2)`), `valid` `(H, W)` float 0/1 (finite and `|flow| < 1000`),
+    `paths`. The layout is checked when the dataset is built: a missing directory, a
+    sequence without flows or with too few flows raises `LayoutError`
     listing every problem.
     """
 

@@ -1,23 +1,23 @@
 """MPFDataset loader (MPF-Net, ECCV 2022): the City and EFT panoramic sequences.
 
-Layout (under the user-supplied ``root``)::
+Layout (under the user-supplied `root`):
 
     <root>/<folder>/image/Frame_%05d.png
     <root>/<folder>/flow/original_file_Optical_Flow_Frame_%05d.flo
 
-with the folders of the splits used by PriOr-Flow (``core/datasets.py``,
-``MPFDataset``): City — train ``City_2000_r``, val ``City_200_r``, test
-``City_100_r``; EFT — train ``EFTs_Car2000``, val ``EFTs_Car200``, test
-``EFTs_Car100``.
+with the folders of the splits used by PriOr-Flow (`core/datasets.py`,
+`MPFDataset`): City — train `City_2000_r`, val `City_200_r`, test
+`City_100_r`; EFT — train `EFTs_Car2000`, val `EFTs_Car200`, test
+`EFTs_Car100`.
 
-The ground truth is **backward** flow: flow ``k`` maps frame ``k`` to frame
-``k − 1``. So the sample for flow ``k`` is ``image1 = Frame_k``, ``image2 =
-Frame_{k−1}``, ``flow = flow_k`` (image 1 → image 2, as every spherekit sample),
-for every ``k ≥ 1`` whose two frames exist. The official loader pairs the
-sorted lists (``images[i+1], images[i], flows[i+1]``), which is the same on the
+The ground truth is **backward** flow: flow `k` maps frame `k` to frame
+`k − 1`. So the sample for flow `k` is `image1 = Frame_k`, `image2 =
+Frame_{k−1}`, `flow = flow_k` (image 1 → image 2, as every spherekit sample),
+for every `k ≥ 1` whose two frames exist. The official loader pairs the
+sorted lists (`images[i+1], images[i], flows[i+1]`), which is the same on the
 published, gap-free numbering; spherekit pairs by frame number and reports a
 missing flow instead of silently shifting. The published test splits give 138
-(City) and 99 (EFT) pairs (:data:`MPF_TEST_PAIRS`); a different count warns.
+(City) and 99 (EFT) pairs (`MPF_TEST_PAIRS`); a different count warns.
 """
 
 from __future__ import annotations
@@ -42,18 +42,18 @@ _EXPECTED = "<folder>/image/Frame_%05d.png and <folder>/flow/original_file_Optic
 
 
 class MPFDataset(PairDataset):
-    """MPFDataset City / EFT pairs (frame ``k`` → frame ``k − 1`` with the backward ground truth ``k``).
+    """MPFDataset City / EFT pairs (frame `k` → frame `k − 1` with the backward ground truth `k`).
 
     Args:
-        root: directory holding the split folders (``City_100_r``, ``EFTs_Car100``, ...).
-        scene: ``"City"``, ``"EFT"`` or ``"all"`` (EFT then City, as the official loader).
-        split: ``"train"``, ``"val"`` or ``"test"`` (folders in :data:`MPF_SPLITS`).
-        image_scale: images are returned in ``[0, image_scale]`` (255 for PriOr-RAFT).
-        orthogonal: also return ``flow_orthogonal`` / ``valid_orthogonal``.
+        root: directory holding the split folders (`City_100_r`, `EFTs_Car100`, ...).
+        scene: `"City"`, `"EFT"` or `"all"` (EFT then City, as the official loader).
+        split: `"train"`, `"val"` or `"test"` (folders in `MPF_SPLITS`).
+        image_scale: images are returned in `[0, image_scale]` (255 for PriOr-RAFT).
+        orthogonal: also return `flow_orthogonal` / `valid_orthogonal`.
         transform: optional callable applied to each sample dict.
 
-    Samples as :class:`~spherekit.data.FlowScapeDataset`, plus ``frame`` (``k``). The layout
-    is checked up front; missing folders or flows raise :class:`~spherekit.data.LayoutError`.
+    Samples as [`FlowScapeDataset`][spherekit.data.flowscape.FlowScapeDataset], plus `frame` (`k`). The layout
+    is checked up front; missing folders or flows raise `LayoutError`.
     """
 
     name = "MPFDataset"

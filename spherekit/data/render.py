@@ -1,24 +1,24 @@
 """ERP renderer of synthetic scenes, and exact ground-truth flow from depth.
 
-Cameras: a camera has an orientation ``C`` (3 × 3 rotation) and a position
-``o`` in world coordinates; its ERP pixel with ray ``d`` shows the world
-direction ``C · d`` from ``o``. ``render_pair`` puts camera 1 at ``(I, 0)``
-and camera 2 at ``(Q, t)``, so with ``t = 0`` frame 2 is exactly
-``rotate_erp(frame1, Q)`` (``J(d) = I(Q d)``), the contract's camera
-rotation ``Q``.
+Cameras: a camera has an orientation `C` (3 × 3 rotation) and a position
+`o` in world coordinates; its ERP pixel with ray `d` shows the world
+direction `C · d` from `o`. `render_pair` puts camera 1 at `(I, 0)`
+and camera 2 at `(Q, t)`, so with `t = 0` frame 2 is exactly
+`rotate_erp(frame1, Q)` (`J(d) = I(Q d)`), the contract's camera
+rotation `Q`.
 
 Images are true renders: every sub-ray is cast into the scene and shaded from
 the hit point (texture and lighting depend on the 3D point only), frame 2 from
-its own rays. Each pixel averages ``supersample × supersample`` sub-rays (the
-pixel centres of an ERP ``supersample`` times finer), and texture is
+its own rays. Each pixel averages `supersample × supersample` sub-rays (the
+pixel centres of an ERP `supersample` times finer), and texture is
 mip-filtered by the ray footprint, so images are anti-aliased everywhere.
 
-Ground truth (at pixel centres, float64 internally): ``P = o₁ + depth · C₁ d``,
-``P' = C₂ᵀ (P − o₂)`` and the endpoint is ``pix(P')``; ``render_pair``'s
-case is ``P = depth · d``, ``P' = Qᵀ (P − t)``. The flow is the pixel
-difference with ``du`` wrapped into ``[−W/2, W/2)``. A view rotated by ``R``
-(the orthogonal view: ``R = R_ORTHO``) casts the rays ``C R d`` and expresses
-the endpoint as ``Rᵀ P'``: its ground truth is rendered, not converted.
+Ground truth (at pixel centres, float64 internally): `P = o₁ + depth · C₁ d`,
+`P' = C₂ᵀ (P − o₂)` and the endpoint is `pix(P')`; `render_pair`'s
+case is `P = depth · d`, `P' = Qᵀ (P − t)`. The flow is the pixel
+difference with `du` wrapped into `[−W/2, W/2)`. A view rotated by `R`
+(the orthogonal view: `R = R_ORTHO`) casts the rays `C R d` and expresses
+the endpoint as `Rᵀ P'`: its ground truth is rendered, not converted.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def _pose(rotation: Any, position: Any, names: tuple[str, str]) -> tuple[np.ndar
 
 
 def _rotation(R: Any, name: str) -> np.ndarray:
-    """A validated ``(3, 3)`` rotation (numpy, torch or nested lists; default identity) as float64 numpy."""
+    """A validated `(3, 3)` rotation (numpy, torch or nested lists; default identity) as float64 numpy."""
     if R is None:
         return np.eye(3)
     return np.asarray(to_numpy(check_rotation(R, name, batch=False, atol=1e-6)), np.float64)
@@ -98,7 +98,7 @@ def _check_kernel(kernel: str) -> None:
 
 
 def _shade(scene: Scene, o: np.ndarray, dirs: np.ndarray, pixel_angle: float) -> np.ndarray:
-    """Colour ``(N, 3)`` float32 of the first hit of each unit ray."""
+    """Colour `(N, 3)` float32 of the first hit of each unit ray."""
     hits = cast_rays(scene, o, dirs)
     dist, surf, n = hits.dist, hits.surface, hits.normal
     P = o.astype(np.float32) + dirs * dist[:, None]
@@ -142,22 +142,22 @@ def render_view(
     supersample: int = 2,
     kernel: str = "auto",
 ) -> np.ndarray:
-    """Render the ERP image seen by a camera ``(rotation C, position o)``, in the view rotated by ``view``.
+    """Render the ERP image seen by a camera `(rotation C, position o)`, in the view rotated by `view`.
 
     Args:
-        scene: a :class:`~spherekit.data.Scene`.
+        scene: a [`Scene`][spherekit.data.scene.Scene].
         H: output height.
         W: output width.
-        rotation: camera orientation ``C`` ``(3, 3)`` (default identity).
-        position: camera position ``o`` ``(3,)`` in metres (default origin); must be inside the room.
-        view: view rotation ``R`` (default identity; :data:`~spherekit.R_ORTHO` for the orthogonal view):
-            pixel ray ``d`` shows the world direction ``C R d``.
+        rotation: camera orientation `C` `(3, 3)` (default identity).
+        position: camera position `o` `(3,)` in metres (default origin); must be inside the room.
+        view: view rotation `R` (default identity; `R_ORTHO` for the orthogonal view):
+            pixel ray `d` shows the world direction `C R d`.
         supersample: sub-rays per pixel side (1 = no anti-aliasing).
-        kernel: ``"numba"`` (compiled, multi-threaded; needs numba, a core dependency), ``"numpy"``
-            (vectorised reference) or ``"auto"`` (numba when installed). Both agree to ~1e-5.
+        kernel: `"numba"` (compiled, multi-threaded; needs numba, a core dependency), `"numpy"`
+            (vectorised reference) or `"auto"` (numba when installed). Both agree to ~1e-5.
 
     Returns:
-        ``(3, H, W)`` float32 image in ``[0, 1]``.
+        `(3, H, W)` float32 image in `[0, 1]`.
 
     Examples:
         >>> s = make_scene(0, texture_size=32)
@@ -202,27 +202,27 @@ def camera_flow(
     view: Any = None,
     kernel: str = "auto",
 ) -> dict[str, np.ndarray]:
-    """Exact flow from camera 1 to camera 2 at the pixel centres of the view rotated by ``view``.
+    """Exact flow from camera 1 to camera 2 at the pixel centres of the view rotated by `view`.
 
-    ``P = o₁ + depth · C₁ R d``, ``P' = C₂ᵀ (P − o₂)``, endpoint ``pix(Rᵀ P')``;
-    ``du`` wrapped into ``[−W/2, W/2)``.
+    `P = o₁ + depth · C₁ R d`, `P' = C₂ᵀ (P − o₂)`, endpoint `pix(Rᵀ P')`;
+    `du` wrapped into `[−W/2, W/2)`.
 
     Args:
-        scene: the :class:`~spherekit.data.Scene`; both positions must be inside it.
+        scene: the [`Scene`][spherekit.data.scene.Scene]; both positions must be inside it.
         H: image height.
         W: image width.
-        rotation1: camera-1 orientation ``C₁`` (default identity).
-        position1: camera-1 position ``o₁`` in metres (default origin).
-        rotation2: camera-2 orientation ``C₂`` (default identity).
-        position2: camera-2 position ``o₂`` in metres (default origin).
-        view: view rotation ``R`` (default identity; ``R_ORTHO`` for the orthogonal view).
-        kernel: as in :func:`render_view` (both compute in float64 and agree to ~1e-9 px).
+        rotation1: camera-1 orientation `C₁` (default identity).
+        position1: camera-1 position `o₁` in metres (default origin).
+        rotation2: camera-2 orientation `C₂` (default identity).
+        position2: camera-2 position `o₂` in metres (default origin).
+        view: view rotation `R` (default identity; `R_ORTHO` for the orthogonal view).
+        kernel: as in [`render_view`][spherekit.data.render.render_view] (both compute in float64 and agree to ~1e-9 px).
 
     Returns:
-        ``{"flow": (2, H, W) float32, "depth": (H, W) float32, "valid": (H, W) bool}``: ``depth``
+        `{"flow": (2, H, W) float32, "depth": (H, W) float32, "valid": (H, W) bool}`: `depth`
         is the distance (metres) from camera 1 to the surface along the pixel-centre ray;
-        ``valid`` is False where the point is occluded in frame 2 (checked exactly by casting
-        the ray from ``o₂`` towards ``P``: something nearer than ``P`` on it means occluded).
+        `valid` is False where the point is occluded in frame 2 (checked exactly by casting
+        the ray from `o₂` towards `P`: something nearer than `P` on it means occluded).
 
     Examples:
         >>> import numpy as np, spherekit as sk
@@ -286,33 +286,33 @@ def render_pair(
     """Render an ERP frame pair of a synthetic scene with its exact ground-truth flow.
 
     Camera 1 is at the origin with identity orientation; camera 2 is rotated by
-    ``Q = rotation`` and displaced by ``t = translation`` (frame-1 coordinates, metres).
-    With ``t = 0``, ``image2 ≈ rotate_erp(image1, Q)`` and ``flow`` equals the analytic
-    rotation flow ``pix(Qᵀ d) − pix(d)``.
+    `Q = rotation` and displaced by `t = translation` (frame-1 coordinates, metres).
+    With `t = 0`, `image2 ≈ rotate_erp(image1, Q)` and `flow` equals the analytic
+    rotation flow `pix(Qᵀ d) − pix(d)`.
 
     Args:
         H: image height.
         W: image width.
-        rotation: camera rotation ``Q`` ``(3, 3)`` (default identity).
-        translation: camera-2 position ``t`` ``(3,)`` in metres (default zero). The room is
-            generated around both cameras; with ``scene="objects"`` objects avoid both.
+        rotation: camera rotation `Q` `(3, 3)` (default identity).
+        translation: camera-2 position `t` `(3,)` in metres (default zero). The room is
+            generated around both cameras; with `scene="objects"` objects avoid both.
         seed: scene seed (room size, textures, objects, light).
-        scene: ``"room"`` (convex, no occlusion: ``valid`` is all True), ``"objects"``
+        scene: `"room"` (convex, no occlusion: `valid` is all True), `"objects"`
             (spheres and boxes occlude parts of the room), or a prebuilt
-            :class:`~spherekit.data.Scene`.
+            [`Scene`][spherekit.data.scene.Scene].
         supersample: sub-rays per pixel side for the images.
-        kernel: rendering kernel, see :func:`render_view`.
+        kernel: rendering kernel, see [`render_view`][spherekit.data.render.render_view].
         texture_size: texels per texture tile side.
-        orthogonal_images: also render ``image1_orthogonal`` / ``image2_orthogonal``.
+        orthogonal_images: also render `image1_orthogonal` / `image2_orthogonal`.
 
     Returns:
-        A dict of numpy arrays: ``image1``, ``image2`` ``(3, H, W)`` float32 in ``[0, 1]``;
-        ``flow`` ``(2, H, W)`` float32 (frame 1 → frame 2, primitive view, pixels);
-        ``flow_orthogonal`` ``(2, H, W)`` (the same motion in the orthogonal view
-        ``R_ORTHO``, rendered there); ``depth`` / ``depth_orthogonal`` ``(H, W)`` float32
-        (metres along the ray from camera 1); ``valid`` / ``valid_orthogonal`` ``(H, W)``
-        bool (False where occluded in frame 2); ``rotation`` ``(3, 3)`` and
-        ``translation`` ``(3,)`` float64 as used.
+        A dict of numpy arrays: `image1`, `image2` `(3, H, W)` float32 in `[0, 1]`;
+        `flow` `(2, H, W)` float32 (frame 1 → frame 2, primitive view, pixels);
+        `flow_orthogonal` `(2, H, W)` (the same motion in the orthogonal view
+        `R_ORTHO`, rendered there); `depth` / `depth_orthogonal` `(H, W)` float32
+        (metres along the ray from camera 1); `valid` / `valid_orthogonal` `(H, W)`
+        bool (False where occluded in frame 2); `rotation` `(3, 3)` and
+        `translation` `(3,)` float64 as used.
 
     Examples:
         >>> import numpy as np, spherekit as sk

@@ -1,16 +1,16 @@
 """Synthetic scenes: a convex box room with optional sphere and box objects, and closed-form ray casting.
 
 World coordinates are the frame-1 camera coordinates of the contract
-(``x`` forward at the ERP image centre, ``y`` left-to-right in longitude, ``z``
-up), in metres. A scene is a box room ``[lo, hi]`` that contains every camera
-position, plus (for ``kind="objects"``) spheres and axis-aligned boxes that
+(`x` forward at the ERP image centre, `y` left-to-right in longitude, `z`
+up), in metres. A scene is a box room `[lo, hi]` that contains every camera
+position, plus (for `kind="objects"`) spheres and axis-aligned boxes that
 contain no camera. Every ray from a camera inside the room hits the room, so
 depth is finite everywhere; ray–plane, ray–sphere and ray–box (slab)
 intersections are closed-form and vectorised.
 
-Surface ids: ``0..5`` are the room faces ``−x, +x, −y, +y, −z (floor), +z
-(ceiling)``; then one id per sphere, then one per box. Each surface owns one
-texture tile of the scene's :class:`~spherekit.data.textures.TextureAtlas`.
+Surface ids: `0..5` are the room faces `−x, +x, −y, +y, −z (floor), +z
+(ceiling)`; then one id per sphere, then one per box. Each surface owns one
+texture tile of the scene's [`TextureAtlas`][spherekit.data.textures.TextureAtlas].
 """
 
 from __future__ import annotations
@@ -31,11 +31,11 @@ class Scene:
     """A textured room with optional objects (see the module docs for coordinates and surface ids).
 
     Attributes:
-        room_lo, room_hi: ``(3,)`` room corners (metres).
-        sphere_center: ``(K, 3)``; sphere_radius: ``(K,)``.
-        box_lo, box_hi: ``(M, 3)`` corners of axis-aligned boxes.
-        atlas: texture tiles, one per surface (``6 + K + M``).
-        light: ``(3,)`` position of the point light (view-independent Lambertian shading).
+        room_lo, room_hi: `(3,)` room corners (metres).
+        sphere_center: `(K, 3)`; sphere_radius: `(K,)`.
+        box_lo, box_hi: `(M, 3)` corners of axis-aligned boxes.
+        atlas: texture tiles, one per surface (`6 + K + M`).
+        light: `(3,)` position of the point light (view-independent Lambertian shading).
     """
 
     room_lo: np.ndarray
@@ -52,7 +52,7 @@ class Scene:
         return len(self.sphere_radius) + len(self.box_lo)
 
     def contains(self, point: np.ndarray, margin: float = 0.0) -> bool:
-        """True when ``point`` is inside the room (by ``margin``) and outside every object (by ``margin``)."""
+        """True when `point` is inside the room (by `margin`) and outside every object (by `margin`)."""
         p = np.asarray(point, np.float64)
         if np.any(p <= self.room_lo + margin) or np.any(p >= self.room_hi - margin):
             return False
@@ -74,16 +74,16 @@ def make_scene(
     """A random textured scene containing the given camera positions.
 
     Args:
-        seed: integer seed (or a ``numpy.random.Generator``); the scene is a
-            deterministic function of it and of ``cameras``.
-        kind: ``"room"`` (convex: no occlusion anywhere) or ``"objects"`` (the room plus
+        seed: integer seed (or a `numpy.random.Generator`); the scene is a
+            deterministic function of it and of `cameras`.
+        kind: `"room"` (convex: no occlusion anywhere) or `"objects"` (the room plus
             2–6 spheres and boxes that occlude parts of it).
-        cameras: ``(N, 3)`` camera positions (metres) the room must contain with a
+        cameras: `(N, 3)` camera positions (metres) the room must contain with a
             margin of at least 1 m and the objects must avoid (default: the origin).
         texture_size: texels per tile side (power of two); walls get 2–4 cm texels.
 
     Returns:
-        A :class:`Scene`.
+        A [`Scene`][spherekit.data.scene.Scene].
 
     Examples:
         >>> s = make_scene(0, cameras=[[0, 0, 0], [0.2, 0, 0]], texture_size=32)
@@ -144,7 +144,7 @@ def make_scene(
 
 @dataclass
 class Hits:
-    """Ray-cast results for ``N`` rays: distance along the unit ray, surface id, unit normal facing the ray."""
+    """Ray-cast results for `N` rays: distance along the unit ray, surface id, unit normal facing the ray."""
 
     dist: np.ndarray
     surface: np.ndarray
@@ -157,16 +157,16 @@ def _safe(d: np.ndarray) -> np.ndarray:
 
 
 def cast_rays(scene: Scene, origin: np.ndarray, dirs: np.ndarray, *, normals: bool = True) -> Hits:
-    """Nearest intersection of rays ``origin + s · dirs`` (``s > 0``) with the scene.
+    """Nearest intersection of rays `origin + s · dirs` (`s > 0`) with the scene.
 
     Args:
-        scene: the scene; ``origin`` must be inside the room and outside every object.
-        origin: ``(3,)`` ray origin (metres).
-        dirs: ``(N, 3)`` unit directions (float32 or float64; the result has that dtype).
+        scene: the scene; `origin` must be inside the room and outside every object.
+        origin: `(3,)` ray origin (metres).
+        dirs: `(N, 3)` unit directions (float32 or float64; the result has that dtype).
         normals: also compute the unit surface normals (pointing towards the ray origin side).
 
     Returns:
-        :class:`Hits` with ``dist (N,)``, ``surface (N,)`` int32 and ``normal (N, 3)``.
+        [`Hits`][spherekit.data.scene.Hits] with `dist (N,)`, `surface (N,)` int32 and `normal (N, 3)`.
     """
     dt = dirs.dtype
     o = np.asarray(origin, np.float64)

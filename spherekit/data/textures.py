@@ -1,9 +1,9 @@
 """Procedural, periodic, mip-mapped surface textures for the synthetic renderer.
 
-Every surface of a scene owns one square tile of ``T × T`` texels that repeats
-with period ``T`` in both directions (so there is no seam anywhere). A tile
-mixes multi-scale fractal noise (spectral synthesis, features from ``2`` to
-``T / 4`` texels), colour noise, and sharp structures (stripes, a checker board, tiles with grout
+Every surface of a scene owns one square tile of `T × T` texels that repeats
+with period `T` in both directions (so there is no seam anywhere). A tile
+mixes multi-scale fractal noise (spectral synthesis, features from `2` to
+`T / 4` texels), colour noise, and sharp structures (stripes, a checker board, tiles with grout
 lines, disks), so that a flow network finds texture at every scale.
 
 Tiles are looked up by a function of the 3D surface point only (the renderer
@@ -23,11 +23,11 @@ __all__ = ["TextureAtlas", "make_atlas", "make_texture"]
 
 
 def _fbm(rng: np.random.Generator, T: int, lo: int, hi: int, persistence: float, channels: int = 1) -> np.ndarray:
-    """Periodic fractal noise ``(channels, T, T)`` with features from ``T/hi`` to ``T/lo`` texels.
+    """Periodic fractal noise `(channels, T, T)` with features from `T/hi` to `T/lo` texels.
 
     Spectral synthesis: white noise filtered in the Fourier domain to frequencies of
-    ``lo … hi`` cycles per tile (soft band edges), with an amplitude falling by
-    ``persistence`` per octave (the energy of each octave scales by ``persistence²``).
+    `lo … hi` cycles per tile (soft band edges), with an amplitude falling by
+    `persistence` per octave (the energy of each octave scales by `persistence²`).
     Periodic by construction; normalised to zero mean and unit standard deviation.
     """
     fy = np.fft.fftfreq(T, 1.0 / T)[:, None]
@@ -44,12 +44,12 @@ def _fbm(rng: np.random.Generator, T: int, lo: int, hi: int, persistence: float,
 
 
 def _soft_step(x: np.ndarray, width: float) -> np.ndarray:
-    """Anti-aliased step: 0 → 1 over ``width`` texels around 0."""
+    """Anti-aliased step: 0 → 1 over `width` texels around 0."""
     return np.clip(0.5 + x / max(width, 1e-6), 0.0, 1.0)
 
 
 def _pattern_mask(rng: np.random.Generator, T: int) -> np.ndarray:
-    """A ``(T, T)`` mask in [0, 1] with sharp, anti-aliased, periodic structure."""
+    """A `(T, T)` mask in [0, 1] with sharp, anti-aliased, periodic structure."""
     u = np.arange(T) + 0.5
     U, V = np.meshgrid(u, u, indexing="xy")          # U along columns (u), V along rows (v)
     kind = rng.integers(4)
@@ -83,7 +83,7 @@ def _pattern_mask(rng: np.random.Generator, T: int) -> np.ndarray:
 
 
 def make_texture(rng: np.random.Generator, T: int = 256) -> np.ndarray:
-    """One periodic colour texture tile ``(T, T, 3)`` float32 in [0, 1].
+    """One periodic colour texture tile `(T, T, 3)` float32 in [0, 1].
 
     Args:
         rng: the random generator (the tile is a deterministic function of its state).
@@ -113,14 +113,14 @@ def make_texture(rng: np.random.Generator, T: int = 256) -> np.ndarray:
 
 @dataclass(frozen=True)
 class TextureAtlas:
-    """Mip pyramids of ``n`` texture tiles, stored flat for vectorised gathers.
+    """Mip pyramids of `n` texture tiles, stored flat for vectorised gathers.
 
     Attributes:
-        data: ``(N, 3)`` float32 texels of every level of every tile.
-        offsets: ``(L,)`` start of level ``l`` in ``data``.
-        size: tile size ``T`` at level 0 (level ``l`` is ``T >> l``).
+        data: `(N, 3)` float32 texels of every level of every tile.
+        offsets: `(L,)` start of level `l` in `data`.
+        size: tile size `T` at level 0 (level `l` is `T >> l`).
         n_tiles: number of tiles.
-        texel: ``(n_tiles,)`` world size of a level-0 texel in metres, per tile.
+        texel: `(n_tiles,)` world size of a level-0 texel in metres, per tile.
     """
 
     data: np.ndarray
@@ -134,13 +134,13 @@ class TextureAtlas:
         return len(self.offsets)
 
     def lookup(self, tile: np.ndarray, u: np.ndarray, v: np.ndarray, lod: np.ndarray) -> np.ndarray:
-        """Trilinear lookup → ``(N, 3)`` float32.
+        """Trilinear lookup → `(N, 3)` float32.
 
         Args:
-            tile: ``(N,)`` integer tile index.
-            u: ``(N,)`` level-0 texel column coordinates (texel ``i`` spans ``[i, i + 1)``; periodic).
-            v: ``(N,)`` level-0 texel row coordinates.
-            lod: ``(N,)`` level of detail (``log2`` of the footprint in level-0 texels).
+            tile: `(N,)` integer tile index.
+            u: `(N,)` level-0 texel column coordinates (texel `i` spans `[i, i + 1)`; periodic).
+            v: `(N,)` level-0 texel row coordinates.
+            lod: `(N,)` level of detail (`log2` of the footprint in level-0 texels).
         """
         lod = np.clip(lod, 0.0, self.levels - 1.0).astype(np.float32)
         l0 = np.minimum(lod.astype(np.int64), self.levels - 1)
@@ -175,7 +175,7 @@ class TextureAtlas:
 
 
 def make_atlas(tiles: list[np.ndarray], texel: np.ndarray) -> TextureAtlas:
-    """Build the mip pyramids of ``tiles`` (each ``(T, T, 3)``, same ``T``) into a :class:`TextureAtlas`."""
+    """Build the mip pyramids of `tiles` (each `(T, T, 3)`, same `T`) into a [`TextureAtlas`][spherekit.data.textures.TextureAtlas]."""
     if not tiles:
         raise ValueError("tiles must not be empty")
     T = tiles[0].shape[0]

@@ -1,14 +1,14 @@
 """Flow fields on the sphere: endpoints, wrapping, warping, conversion between rotated views.
 
-Convention (``shared/CONVENTIONS.md``, "Flow fields"): the flow at frame-1
-pixel ``p`` points to its match ``p + flow(p)`` in frame 2; flows are
-``(..., 2, H, W)`` in pixels (channel 0 = ``du``, 1 = ``dv``). The canonical
-endpoint column is in ``[-0.5, W - 0.5)`` and the canonical ``du`` in
-``[-W/2, W/2)``. See ``docs/flows.md`` for the definitions, the endpoint-ray
-design of :func:`convert_flow` and its measured accuracy.
+Convention (`docs/conventions.md`, "Flow fields"): the flow at frame-1
+pixel `p` points to its match `p + flow(p)` in frame 2; flows are
+`(..., 2, H, W)` in pixels (channel 0 = `du`, 1 = `dv`). The canonical
+endpoint column is in `[-0.5, W - 0.5)` and the canonical `du` in
+`[-W/2, W/2)`. See `docs/flows.md` for the definitions, the endpoint-ray
+design of [`convert_flow`][spherekit.flowfields.convert.convert_flow] and its measured accuracy.
 
-Modules: :mod:`.endpoints` (endpoints, rays, wrapping, warping),
-:mod:`.convert` (rotated views, rotation flows), :mod:`.velocity`
+Modules: `endpoints` (endpoints, rays, wrapping, warping),
+`convert` (rotated views, rotation flows), `velocity`
 (flow ⇄ angular displacement on the sphere).
 """
 

@@ -17,13 +17,13 @@ TWO_PI = 2.0 * math.pi
 
 
 def check_flow(flow: Any, name: str = "flow") -> Any:
-    """Validate a flow ``(..., 2, H, W)`` and return it as floating (float16 → float32, integers → float)."""
+    """Validate a flow `(..., 2, H, W)` and return it as floating (float16 → float32, integers → float)."""
     check_image(flow, name, channels=2)
     return as_float(flow)
 
 
 def axis(n: int, like: Any, offset: float = 0.0, scale: float = 1.0) -> Any:
-    """``(arange(n) + offset) * scale`` computed in float64, in ``like``'s namespace, device and dtype."""
+    """`(arange(n) + offset) * scale` computed in float64, in `like`'s namespace, device and dtype."""
     v = (np.arange(n, dtype=np.float64) + offset) * scale
     if is_torch(like):
         import torch
@@ -33,7 +33,7 @@ def axis(n: int, like: Any, offset: float = 0.0, scale: float = 1.0) -> Any:
 
 
 def wrap_into(v: Any, lo: float, period: float) -> Any:
-    """``v`` wrapped into ``[lo, lo + period)``; values already in range come back unchanged (bit for bit)."""
+    """`v` wrapped into `[lo, lo + period)`; values already in range come back unchanged (bit for bit)."""
     xp = array_namespace(v)
     hi = lo + period
     inside = (v >= lo) & (v < hi)
@@ -44,12 +44,12 @@ def wrap_into(v: Any, lo: float, period: float) -> Any:
 
 
 def wrap_centered(v: Any, period: float) -> Any:
-    """``v`` wrapped into ``[-period/2, period/2)`` (horizontal flow components)."""
+    """`v` wrapped into `[-period/2, period/2)` (horizontal flow components)."""
     return wrap_into(v, -period / 2.0, period)
 
 
 def wrap_column(x: Any, W: int) -> Any:
-    """Column coordinates into the canonical ``[-0.5, W - 0.5)``."""
+    """Column coordinates into the canonical `[-0.5, W - 0.5)`."""
     return wrap_into(x, -0.5, float(W))
 
 

@@ -1,27 +1,27 @@
-"""Ray displacements: the field :func:`spherekit.convert_flow` interpolates, and the way back to pixels.
+"""Ray displacements: the field [`spherekit.convert_flow`][spherekit.flowfields.convert.convert_flow] interpolates, and the way back to pixels.
 
-The displacement of pixel ``p`` is ``Rᵀ·(a − d)``: its endpoint ray ``a`` minus
-its own ray ``d``, expressed in the output view. It is smooth across the seam
+The displacement of pixel `p` is `Rᵀ·(a − d)`: its endpoint ray `a` minus
+its own ray `d`, expressed in the output view. It is smooth across the seam
 and the poles for a smooth motion and zero for zero flow. Interpolated at the
-source position of an output pixel it gives ``D``; the pixel rays interpolated
-there with the same weights give ``s`` (the start ray, a little shorter than 1).
-The new endpoint ray is the output pixel's ray ``d_out`` plus
-``(s + D)/|s + D| − s/|s|``: both interpolated rays normalised before their
+source position of an output pixel it gives `D`; the pixel rays interpolated
+there with the same weights give `s` (the start ray, a little shorter than 1).
+The new endpoint ray is the output pixel's ray `d_out` plus
+`(s + D)/|s + D| − s/|s|`: both interpolated rays normalised before their
 difference, so the radial shrinkage of interpolated unit vectors cancels
-instead of scaling the motion (:func:`renormalized`; this is what makes the
-conversion about 4× more accurate than adding ``D`` itself).
+instead of scaling the motion (`renormalized`; this is what makes the
+conversion about 4× more accurate than adding `D` itself).
 
 Both directions are written without cancellation, so small flows keep their
 relative precision and zero flow gives exactly zero:
 
-* forwards, with half-angle identities (``cos(φ + 2b) − cos φ = −2 sin b sin(φ + b)``
+* forwards, with half-angle identities (`cos(φ + 2b) − cos φ = −2 sin b sin(φ + b)`
   and the like) from the sine and cosine of half the longitude and latitude changes;
 * backwards, the endpoint's longitude and latitude *relative to the pixel's*,
-  as two ``atan2`` of quantities that vanish with the displacement.
+  as two `atan2` of quantities that vanish with the displacement.
 
-Numpy arrays take the compiled path when numba is installed (:mod:`._numba`:
+Numpy arrays take the compiled path when numba is installed (`_numba`:
 one row-parallel pass each way, with its own vectorised sine, cosine and
-``atan2``). Everything else (torch tensors, autograd, numpy without numba) runs
+`atan2`). Everything else (torch tensors, autograd, numpy without numba) runs
 the array-API version below; the tests check that both agree to float rounding.
 """
 
@@ -44,14 +44,14 @@ __all__ = ["SERIAL_PIXELS", "displacement", "displacement_to_flow", "fast_path",
 
 
 def fast_path(a: Any) -> bool:
-    """Whether ``a`` (a flow or a displacement field) takes the compiled numpy path."""
+    """Whether `a` (a flow or a displacement field) takes the compiled numpy path."""
     return (isinstance(a, np.ndarray) and a.dtype in (np.float32, np.float64)
             and kernels("spherekit.flowfields._numba") is not None)
 
 
 # ---------------------------------------------------------------------------------------- tables
 def _angles(H: int, W: int, like: Any) -> tuple[Any, Any, Any, Any]:
-    """Cosine and sine of the pixel centres' latitudes ``(H,)`` and longitudes ``(W,)``, in ``like``'s dtype."""
+    """Cosine and sine of the pixel centres' latitudes `(H,)` and longitudes `(W,)`, in `like`'s dtype."""
     lat = math.pi / 2 - (np.arange(H) + 0.5) * (math.pi / H)
     lon = (np.arange(W) + 0.5) * (TWO_PI / W) - math.pi
     vals = (np.cos(lat), np.sin(lat), np.cos(lon), np.sin(lon))
@@ -63,7 +63,7 @@ def _angles(H: int, W: int, like: Any) -> tuple[Any, Any, Any, Any]:
 
 
 def _numpy_tables(H: int, W: int, dtype: str) -> tuple[Any, ...]:
-    """Read-only ``(cos φ, sin φ, cos θ, sin θ, dv_lo, dv_hi, kernel constants)`` for the compiled path (cached)."""
+    """Read-only `(cos φ, sin φ, cos θ, sin θ, dv_lo, dv_hi, kernel constants)` for the compiled path (cached)."""
     return _TABLES.get((H, W, dtype), lambda: _build_tables(H, W, dtype))
 
 
@@ -78,18 +78,18 @@ def _build_tables(H: int, W: int, dtype: str) -> tuple[Any, ...]:
 
 
 def _batch_index(shape: tuple[int, ...], bshape: tuple[int, ...]) -> np.ndarray:
-    """For each element of the broadcast batch ``bshape``, the flat index of the element of ``shape`` it reads."""
+    """For each element of the broadcast batch `bshape`, the flat index of the element of `shape` it reads."""
     n = int(np.prod(shape, dtype=np.int64))
     return np.broadcast_to(np.arange(n).reshape(shape), bshape).ravel()
 
 
 # ---------------------------------------------------------------------------------------- forwards
 def displacement(flow: Any, Rt: Any, out: Any = None) -> Any:
-    """``Rt · (endpoint ray − pixel ray)`` of every pixel, channel first: ``(*broadcast, 3, H, W)``.
+    """`Rt · (endpoint ray − pixel ray)` of every pixel, channel first: `(*broadcast, 3, H, W)`.
 
     Args:
-        flow: ``(..., 2, H, W)`` floating flow in pixels.
-        Rt: ``(3, 3)`` or ``(..., 3, 3)`` (batch broadcast against the flow's), same array type.
+        flow: `(..., 2, H, W)` floating flow in pixels.
+        Rt: `(3, 3)` or `(..., 3, 3)` (batch broadcast against the flow's), same array type.
         out: optional C-contiguous numpy destination of the result (fast path only).
     """
     if fast_path(flow):
@@ -135,11 +135,11 @@ def _displacement_numpy(flow: np.ndarray, Rt: np.ndarray, out: np.ndarray | None
 
 # ---------------------------------------------------------------------------------------- backwards
 def displacement_to_flow(d: Any, start: Any = None, out: Any = None) -> Any:
-    """Flow ``(..., 2, H, W)`` of the endpoint rays ``d_pixel + d`` from displacements ``d (..., 3, H, W)``.
+    """Flow `(..., 2, H, W)` of the endpoint rays `d_pixel + d` from displacements `d (..., 3, H, W)`.
 
-    With ``start`` (interpolated start rays, ``(*B, 3, H, W)`` broadcast against ``d``'s batch),
-    ``d`` is first :func:`renormalized`. ``du`` is wrapped into ``[-W/2, W/2)`` and the endpoint
-    row lies in ``[-0.5, H - 0.5]`` (an endpoint across a pole is the same ray reached inside the
+    With `start` (interpolated start rays, `(*B, 3, H, W)` broadcast against `d`'s batch),
+    `d` is first `renormalized`. `du` is wrapped into `[-W/2, W/2)` and the endpoint
+    row lies in `[-0.5, H - 0.5]` (an endpoint across a pole is the same ray reached inside the
     image). The displacement need not keep the endpoint on the unit sphere: only its direction counts.
     """
     if fast_path(d) and (start is None or fast_path(start)):
@@ -148,10 +148,10 @@ def displacement_to_flow(d: Any, start: Any = None, out: Any = None) -> Any:
 
 
 def renormalized(d: Any, start: Any) -> Any:
-    """``(s + D)/|s + D| − s/|s|`` for displacements ``D = d`` and start rays ``s = start`` (``(..., 3, H, W)``).
+    """`(s + D)/|s + D| − s/|s|` for displacements `D = d` and start rays `s = start` (`(..., 3, H, W)`).
 
-    Written without cancellation: ``D/m − s·(2 s·D + D·D) / (m n (n + m))`` with ``n = |s|``
-    and ``m = |s + D|``, so that ``D = 0`` gives exactly 0 and small displacements keep their
+    Written without cancellation: `D/m − s·(2 s·D + D·D) / (m n (n + m))` with `n = |s|`
+    and `m = |s + D|`, so that `D = 0` gives exactly 0 and small displacements keep their
     relative precision. NaN stays NaN.
     """
     xp = array_namespace(d)
@@ -168,9 +168,9 @@ def renormalized(d: Any, start: Any) -> Any:
 
 
 def start_rays(grid: Any, mode: str, like: Any, Rt: Any) -> Any:
-    """``Rᵀ·`` the pixel rays interpolated by ``grid`` (``mode``): the ``s`` of :func:`renormalized`, ``(*B, 3, Ho, Wo)``.
+    """`Rᵀ·` the pixel rays interpolated by `grid` (`mode`): the `s` of `renormalized`, `(*B, 3, Ho, Wo)`.
 
-    ``like`` gives the array type, device and dtype; ``Rt`` is ``(3, 3)`` or ``(*B, 3, 3)`` of that type.
+    `like` gives the array type, device and dtype; `Rt` is `(3, 3)` or `(*B, 3, 3)` of that type.
     """
     from ..coords import erp_rays
 

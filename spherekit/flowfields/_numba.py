@@ -1,25 +1,25 @@
-"""Compiled passes of :func:`spherekit.convert_flow` (numba, optional): one parallel pass each way.
+"""Compiled passes of [`spherekit.convert_flow`][spherekit.flowfields.convert.convert_flow] (numba, optional): one parallel pass each way.
 
-:func:`displacement` turns a flow into ray displacements and
-:func:`displacement_to_flow` turns sampled displacements back into a flow, with
-the formulas of :mod:`._displacement` (the tests compare both to float rounding).
+`displacement` turns a flow into ray displacements and
+`displacement_to_flow` turns sampled displacements back into a flow, with
+the formulas of `_displacement` (the tests compare both to float rounding).
 Each is a single pass over the image, row-parallel like the sampling kernel,
 with no per-pixel branches that would stop LLVM from vectorising it.
 
-numba has no vectorised ``sin``/``cos``/``atan2`` here (no SVML; scalar libm
+numba has no vectorised `sin`/`cos`/`atan2` here (no SVML; scalar libm
 calls measured 8–25× slower than numpy's SIMD functions), so the kernels
 evaluate their own, in the data's precision:
 
-* sine and cosine by Taylor polynomials on ``|r| ≤ π/4`` after one reduction by
-  ``π/2`` (split in three parts, Cody–Waite), degree 9/10 for float32 and
+* sine and cosine by Taylor polynomials on `|r| ≤ π/4` after one reduction by
+  `π/2` (split in three parts, Cody–Waite), degree 9/10 for float32 and
   17/18 for float64 (truncation below 2e-9 and 1e-19 relative);
-* ``atan2`` by octant reduction to ``t ∈ [0, tan(π/8)]`` and the arctangent
-  series to ``t¹⁹`` (float32) or ``t⁴¹`` (float64).
+* `atan2` by octant reduction to `t ∈ [0, tan(π/8)]` and the arctangent
+  series to `t¹⁹` (float32) or `t⁴¹` (float64).
 
-Angles reach them already reduced: a column change is taken modulo ``W`` and a
-row change modulo ``2H`` first. That flips the sign of both the sine and the
+Angles reach them already reduced: a column change is taken modulo `W` and a
+row change modulo `2H` first. That flips the sign of both the sine and the
 cosine of the half angle, and the displacement only uses their products.
-Of ``fastmath`` only FMA contraction (``{"contract"}``: 25–30% faster, and
+Of `fastmath` only FMA contraction (`{"contract"}`: 25–30% faster, and
 a fused multiply-add is never less accurate); no other flag, since NaN
 (invalid pixels) must propagate and zero flow must stay exactly zero. The
 loops vectorise without it.
@@ -39,14 +39,14 @@ __all__ = ["constants", "displacement", "displacement_to_flow"]
 
 # series terms per precision: sine (r³…), cosine (r²…), arctangent (t³…)
 _TERMS = {"f4": (4, 5, 9), "f8": (8, 9, 20)}
-# Compile-time constants and helpers of one specialisation: :func:`_build` compiles the functions
+# Compile-time constants and helpers of one specialisation: `_build` compiles the functions
 # below once per precision, each time with these names bound in its own copy of the module globals.
 NS = NC = NA = 0
 _sin_cos_ = _atan2_ = None
 
 
 def constants(dtype: np.dtype) -> dict[str, np.ndarray]:
-    """The kernels' constants in ``dtype``: reduction, series coefficients."""
+    """The kernels' constants in `dtype`: reduction, series coefficients."""
     dt = np.dtype(dtype)
     ns, nc, na = _TERMS[dt.str[1:]]
     if dt == np.float32:  # π/2 in three parts with few bits each (Cephes' sinf split, doubled)
@@ -62,7 +62,7 @@ def constants(dtype: np.dtype) -> dict[str, np.ndarray]:
 
 
 def _sin_cos(x, red, cs, cc):
-    """``(sin x, cos x)`` for ``|x| ≤ π/2``; ``red`` holds the reduction constants (see :func:`constants`)."""
+    """`(sin x, cos x)` for `|x| ≤ π/2`; `red` holds the reduction constants (see `constants`)."""
     k = np.floor(x * red[1] + red[9])
     r = ((x - k * red[2]) - k * red[3]) - k * red[4]
     z = r * r
@@ -81,7 +81,7 @@ def _sin_cos(x, red, cs, cc):
 
 
 def _atan2(y, x, red, ca):
-    """``atan2(y, x)`` with numpy's signed-zero rules; NaN in, NaN out."""
+    """`atan2(y, x)` with numpy's signed-zero rules; NaN in, NaN out."""
     ax = abs(x)
     ay = abs(y)
     swap = ay > ax
@@ -102,11 +102,11 @@ def _atan2(y, x, red, ca):
 
 
 def _displacement_body(flow, cphi, sphi, cth, sth, Rt, red, cs, cc, sizes, out):
-    """``out (H, 3W) = Rt · (endpoint ray − pixel ray)``, channels last, for ``flow (2, H, W)``.
+    """`out (H, 3W) = Rt · (endpoint ray − pixel ray)`, channels last, for `flow (2, H, W)`.
 
     Channels last, the sampler reads a neighbour's three components from one cache
     line (3-channel sampling measured ~30% faster than from planes, for ~0.8 ms more
-    here). ``sizes = (W, 2H, π/W, −π/(2H))`` in the data's dtype: the column and row
+    here). `sizes = (W, 2H, π/W, −π/(2H))` in the data's dtype: the column and row
     periods and half the longitude and latitude change per pixel (rows grow southwards).
     """
     H, W = flow.shape[1], flow.shape[2]
@@ -141,12 +141,12 @@ def _displacement_body(flow, cphi, sphi, cth, sth, Rt, red, cs, cc, sizes, out):
 
 
 def _to_flow_body(d, s, renorm, cphi, sphi, cth, sth, lo, hi, red, ca, sizes, out):
-    """``out (2, H, W)``: the flow of the endpoint rays ``pixel ray + d`` for displacements ``d (3, H, W)``.
+    """`out (2, H, W)`: the flow of the endpoint rays `pixel ray + d` for displacements `d (3, H, W)`.
 
-    With ``renorm``, ``d`` is first replaced by ``(s + d)/|s + d| − s/|s|`` for the start rays
-    ``s (3, H, W)`` (the formula of :func:`spherekit.flowfields._displacement.renormalized`).
-    ``du`` wrapped into ``[-W/2, W/2)``, ``dv`` clipped to ``[lo, hi]`` per row (endpoint
-    row in ``[-0.5, H - 0.5]``); ``sizes = (W, W/2, W/2π, −H/π, tiny)`` in the data's dtype.
+    With `renorm`, `d` is first replaced by `(s + d)/|s + d| − s/|s|` for the start rays
+    `s (3, H, W)` (the formula of `spherekit.flowfields._displacement.renormalized`).
+    `du` wrapped into `[-W/2, W/2)`, `dv` clipped to `[lo, hi]` per row (endpoint
+    row in `[-0.5, H - 0.5]`); `sizes = (W, W/2, W/2π, −H/π, tiny)` in the data's dtype.
     """
     H, W = d.shape[1], d.shape[2]
     width, half, ku, kv, tiny = sizes[0], sizes[1], sizes[2], sizes[3], sizes[4]
@@ -228,7 +228,7 @@ def _pick(kernel, pixels: int):
 
 
 def displacement(flow, cphi, sphi, cth, sth, Rt, consts, out) -> None:
-    """Fill ``out (H, 3W)`` (channels last) with the displacements of ``flow (2, H, W)`` (float32 or float64)."""
+    """Fill `out (H, 3W)` (channels last) with the displacements of `flow (2, H, W)` (float32 or float64)."""
     H, W = flow.shape[1:]
     sizes = np.array([W, 2 * H, math.pi / W, -math.pi / (2 * H)], flow.dtype)
     _pick(_KERNELS[flow.dtype.str[1:]]["displacement"], H * W)(flow, cphi, sphi, cth, sth, Rt, consts["red"], consts["sin"],
@@ -236,7 +236,7 @@ def displacement(flow, cphi, sphi, cth, sth, Rt, consts, out) -> None:
 
 
 def displacement_to_flow(d, s, renorm, cphi, sphi, cth, sth, lo, hi, consts, out) -> None:
-    """Fill ``out (2, H, W)`` with the flow of the displacements ``d (3, H, W)``, renormalised with ``s`` if ``renorm``."""
+    """Fill `out (2, H, W)` with the flow of the displacements `d (3, H, W)`, renormalised with `s` if `renorm`."""
     H, W = d.shape[1:]
     sizes = np.array([W, W / 2, W / (2 * math.pi), -H / math.pi, np.finfo(d.dtype).tiny], d.dtype)
     _pick(_KERNELS[d.dtype.str[1:]]["to_flow"], H * W)(d, s, bool(renorm), cphi, sphi, cth, sth, lo, hi, consts["red"],

@@ -1,15 +1,15 @@
 """Flows across rotated views, and the exact flow of a camera rotation.
 
-Convention (``shared/CONVENTIONS.md``): the view rotated by ``R`` shows, at
-its ray ``d``, the ray ``R·d`` of the original view. A flow converted to that
-view: for output pixel ``d`` take the frame-1 ray ``R·d``, follow the original
-flow there to the frame-2 ray ``a₂`` and express it in the new view as
-``Rᵀ·a₂``; the new flow is the wrapped pixel difference.
+Convention (`docs/conventions.md`): the view rotated by `R` shows, at
+its ray `d`, the ray `R·d` of the original view. A flow converted to that
+view: for output pixel `d` take the frame-1 ray `R·d`, follow the original
+flow there to the frame-2 ray `a₂` and express it in the new view as
+`Rᵀ·a₂`; the new flow is the wrapped pixel difference.
 
-A camera rotation ``Q`` between the frames (``I2 = rotate_erp(I1, Q)``, i.e.
-``I2(d) = I1(Q·d)``) moves the content seen at ray ``d`` in frame 1 to the ray
-``Qᵀ·d`` in frame 2, so its flow is ``pix(Qᵀ·d) − pix(d)``. In the view rotated
-by ``R`` the same motion is the rotation ``Rᵀ Q R``.
+A camera rotation `Q` between the frames (`I2 = rotate_erp(I1, Q)`, i.e.
+`I2(d) = I1(Q·d)`) moves the content seen at ray `d` in frame 1 to the ray
+`Qᵀ·d` in frame 2, so its flow is `pix(Qᵀ·d) − pix(d)`. In the view rotated
+by `R` the same motion is the rotation `Rᵀ Q R`.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ _SCRATCH: dict[Any, tuple[np.ndarray, np.ndarray]] = {}
 
 
 def _grid(R: Any, H: int, W: int, flow: Any, mode: str, Rt: Any) -> tuple[SamplingGrid, Any]:
-    """The rotation grid in ``flow``'s float dtype and its start rays; cached unless ``R`` needs gradients."""
+    """The rotation grid in `flow`'s float dtype and its start rays; cached unless `R` needs gradients."""
     if is_torch(R) and R.requires_grad:
         grid = SamplingGrid.from_rotation(R.to(flow.dtype), H, W, dtype=flow.dtype, like=R)
         return grid, start_rays(grid, mode, flow, Rt)
@@ -57,7 +57,7 @@ def _grid(R: Any, H: int, W: int, flow: Any, mode: str, Rt: Any) -> tuple[Sampli
 
 @contextmanager
 def _scratch(shape: tuple[int, ...], dtype: np.dtype) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """Two buffers of ``shape``: the cached pair when it is small enough and free, otherwise new ones.
+    """Two buffers of `shape`: the cached pair when it is small enough and free, otherwise new ones.
 
     Reusing them saves the page faults of ~50 MB of fresh memory per 1024×2048 conversion
     (about 5 ms); a conversion running concurrently in another thread gets its own.
@@ -77,7 +77,7 @@ def _scratch(shape: tuple[int, ...], dtype: np.dtype) -> Iterator[tuple[np.ndarr
 
 
 def _as_rotation_like(R: Any, flow: Any, name: str = "R") -> Any:
-    """``R`` validated and moved to ``flow``'s array type (tensors keep autograd when ``flow`` is a tensor)."""
+    """`R` validated and moved to `flow`'s array type (tensors keep autograd when `flow` is a tensor)."""
     R = check_rotation(R, name)
     if is_torch(flow) and not is_torch(R):
         import torch
@@ -91,28 +91,28 @@ def _as_rotation_like(R: Any, flow: Any, name: str = "R") -> Any:
 
 
 def convert_flow(flow: Any, R: Any, *, mode: str = "bilinear") -> Any:
-    """Express a flow of one ERP view in the view rotated by ``R`` (``rotate_erp(·, R)``).
+    """Express a flow of one ERP view in the view rotated by `R` (`rotate_erp(·, R)`).
 
-    For every output pixel with ray ``d``: the frame-1 ray is ``R·d``; the *ray
-    displacement* field of ``flow`` (endpoint ray minus pixel ray, smooth across
+    For every output pixel with ray `d`: the frame-1 ray is `R·d`; the *ray
+    displacement* field of `flow` (endpoint ray minus pixel ray, smooth across
     the seam and the poles) and the pixel rays themselves are interpolated there
-    with the grid of :func:`spherekit.rotate_erp`; both interpolated rays
+    with the grid of [`spherekit.rotate_erp`][spherekit.views.rotate_erp]; both interpolated rays
     (start and end) are normalised, and their difference, taken to the new view
-    by ``Rᵀ``, is added to ``d``; the new flow is the pixel difference, wrapped.
+    by `Rᵀ`, is added to `d`; the new flow is the pixel difference, wrapped.
     Only the displacement is interpolated, so zero flow stays exactly zero, and
     normalising both ends cancels the shrinkage of interpolated unit vectors,
     so the error of a smooth motion is small and scales with its size
-    (see ``docs/flows.md``).
+    (see `docs/flows.md`).
 
     Args:
-        flow: ``(..., 2, H, W)`` flow of the original view, in pixels (numpy or torch).
-        R: rotation ``(3, 3)`` or ``(B, 3, 3)`` (batch broadcast against ``flow``'s);
-            numpy, torch or nested lists. A torch ``R`` with ``requires_grad`` gets gradients.
-        mode: interpolation of the displacement field: ``"nearest"``, ``"bilinear"`` or ``"bicubic"``.
+        flow: `(..., 2, H, W)` flow of the original view, in pixels (numpy or torch).
+        R: rotation `(3, 3)` or `(B, 3, 3)` (batch broadcast against `flow`'s);
+            numpy, torch or nested lists. A torch `R` with `requires_grad` gets gradients.
+        mode: interpolation of the displacement field: `"nearest"`, `"bilinear"` or `"bicubic"`.
 
     Returns:
-        ``(*broadcast, 2, H, W)`` in ``flow``'s array type, device and float dtype:
-        ``du ∈ [-W/2, W/2)``, endpoint row in ``[-0.5, H - 0.5]`` (an endpoint across
+        `(*broadcast, 2, H, W)` in `flow`'s array type, device and float dtype:
+        `du ∈ [-W/2, W/2)`, endpoint row in `[-0.5, H - 0.5]` (an endpoint across
         a pole is given by the same ray reached inside the image). Differentiable in torch.
 
     Examples:
@@ -152,7 +152,7 @@ def convert_flow(flow: Any, R: Any, *, mode: str = "bilinear") -> Any:
 
 
 def flow_to_orthogonal(flow: Any, *, mode: str = "bilinear") -> Any:
-    """A primitive-view flow expressed in the PriOr orthogonal view: ``convert_flow(flow, R_ORTHO)``.
+    """A primitive-view flow expressed in the PriOr orthogonal view: `convert_flow(flow, R_ORTHO)`.
 
     Examples:
         >>> import numpy as np
@@ -163,7 +163,7 @@ def flow_to_orthogonal(flow: Any, *, mode: str = "bilinear") -> Any:
 
 
 def flow_to_primitive(flow: Any, *, mode: str = "bilinear") -> Any:
-    """An orthogonal-view flow expressed in the primitive view: ``convert_flow(flow, R_ORTHO.T)``.
+    """An orthogonal-view flow expressed in the primitive view: `convert_flow(flow, R_ORTHO.T)`.
 
     Examples:
         >>> import numpy as np
@@ -174,21 +174,21 @@ def flow_to_primitive(flow: Any, *, mode: str = "bilinear") -> Any:
 
 
 def rotation_flow(Q: Any, H: int, W: int, *, dtype: Any = None, like: Any = None) -> Any:
-    """The exact flow of a camera rotation ``Q`` between frames (``I2 = rotate_erp(I1, Q)``).
+    """The exact flow of a camera rotation `Q` between frames (`I2 = rotate_erp(I1, Q)`).
 
-    ``flow(d) = pix(Qᵀ·d) − pix(d)`` for every pixel ray ``d``, with ``du`` wrapped
-    into ``[-W/2, W/2)`` and the endpoint row in ``[-0.5, H - 0.5]``.
+    `flow(d) = pix(Qᵀ·d) − pix(d)` for every pixel ray `d`, with `du` wrapped
+    into `[-W/2, W/2)` and the endpoint row in `[-0.5, H - 0.5]`.
 
     Args:
-        Q: rotation ``(3, 3)`` or ``(B, 3, 3)`` (numpy, torch or nested lists; a torch
-            ``Q`` keeps autograd and device).
+        Q: rotation `(3, 3)` or `(B, 3, 3)` (numpy, torch or nested lists; a torch
+            `Q` keeps autograd and device).
         H: ERP height.
         W: ERP width.
         dtype: float dtype of the result (numpy or torch dtype; default float64).
-        like: build in this array's namespace and device (default: ``Q``'s).
+        like: build in this array's namespace and device (default: `Q`'s).
 
     Returns:
-        ``(2, H, W)`` or ``(B, 2, H, W)``.
+        `(2, H, W)` or `(B, 2, H, W)`.
 
     Examples:
         >>> import numpy as np, spherekit as sk

@@ -1,10 +1,10 @@
 """Where a flow goes: endpoints, endpoint rays, horizontal wrapping and backward warping.
 
-Convention (``shared/CONVENTIONS.md``): the flow at frame-1 pixel ``p`` points
-to its match ``p + flow(p)`` in frame 2. Endpoint columns are periodic
-(period ``W``) and an endpoint row beyond a pole continues on the other side
-of it: row ``-1 - y`` of column ``x + W/2`` for ``y < -0.5`` (north),
-``2H - 1 - y`` for ``y > H - 0.5`` (south). Nothing is clamped.
+Convention (`docs/conventions.md`): the flow at frame-1 pixel `p` points
+to its match `p + flow(p)` in frame 2. Endpoint columns are periodic
+(period `W`) and an endpoint row beyond a pole continues on the other side
+of it: row `-1 - y` of column `x + W/2` for `y < -0.5` (north),
+`2H - 1 - y` for `y > H - 0.5` (south). Nothing is clamped.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ __all__ = ["endpoint_rays", "flow_endpoints", "warp_erp", "wrap_flow"]
 
 
 def _fold_poles(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
-    """Rows beyond a pole → the same point seen from inside the image (column shifted by ``W/2``)."""
+    """Rows beyond a pole → the same point seen from inside the image (column shifted by `W/2`)."""
     xp = array_namespace(y)
     out = (y < -0.5) | (y > H - 0.5)
     t = wrap_into(y + 0.5, 0.0, 2.0 * H)  # position along the meridian circle, [0, 2H)
@@ -42,16 +42,16 @@ def _fold_poles(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
 
 
 def flow_endpoints(flow: Any) -> Any:
-    """Canonical endpoint pixel coordinates ``p + flow(p)``.
+    """Canonical endpoint pixel coordinates `p + flow(p)`.
 
     Args:
-        flow: ``(..., 2, H, W)`` flow in pixels (channel 0 = ``du``, 1 = ``dv``).
+        flow: `(..., 2, H, W)` flow in pixels (channel 0 = `du`, 1 = `dv`).
 
     Returns:
-        ``(..., 2, H, W)``: endpoint column in ``[-0.5, W - 0.5)`` and row in
-        ``[-0.5, H - 0.5]``. An endpoint beyond a pole is folded across it (row
-        reflected, column shifted by ``W/2``): the same point of the sphere, so
-        :func:`endpoint_rays` is unchanged. Endpoints already inside the image
+        `(..., 2, H, W)`: endpoint column in `[-0.5, W - 0.5)` and row in
+        `[-0.5, H - 0.5]`. An endpoint beyond a pole is folded across it (row
+        reflected, column shifted by `W/2`): the same point of the sphere, so
+        [`endpoint_rays`][spherekit.flowfields.endpoints.endpoint_rays] is unchanged. Endpoints already inside the image
         are returned exactly (no rounding from the wrap).
 
     Examples:
@@ -73,19 +73,19 @@ def flow_endpoints(flow: Any) -> Any:
 
 
 def endpoint_rays(flow: Any) -> Any:
-    """Unit rays of the endpoints ``p + flow(p)``, channel first: ``(..., 3, H, W)``.
+    """Unit rays of the endpoints `p + flow(p)`, channel first: `(..., 3, H, W)`.
 
-    Channel ``k`` holds component ``k`` of ``(cos φ cos θ, cos φ sin θ, sin φ)``
+    Channel `k` holds component `k` of `(cos φ cos θ, cos φ sin θ, sin φ)`
     at the endpoint. Unlike the pixel flow, this field is smooth across the
     seam and the poles for any smooth motion, so it can be interpolated.
     Endpoints beyond a pole continue across it (the latitude formula is used
     past ±90°; nothing is clamped).
 
     Args:
-        flow: ``(..., 2, H, W)`` in pixels, numpy or torch (autograd kept).
+        flow: `(..., 2, H, W)` in pixels, numpy or torch (autograd kept).
 
     Returns:
-        ``(..., 3, H, W)`` of the flow's floating dtype, array type and device.
+        `(..., 3, H, W)` of the flow's floating dtype, array type and device.
 
     Examples:
         >>> import numpy as np
@@ -107,7 +107,7 @@ def endpoint_rays(flow: Any) -> Any:
 
 
 def _endpoint_rays_numpy(flow: np.ndarray) -> np.ndarray:
-    """:func:`endpoint_rays` for numpy: in place in the output, by cache-sized row blocks on a few threads."""
+    """[`endpoint_rays`][spherekit.flowfields.endpoints.endpoint_rays] for numpy: in place in the output, by cache-sized row blocks on a few threads."""
     H, W = flow.shape[-2:]
     out = np.empty(flow.shape[:-3] + (3, H, W), dtype=flow.dtype)
     col = axis(W, flow, 0.5, TWO_PI / W)
@@ -133,16 +133,16 @@ def _endpoint_rays_numpy(flow: np.ndarray) -> np.ndarray:
 
 
 def wrap_flow(flow: Any, *, across_poles: bool = False) -> Any:
-    """Wrap the horizontal flow component into ``[-W/2, W/2)`` (the same matches, canonical form).
+    """Wrap the horizontal flow component into `[-W/2, W/2)` (the same matches, canonical form).
 
     Args:
-        flow: ``(..., 2, H, W)`` in pixels.
+        flow: `(..., 2, H, W)` in pixels.
         across_poles: also fold endpoints beyond a pole back into the image
-            (``du``, ``dv`` of the same endpoint ray reached without crossing the
-            pole); then ``flow + p`` equals :func:`flow_endpoints` up to the seam.
+            (`du`, `dv` of the same endpoint ray reached without crossing the
+            pole); then `flow + p` equals [`flow_endpoints`][spherekit.flowfields.endpoints.flow_endpoints] up to the seam.
 
     Returns:
-        ``(..., 2, H, W)``. ``du = W/2`` becomes ``-W/2``; values already in range are unchanged.
+        `(..., 2, H, W)`. `du = W/2` becomes `-W/2`; values already in range are unchanged.
 
     Examples:
         >>> import numpy as np

@@ -1,18 +1,18 @@
 """Flow ⇄ angular displacement on the sphere (per-pixel "angular velocity", radians per frame).
 
-Definition. For a pixel with ray ``d`` and endpoint ray ``a`` (see
-:func:`~spherekit.flowfields.endpoint_rays`), the angular displacement is the
-tangent vector ``v = log_d(a)`` at ``d``: it points along the great circle
-from ``d`` to ``a`` and its length is the geodesic angle ``∠(d, a)`` in
-radians, so ``a = cos|v| · d + sin|v| · v/|v|``. Two representations:
+Definition. For a pixel with ray `d` and endpoint ray `a` (see
+[`endpoint_rays`][spherekit.flowfields.endpoints.endpoint_rays]), the angular displacement is the
+tangent vector `v = log_d(a)` at `d`: it points along the great circle
+from `d` to `a` and its length is the geodesic angle `∠(d, a)` in
+radians, so `a = cos|v| · d + sin|v| · v/|v|`. Two representations:
 
-* ``"tangent"``: ``(v·east, v·north)``, shape ``(..., 2, H, W)``, in the local
-  frame of the pixel: ``east = (−sin θ, cos θ, 0)``, ``north = (−sin φ cos θ,
-  −sin φ sin θ, cos φ)`` (``θ``, ``φ`` the pixel's longitude and latitude). At
-  the equator one pixel of flow is ``2π/W`` rad east or ``π/H`` rad north.
-* ``"rotvec"``: the rotation vector ``ω = d × v`` in world coordinates,
-  shape ``(..., 3, H, W)``: the smallest rotation taking ``d`` to ``a``
-  (``a = exp([ω]×) d``, ``ω ⊥ d``, ``|ω| = ∠(d, a)``).
+* `"tangent"`: `(v·east, v·north)`, shape `(..., 2, H, W)`, in the local
+  frame of the pixel: `east = (−sin θ, cos θ, 0)`, `north = (−sin φ cos θ,
+  −sin φ sin θ, cos φ)` (`θ`, `φ` the pixel's longitude and latitude). At
+  the equator one pixel of flow is `2π/W` rad east or `π/H` rad north.
+* `"rotvec"`: the rotation vector `ω = d × v` in world coordinates,
+  shape `(..., 3, H, W)`: the smallest rotation taking `d` to `a`
+  (`a = exp([ω]×) d`, `ω ⊥ d`, `|ω| = ∠(d, a)`).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ _SMALL2 = 1e-10
 
 
 def _axes(H: int, W: int, like: Any) -> tuple[Any, Any, Any, Any, Any]:
-    """``φ, cos φ, sin φ`` as ``(H, 1)`` and ``cos θ, sin θ`` as ``(W,)`` of the pixel centres, like ``like``."""
+    """`φ, cos φ, sin φ` as `(H, 1)` and `cos θ, sin θ` as `(W,)` of the pixel centres, like `like`."""
     lat = math.pi / 2 - (np.arange(H) + 0.5) * (math.pi / H)
     lon = (np.arange(W) + 0.5) * (TWO_PI / W) - math.pi
     vals = [lat[:, None], np.cos(lat)[:, None], np.sin(lat)[:, None], np.cos(lon), np.sin(lon)]
@@ -45,18 +45,18 @@ def _axes(H: int, W: int, like: Any) -> tuple[Any, Any, Any, Any, Any]:
 
 
 def flow_to_angular_velocity(flow: Any, *, representation: str = "tangent") -> Any:
-    """Per-pixel angular displacement ``v = log_d(a)`` of a flow, in radians (see module docs).
+    """Per-pixel angular displacement `v = log_d(a)` of a flow, in radians (see module docs).
 
     Args:
-        flow: ``(..., 2, H, W)`` in pixels; endpoints beyond a pole continue across it.
-        representation: ``"tangent"`` → ``(..., 2, H, W)`` east/north components;
-            ``"rotvec"`` → ``(..., 3, H, W)`` world rotation vectors ``ω = d × v``.
+        flow: `(..., 2, H, W)` in pixels; endpoints beyond a pole continue across it.
+        representation: `"tangent"` → `(..., 2, H, W)` east/north components;
+            `"rotvec"` → `(..., 3, H, W)` world rotation vectors `ω = d × v`.
 
     Returns:
-        Same array type, device and float dtype as ``flow``; differentiable in torch
-        (also at zero flow). The angle is ``atan2(|d × a|, d · a)``, accurate for tiny
+        Same array type, device and float dtype as `flow`; differentiable in torch
+        (also at zero flow). The angle is `atan2(|d × a|, d · a)`, accurate for tiny
         and near-antipodal displacements; an exactly antipodal endpoint has no
-        unique direction and is reported as ``(π, 0)`` (east).
+        unique direction and is reported as `(π, 0)` (east).
 
     Examples:
         >>> import numpy as np
@@ -101,18 +101,18 @@ def flow_to_angular_velocity(flow: Any, *, representation: str = "tangent") -> A
 
 
 def angular_velocity_to_flow(omega: Any) -> Any:
-    """The flow of per-pixel angular displacements (inverse of :func:`flow_to_angular_velocity`).
+    """The flow of per-pixel angular displacements (inverse of [`flow_to_angular_velocity`][spherekit.flowfields.velocity.flow_to_angular_velocity]).
 
     Args:
-        omega: ``(..., 2, H, W)`` east/north tangent components (radians) or
-            ``(..., 3, H, W)`` world rotation vectors (their component along each
+        omega: `(..., 2, H, W)` east/north tangent components (radians) or
+            `(..., 3, H, W)` world rotation vectors (their component along each
             pixel's ray, which moves nothing, is ignored).
 
     Returns:
-        ``(..., 2, H, W)`` flow in pixels, canonical: ``du ∈ [-W/2, W/2)`` and
-        endpoint rows in ``[-0.5, H - 0.5]`` (a displacement across a pole gives the
-        endpoint reached inside the image). ``flow_to_angular_velocity`` of it gives
-        ``omega`` back for angles below ``π``.
+        `(..., 2, H, W)` flow in pixels, canonical: `du ∈ [-W/2, W/2)` and
+        endpoint rows in `[-0.5, H - 0.5]` (a displacement across a pole gives the
+        endpoint reached inside the image). `flow_to_angular_velocity` of it gives
+        `omega` back for angles below `π`.
 
     Examples:
         >>> import numpy as np

@@ -1,13 +1,13 @@
-"""File IO: optical flows (Middlebury ``.flo``, ``.pfm``, ``.npy``/``.npz``, KITTI 16-bit PNG) and images.
+"""File IO: optical flows (Middlebury `.flo`, `.pfm`, `.npy`/`.npz`, KITTI 16-bit PNG) and images.
 
 Images: `read_image` / `write_image` read and write PNG (8 and 16 bit) and JPEG files in any
 image layout (`channel_axis`), see `spherekit.io.image`.
 
-Readers return numpy float32 flows of shape ``(2, H, W)`` (ch0 = du, ch1 = dv,
+Readers return numpy float32 flows of shape `(2, H, W)` (ch0 = du, ch1 = dv,
 pixels); writers accept numpy arrays or torch tensors of that shape. Every
 reader validates the header and checks the declared size against the data
-present before reading it, and raises :class:`FlowFileError` (a
-``ValueError``) naming the file and the problem for truncated or corrupt files.
+present before reading it, and raises [`FlowFileError`][spherekit.io._common.FlowFileError] (a
+`ValueError`) naming the file and the problem for truncated or corrupt files.
 
 Examples:
     >>> import numpy as np, tempfile, os

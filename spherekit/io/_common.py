@@ -35,7 +35,7 @@ def file_size(f: BinaryIO) -> int:
 
 
 def read_exact(f: BinaryIO, n: int, path: Any, what: str) -> bytes:
-    """Read exactly ``n`` bytes or raise :class:`FlowFileError` (truncated file)."""
+    """Read exactly `n` bytes or raise [`FlowFileError`][spherekit.io._common.FlowFileError] (truncated file)."""
     data = f.read(n)
     if len(data) != n:
         raise FlowFileError(path, f"truncated file: expected {n} bytes of {what}, got {len(data)}")
@@ -43,9 +43,9 @@ def read_exact(f: BinaryIO, n: int, path: Any, what: str) -> bytes:
 
 
 def check_path(path: Any, name: str = "path") -> Any:
-    """``path`` if it is a ``str``, ``bytes`` or ``os.PathLike`` file name, else ``TypeError``.
+    """`path` if it is a `str`, `bytes` or `os.PathLike` file name, else `TypeError`.
 
-    (``open`` would take an int as a file descriptor: never what a flow reader is given on purpose.)
+    (`open` would take an int as a file descriptor: never what a flow reader is given on purpose.)
     """
     if isinstance(path, (bool, int)) or not isinstance(path, (str, bytes, os.PathLike)):
         raise TypeError(f"{name} must be a file name (str, bytes or os.PathLike), got {type(path).__name__} {path!r}")
@@ -74,11 +74,11 @@ def _to_numpy(x: Any, name: str) -> np.ndarray:
 
 
 def as_flow_array(flow: Any, name: str = "flow") -> np.ndarray:
-    """``flow`` (numpy or torch, shape ``(2, H, W)``) as a C-contiguous float32 numpy array.
+    """`flow` (numpy or torch, shape `(2, H, W)`) as a C-contiguous float32 numpy array.
 
     Raises:
         TypeError: not an array, or a non-real dtype (bool, complex, object).
-        ValueError: not of shape ``(2, H, W)`` with ``H, W >= 1``.
+        ValueError: not of shape `(2, H, W)` with `H, W >= 1`.
     """
     arr = _to_numpy(flow, name)
     if arr.dtype.kind not in "fiu":
@@ -90,7 +90,7 @@ def as_flow_array(flow: Any, name: str = "flow") -> np.ndarray:
 
 
 def as_mask_array(mask: Any, shape: tuple[int, int], name: str = "valid") -> np.ndarray:
-    """``mask`` (numpy or torch, shape ``(H, W)``, bool or 0/1 integers) as a bool numpy array."""
+    """`mask` (numpy or torch, shape `(H, W)`, bool or 0/1 integers) as a bool numpy array."""
     arr = _to_numpy(mask, name)
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape} (H, W), got shape {tuple(arr.shape)}")

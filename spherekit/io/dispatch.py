@@ -1,4 +1,4 @@
-"""``read_flow`` / ``write_flow``: pick the flow file format from the file extension."""
+"""`read_flow` / `write_flow`: pick the flow file format from the file extension."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ _READERS: dict[str, Callable[[PathLike], np.ndarray]] = {
 _WRITERS: dict[str, Callable[[PathLike, Any], None]] = {
     ".flo": write_flo, ".pfm": write_pfm, ".npy": write_npy, ".npz": write_npz, ".png": write_kitti_flow,
 }
-#: Extensions :func:`read_flow` and :func:`write_flow` understand.
+#: Extensions `read_flow` and `write_flow` understand.
 FLOW_EXTENSIONS = tuple(_READERS)
 
 
@@ -38,21 +38,21 @@ def _extension(path: PathLike) -> str:
 def read_flow(path: PathLike) -> np.ndarray:
     """Read a flow file, choosing the format from the extension.
 
-    ``.flo`` (Middlebury), ``.pfm`` (3-channel PF), ``.npy``, ``.npz`` (array
-    ``"flow"`` or the only array) and ``.png`` (KITTI 16-bit). For KITTI PNGs
+    `.flo` (Middlebury), `.pfm` (3-channel PF), `.npy`, `.npz` (array
+    `"flow"` or the only array) and `.png` (KITTI 16-bit). For KITTI PNGs
     the invalid pixels are returned as NaN, so the mask survives in one array
-    (``valid = np.isfinite(flow).all(0)``); use :func:`read_kitti_flow` for
-    ``(flow, valid)`` with zeros instead.
+    (`valid = np.isfinite(flow).all(0)`); use [`read_kitti_flow`][spherekit.io.kitti.read_kitti_flow] for
+    `(flow, valid)` with zeros instead.
 
     Args:
         path: file to read.
 
     Returns:
-        Flow ``(2, H, W)`` float32, pixels (ch0 = du, ch1 = dv).
+        Flow `(2, H, W)` float32, pixels (ch0 = du, ch1 = dv).
 
     Raises:
         ValueError: unknown extension.
-        FlowFileError: truncated or corrupt file (a ``ValueError`` subclass).
+        FlowFileError: truncated or corrupt file (a `ValueError` subclass).
 
     Examples:
         >>> import numpy as np, tempfile, os
@@ -67,16 +67,16 @@ def read_flow(path: PathLike) -> np.ndarray:
 def write_flow(path: PathLike, flow: Any) -> None:
     """Write a flow file, choosing the format from the extension.
 
-    Formats as in :func:`read_flow`. For ``.png`` (KITTI) non-finite pixels
+    Formats as in [`read_flow`][spherekit.io.dispatch.read_flow]. For `.png` (KITTI) non-finite pixels
     are written as invalid and other values are rounded to 1/64 px (out of
-    range values raise; see :func:`write_kitti_flow`).
+    range values raise; see [`write_kitti_flow`][spherekit.io.kitti.write_kitti_flow]).
 
     Args:
         path: file to write (overwritten).
-        flow: numpy array or torch tensor ``(2, H, W)``, pixels; stored as float32.
+        flow: numpy array or torch tensor `(2, H, W)`, pixels; stored as float32.
 
     Raises:
-        ValueError: unknown extension or ``flow`` not ``(2, H, W)``.
+        ValueError: unknown extension or `flow` not `(2, H, W)`.
 
     Examples:
         >>> import numpy as np, tempfile, os

@@ -1,8 +1,8 @@
-"""Middlebury ``.flo`` flow files.
+"""Middlebury `.flo` flow files.
 
-Layout (little endian): the float32 magic ``202021.25`` (bytes ``PIEH``), int32
-width, int32 height, then ``H * W * 2`` float32 values, row-major with ``u``
-and ``v`` interleaved per pixel.
+Layout (little endian): the float32 magic `202021.25` (bytes `PIEH`), int32
+width, int32 height, then `H * W * 2` float32 values, row-major with `u`
+and `v` interleaved per pixel.
 """
 
 from __future__ import annotations
@@ -15,14 +15,14 @@ from spherekit.io._common import FlowFileError, PathLike, as_flow_array, check_p
 
 __all__ = ["read_flo", "write_flo", "FLO_MAGIC"]
 
-#: The float32 tag every ``.flo`` file starts with (the bytes ``b"PIEH"``).
+#: The float32 tag every `.flo` file starts with (the bytes `b"PIEH"`).
 FLO_MAGIC = np.float32(202021.25)
 _MAGIC_BYTES = FLO_MAGIC.astype("<f4").tobytes()
 _HEADER_BYTES = 12
 
 
 def read_flo(path: PathLike) -> np.ndarray:
-    """Read a Middlebury ``.flo`` file.
+    """Read a Middlebury `.flo` file.
 
     The header is validated (magic, positive sizes) and the declared size is
     compared with the file size before any payload is read, so a corrupt header
@@ -32,12 +32,12 @@ def read_flo(path: PathLike) -> np.ndarray:
         path: file to read.
 
     Returns:
-        Flow of shape ``(2, H, W)``, float32 (ch0 = du, ch1 = dv, pixels).
+        Flow of shape `(2, H, W)`, float32 (ch0 = du, ch1 = dv, pixels).
         NaN and infinities are returned as stored.
 
     Raises:
         FlowFileError: bad magic, non-positive size, or a file size that does
-            not match ``12 + 8 * H * W`` bytes.
+            not match `12 + 8 * H * W` bytes.
 
     Examples:
         >>> import numpy as np, tempfile, os
@@ -66,16 +66,16 @@ def read_flo(path: PathLike) -> np.ndarray:
 
 
 def write_flo(path: PathLike, flow: Any) -> None:
-    """Write a flow as a Middlebury ``.flo`` file.
+    """Write a flow as a Middlebury `.flo` file.
 
     Args:
         path: file to write (overwritten).
-        flow: numpy array or torch tensor of shape ``(2, H, W)`` (pixels),
+        flow: numpy array or torch tensor of shape `(2, H, W)` (pixels),
             stored as float32; NaN and infinities are stored as is.
 
     Raises:
-        ValueError: ``flow`` is not ``(2, H, W)``.
-        TypeError: ``flow`` is not a real numeric array.
+        ValueError: `flow` is not `(2, H, W)`.
+        TypeError: `flow` is not a real numeric array.
 
     Examples:
         >>> import numpy as np, tempfile, os

@@ -1,8 +1,8 @@
 """KITTI optical-flow PNG files (16-bit RGB).
 
-Per pixel: ``R = u * 64 + 2**15``, ``G = v * 64 + 2**15`` (``u, v`` in pixels,
-so the resolution is 1/64 px and the range ``[-512, 512 - 1/64]``), ``B = 1``
-where the flow is valid and ``0`` where it is not.
+Per pixel: `R = u * 64 + 2**15`, `G = v * 64 + 2**15` (`u, v` in pixels,
+so the resolution is 1/64 px and the range `[-512, 512 - 1/64]`), `B = 1`
+where the flow is valid and `0` where it is not.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ def read_kitti_flow(path: PathLike) -> tuple[np.ndarray, np.ndarray]:
         path: file to read (16-bit, 3-channel PNG).
 
     Returns:
-        ``(flow, valid)``: flow ``(2, H, W)`` float32 in pixels, ``0`` at
-        invalid pixels; valid ``(H, W)`` bool (the blue channel is non-zero).
+        `(flow, valid)`: flow `(2, H, W)` float32 in pixels, `0` at
+        invalid pixels; valid `(H, W)` bool (the blue channel is non-zero).
 
     Raises:
         FlowFileError: not a valid PNG, or not a 16-bit RGB image.
@@ -60,20 +60,20 @@ def write_kitti_flow(path: PathLike, flow: Any, valid: Any = None,
     """Write a flow as a KITTI 16-bit PNG.
 
     Values are rounded to the nearest 1/64 px. Invalid pixels are stored as
-    zero flow with ``B = 0``.
+    zero flow with `B = 0`.
 
     Args:
         path: file to write (overwritten).
-        flow: numpy array or torch tensor ``(2, H, W)``, pixels.
-        valid: optional ``(H, W)`` bool mask (numpy or torch). Default: the
+        flow: numpy array or torch tensor `(2, H, W)`, pixels.
+        valid: optional `(H, W)` bool mask (numpy or torch). Default: the
             pixels where both components are finite.
         out_of_range: what to do with valid values outside
-            ``[-512, 512 - 1/64]`` px: ``"raise"`` a ValueError, ``"clip"``
-            them to the range, or mark those pixels ``"invalid"``.
+            `[-512, 512 - 1/64]` px: `"raise"` a ValueError, `"clip"`
+            them to the range, or mark those pixels `"invalid"`.
 
     Raises:
-        ValueError: bad shapes, ``valid`` marks a non-finite pixel valid, or
-            out-of-range values with ``out_of_range="raise"``.
+        ValueError: bad shapes, `valid` marks a non-finite pixel valid, or
+            out-of-range values with `out_of_range="raise"`.
 
     Examples:
         >>> import numpy as np, tempfile, os

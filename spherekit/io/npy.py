@@ -1,4 +1,4 @@
-"""Flows stored as numpy ``.npy`` / ``.npz`` files (arrays of shape ``(2, H, W)``).
+"""Flows stored as numpy `.npy` / `.npz` files (arrays of shape `(2, H, W)`).
 
 The files are parsed with numpy's own header functions, but the payload is
 read only after the header's declared size has been checked against the data
@@ -18,14 +18,14 @@ from spherekit.io._common import FlowFileError, PathLike, as_flow_array, check_p
 
 __all__ = ["read_npy", "write_npy", "read_npz", "write_npz", "NPZ_FLOW_KEY"]
 
-#: Name of the array :func:`write_npz` stores and :func:`read_npz` looks for first.
+#: Name of the array `write_npz` stores and `read_npz` looks for first.
 NPZ_FLOW_KEY = "flow"
 # deflate cannot expand data by more than about 1032:1
 _MAX_DEFLATE_RATIO = 1032
 
 
 def _read_array(f: BinaryIO, available: int, path: Any, where: str) -> np.ndarray:
-    """Parse one ``.npy`` stream holding at most ``available`` bytes (header included)."""
+    """Parse one `.npy` stream holding at most `available` bytes (header included)."""
     try:
         version = npformat.read_magic(f)
         if version == (1, 0):
@@ -57,16 +57,16 @@ def _read_array(f: BinaryIO, available: int, path: Any, where: str) -> np.ndarra
 
 
 def read_npy(path: PathLike) -> np.ndarray:
-    """Read a flow from a ``.npy`` file holding one ``(2, H, W)`` array.
+    """Read a flow from a `.npy` file holding one `(2, H, W)` array.
 
     Args:
         path: file to read.
 
     Returns:
-        Flow of shape ``(2, H, W)``, float32 (integer and float64 files are cast).
+        Flow of shape `(2, H, W)`, float32 (integer and float64 files are cast).
 
     Raises:
-        FlowFileError: not a ``.npy`` file, wrong shape or dtype, or a file
+        FlowFileError: not a `.npy` file, wrong shape or dtype, or a file
             size that differs from the header's declaration.
 
     Examples:
@@ -86,9 +86,9 @@ def read_npy(path: PathLike) -> np.ndarray:
 
 
 def write_npy(path: PathLike, flow: Any) -> None:
-    """Write a flow (numpy or torch, ``(2, H, W)``) as a float32 ``.npy`` file.
+    """Write a flow (numpy or torch, `(2, H, W)`) as a float32 `.npy` file.
 
-    The path is used as given (numpy's automatic ``.npy`` suffix is not added).
+    The path is used as given (numpy's automatic `.npy` suffix is not added).
 
     Examples:
         >>> import numpy as np, tempfile, os
@@ -104,14 +104,14 @@ def write_npy(path: PathLike, flow: Any) -> None:
 
 
 def read_npz(path: PathLike, key: str | None = None) -> np.ndarray:
-    """Read a flow from a ``.npz`` archive.
+    """Read a flow from a `.npz` archive.
 
     Args:
         path: file to read.
-        key: array name; default ``"flow"`` when present, else the only array.
+        key: array name; default `"flow"` when present, else the only array.
 
     Returns:
-        Flow of shape ``(2, H, W)``, float32.
+        Flow of shape `(2, H, W)`, float32.
 
     Raises:
         FlowFileError: not a zip archive, a missing or ambiguous key, or a
@@ -156,7 +156,7 @@ def read_npz(path: PathLike, key: str | None = None) -> np.ndarray:
 
 
 def write_npz(path: PathLike, flow: Any, key: str = NPZ_FLOW_KEY) -> None:
-    """Write a flow (numpy or torch, ``(2, H, W)``) as float32 array ``key`` of a compressed ``.npz``.
+    """Write a flow (numpy or torch, `(2, H, W)`) as float32 array `key` of a compressed `.npz`.
 
     Examples:
         >>> import numpy as np, tempfile, os

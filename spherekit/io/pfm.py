@@ -1,9 +1,9 @@
-"""Portable FloatMap (``.pfm``) flow files.
+"""Portable FloatMap (`.pfm`) flow files.
 
-Header: ``PF`` (3 channels) or ``Pf`` (1 channel), whitespace, ``width height``,
+Header: `PF` (3 channels) or `Pf` (1 channel), whitespace, `width height`,
 whitespace, a scale whose sign gives the byte order (negative = little endian),
 one whitespace byte, then float32 pixels with rows stored **bottom to top**.
-A flow is a 3-channel ``PF`` file with ``(u, v, 0)`` per pixel.
+A flow is a 3-channel `PF` file with `(u, v, 0)` per pixel.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ _HEADER_RE = re.compile(rb"\A(P[Ff])\s+(\d{1,10})\s+(\d{1,10})\s+([-+]?[0-9.]+(?
 
 
 def read_pfm(path: PathLike) -> np.ndarray:
-    """Read a flow from a 3-channel ``PF`` Portable FloatMap file.
+    """Read a flow from a 3-channel `PF` Portable FloatMap file.
 
     The third channel is ignored. Rows are flipped from the file's
     bottom-to-top order to the top-to-bottom ERP order.
@@ -32,13 +32,13 @@ def read_pfm(path: PathLike) -> np.ndarray:
         path: file to read.
 
     Returns:
-        Flow of shape ``(2, H, W)``, float32 (ch0 = du, ch1 = dv, pixels);
+        Flow of shape `(2, H, W)`, float32 (ch0 = du, ch1 = dv, pixels);
         NaN and infinities are returned as stored.
 
     Raises:
-        FlowFileError: malformed header, a 1-channel ``Pf`` file, a zero or
+        FlowFileError: malformed header, a 1-channel `Pf` file, a zero or
             non-finite scale, or a payload whose size differs from the header's
-            ``W * H * 3 * 4`` bytes.
+            `W * H * 3 * 4` bytes.
 
     Examples:
         >>> import numpy as np, tempfile, os
@@ -80,16 +80,16 @@ def read_pfm(path: PathLike) -> np.ndarray:
 
 
 def write_pfm(path: PathLike, flow: Any) -> None:
-    """Write a flow as a 3-channel little-endian ``PF`` file (third channel zero).
+    """Write a flow as a 3-channel little-endian `PF` file (third channel zero).
 
     Args:
         path: file to write (overwritten).
-        flow: numpy array or torch tensor of shape ``(2, H, W)`` (pixels),
+        flow: numpy array or torch tensor of shape `(2, H, W)` (pixels),
             stored as float32; NaN and infinities are stored as is.
 
     Raises:
-        ValueError: ``flow`` is not ``(2, H, W)``.
-        TypeError: ``flow`` is not a real numeric array.
+        ValueError: `flow` is not `(2, H, W)`.
+        TypeError: `flow` is not a real numeric array.
 
     Examples:
         >>> import numpy as np, tempfile, os

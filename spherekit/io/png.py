@@ -34,7 +34,7 @@ def read_png(path: PathLike) -> np.ndarray:
         path: file to read.
 
     Returns:
-        Image of shape ``(C, H, W)`` (C = 1, 2, 3 or 4 samples per pixel),
+        Image of shape `(C, H, W)` (C = 1, 2, 3 or 4 samples per pixel),
         dtype uint8 or uint16 following the file's bit depth.
 
     Raises:
@@ -81,13 +81,13 @@ def write_png(path: PathLike, image: Any, compress_level: int = 6) -> None:
 
     Args:
         path: file to write (overwritten).
-        image: numpy array or torch tensor ``(C, H, W)``, C in 1 (grey), 2
+        image: numpy array or torch tensor `(C, H, W)`, C in 1 (grey), 2
             (grey+alpha), 3 (RGB) or 4 (RGBA); dtype uint8 (8-bit file) or
             uint16 (16-bit file).
         compress_level: zlib level 0-9.
 
     Raises:
-        ValueError: wrong shape or ``compress_level``.
+        ValueError: wrong shape or `compress_level`.
         TypeError: dtype other than uint8/uint16.
 
     Examples:
@@ -186,7 +186,7 @@ def _parse_ihdr(payload: bytes, path: Any) -> tuple[int, int, int, int]:
 
 
 def _inflate(idat: bytes, expected: int, path: Any) -> bytes:
-    """Decompress exactly ``expected`` bytes, never more (no decompression bombs)."""
+    """Decompress exactly `expected` bytes, never more (no decompression bombs)."""
     d = zlib.decompressobj()
     try:
         raw = d.decompress(idat, expected)
@@ -204,7 +204,7 @@ def _inflate(idat: bytes, expected: int, path: Any) -> bytes:
 
 
 def _unfilter(filtered: np.ndarray, types: np.ndarray) -> np.ndarray:
-    """Undo the PNG row filters of ``filtered`` ``(H, W, bpp)`` uint8 with per-row ``types``."""
+    """Undo the PNG row filters of `filtered` `(H, W, bpp)` uint8 with per-row `types`."""
     height, width, bpp = filtered.shape
     if not np.any(types):
         return filtered.copy()
@@ -227,9 +227,9 @@ def _unfilter(filtered: np.ndarray, types: np.ndarray) -> np.ndarray:
 def _unfilter_wavefront(filtered: np.ndarray, types: np.ndarray) -> np.ndarray:
     """General unfiltering (Average and Paeth included), vectorised along anti-diagonals.
 
-    Pixel ``(r, p)`` depends on ``(r, p-1)``, ``(r-1, p)`` and ``(r-1, p-1)``,
-    so all pixels with the same ``r + p`` can be reconstructed together. ``S``
-    stores pixel ``(r, p)`` at ``S[r + 1, r + p + 2]``; row 0 and the first two
+    Pixel `(r, p)` depends on `(r, p-1)`, `(r-1, p)` and `(r-1, p-1)`,
+    so all pixels with the same `r + p` can be reconstructed together. `S`
+    stores pixel `(r, p)` at `S[r + 1, r + p + 2]`; row 0 and the first two
     columns are the zero neighbours outside the image.
     """
     height, width, bpp = filtered.shape

@@ -1,16 +1,16 @@
 """Flow errors on the sphere: per-pixel maps, named summary protocols, a streaming accumulator.
 
-* :mod:`~spherekit.metrics.pointwise` — :func:`epe`, :func:`sepe` (geodesic
-  angle of the endpoint rays), :func:`mpf_rad`, :func:`fl_outliers`, :func:`px_within`.
-* :mod:`~spherekit.metrics.protocols` — :class:`Protocol` and the published
-  presets :data:`PROTOCOLS` (``"prior"``, ``"mpf"``, ``"tanimg"``, …).
-* :mod:`~spherekit.metrics.summary` — :func:`flow_metrics`, one call, every choice explicit.
-* :mod:`~spherekit.metrics.accumulator` — :class:`FlowMetricAccumulator`
-  (``update`` / ``compute`` / ``reset``), numpy and torch.
-* :mod:`spherekit.metrics.torchmetrics` — a ``torchmetrics.Metric`` wrapper,
+* [`pointwise`][spherekit.metrics.pointwise] — [`epe`][spherekit.metrics.pointwise.epe], [`sepe`][spherekit.metrics.pointwise.sepe] (geodesic
+  angle of the endpoint rays), [`mpf_rad`][spherekit.metrics.pointwise.mpf_rad], [`fl_outliers`][spherekit.metrics.pointwise.fl_outliers], [`px_within`][spherekit.metrics.pointwise.px_within].
+* [`protocols`][spherekit.metrics.protocols] — [`Protocol`][spherekit.metrics.protocols.Protocol] and the published
+  presets `PROTOCOLS` (`"prior"`, `"mpf"`, `"tanimg"`, …).
+* [`summary`][spherekit.metrics.summary] — [`flow_metrics`][spherekit.metrics.summary.flow_metrics], one call, every choice explicit.
+* [`accumulator`][spherekit.metrics.accumulator] — [`FlowMetricAccumulator`][spherekit.metrics.accumulator.FlowMetricAccumulator]
+  (`update` / `compute` / `reset`), numpy and torch.
+* `spherekit.metrics.torchmetrics` — a `torchmetrics.Metric` wrapper,
   importable only when torchmetrics is installed.
 
-See ``docs/metrics.md`` for the definitions, units, paper tables and pitfalls.
+See `docs/metrics.md` for the definitions, units, paper tables and pitfalls.
 """
 
 from .accumulator import FlowMetricAccumulator, FlowMetrics

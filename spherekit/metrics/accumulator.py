@@ -1,17 +1,17 @@
-"""Streaming flow-error summary: ``update(pred, gt, valid)`` per batch, ``compute()``, ``reset()``.
+"""Streaming flow-error summary: `update(pred, gt, valid)` per batch, `compute()`, `reset()`.
 
 The accumulator keeps, per image and region, the float64 weighted sums of
 every metric and of the weights (a handful of numbers per image, on the
-inputs' device: a torch ``update`` never synchronises with the host). Each
+inputs' device: a torch `update` never synchronises with the host). Each
 image's sums are computed alone, the same way whatever batch it comes in, and
-``compute()`` adds them with :func:`math.fsum`, so the result does not depend
+`compute()` adds them with `math.fsum`, so the result does not depend
 on how the images were split into batches, and
-:func:`spherekit.metrics.flow_metrics` (which is one ``update`` + ``compute``)
+[`spherekit.metrics.flow_metrics`][spherekit.metrics.summary.flow_metrics] (which is one `update` + `compute`)
 gives exactly the same numbers.
 
 The region sums are matrix products of the float64 metric maps with the
 region weights, over blocks of rows (a few MB of float64 at a time, never a
-full-size ``(K, H, W)`` map); the region masks and row weights of a protocol
+full-size `(K, H, W)` map); the region masks and row weights of a protocol
 and size are built once and shared by every accumulator (a small LRU cache).
 """
 
@@ -41,10 +41,10 @@ class _Static:
     """What the region sums of one protocol need at one size, on one device (read-only, shared).
 
     Attributes:
-        masks: ``(R, H, W)`` bool region masks.
-        rows: ``(H, 1)`` float64 solid angle of each row's pixels, or ``None`` (not area weighted).
-        den: ``(R,)`` float64 Σ weights of each region when every pixel is valid.
-        cnt: ``(R,)`` float64 pixel count of each region.
+        masks: `(R, H, W)` bool region masks.
+        rows: `(H, 1)` float64 solid angle of each row's pixels, or `None` (not area weighted).
+        den: `(R,)` float64 Σ weights of each region when every pixel is valid.
+        cnt: `(R,)` float64 pixel count of each region.
     """
 
     masks: Any
@@ -60,7 +60,7 @@ _STATIC_LOCK = threading.RLock()
 
 
 def _static(p: Protocol, H: int, W: int, like: Any) -> _Static:
-    """The cached :class:`_Static` of protocol ``p`` at ``H × W`` on ``like``'s device."""
+    """The cached `_Static` of protocol `p` at `H × W` on `like`'s device."""
     device = str(like.device) if is_torch(like) else "numpy"
     key = (p.regions, p.rounding, p.polar_lat_deg, p.area_weighted, H, W, device)
 
@@ -76,7 +76,7 @@ def _static(p: Protocol, H: int, W: int, like: Any) -> _Static:
 
 
 def _build_static(p: Protocol, H: int, W: int) -> _Static:
-    """Region masks, row weights, Σ weights and counts of protocol ``p`` at ``H × W`` (numpy, read-only)."""
+    """Region masks, row weights, Σ weights and counts of protocol `p` at `H × W` (numpy, read-only)."""
     from ..area import row_areas
     from ..regions import region_masks
 
@@ -97,14 +97,14 @@ class FlowMetrics:
     """Result of a flow-error summary.
 
     Attributes:
-        values: ``values[region][metric]`` as Python floats (``nan`` when a
-            region has no valid pixel). ``epe`` in pixels, ``sepe`` in
-            ``protocol.unit``, ``px1``/``px3``/``px5`` (EPE below 1/3/5 px) and
-            ``fl_all`` (EPE > 3 px and > 5 % of ``|gt|``) as fractions in [0, 1].
-        counts: ``counts[region]`` = ``{"images": …, "pixels": …}``, the images
+        values: `values[region][metric]` as Python floats (`nan` when a
+            region has no valid pixel). `epe` in pixels, `sepe` in
+            `protocol.unit`, `px1`/`px3`/`px5` (EPE below 1/3/5 px) and
+            `fl_all` (EPE > 3 px and > 5 % of `|gt|`) as fractions in [0, 1].
+        counts: `counts[region]` = `{"images": …, "pixels": …}`, the images
             with at least one valid pixel in the region and the valid pixels.
-        protocol: the resolved :class:`Protocol` (every choice made).
-        size: ``(H, W)`` of the images.
+        protocol: the resolved [`Protocol`][spherekit.metrics.protocols.Protocol] (every choice made).
+        size: `(H, W)` of the images.
     """
 
     values: dict[str, dict[str, float]]
@@ -116,7 +116,7 @@ class FlowMetrics:
         return self.values[region]
 
     def as_dict(self, sep: str = "/") -> dict[str, float]:
-        """Flat ``{"region/metric": value}`` (handy for loggers)."""
+        """Flat `{"region/metric": value}` (handy for loggers)."""
         return {f"{r}{sep}{k}": v for r, d in self.values.items() for k, v in d.items()}
 
     def __str__(self) -> str:
@@ -133,11 +133,11 @@ class FlowMetricAccumulator:
     """Accumulate EPE / SEPE / px1-3-5 / Fl-all over images, per region, then summarise.
 
     Args:
-        protocol: a name in :data:`~spherekit.metrics.PROTOCOLS`, a
-            :class:`~spherekit.metrics.Protocol`, or ``None`` (``"default"``).
-        **overrides: :class:`Protocol` fields that replace the protocol's
-            (``unit``, ``aggregation``, ``area_weighted``, ``endpoint``, ``regions``…;
-            ``None`` values are ignored).
+        protocol: a name in `PROTOCOLS`, a
+            [`Protocol`][spherekit.metrics.protocols.Protocol], or `None` (`"default"`).
+        **overrides: [`Protocol`][spherekit.metrics.protocols.Protocol] fields that replace the protocol's
+            (`unit`, `aggregation`, `area_weighted`, `endpoint`, `regions`…;
+            `None` values are ignored).
 
     Examples:
         >>> import numpy as np
@@ -168,10 +168,10 @@ class FlowMetricAccumulator:
         """Add a batch of images.
 
         Args:
-            pred: predicted flows ``(..., 2, H, W)`` (numpy or torch; any leading dims are images).
+            pred: predicted flows `(..., 2, H, W)` (numpy or torch; any leading dims are images).
             gt: ground-truth flows, same shape and array type.
-            valid: optional validity ``(..., H, W)`` or ``(..., 1, H, W)`` (bool, or
-                numeric with ``>= 0.5`` valid), broadcastable to the images.
+            valid: optional validity `(..., H, W)` or `(..., 1, H, W)` (bool, or
+                numeric with `>= 0.5` valid), broadcastable to the images.
                 Pixels with a non-finite ground truth are always invalid.
         """
         _, pred, gt = _pair(pred, gt)
@@ -200,11 +200,11 @@ class FlowMetricAccumulator:
             self._rows.append(xp.zeros((0, len(self.protocol.regions), len(METRICS) + 2), dtype=xp.float64, **kw))
 
     def batch_rows(self, pred: Any, gt: Any, valid: Any = None) -> Any:
-        """Per-image sums ``(n, R, K + 2)`` (float64, inputs' device) of a batch, without accumulating them.
+        """Per-image sums `(n, R, K + 2)` (float64, inputs' device) of a batch, without accumulating them.
 
-        Column ``k < K`` holds ``Σ w·metric_k``, column ``K`` ``Σ w`` and column
-        ``K + 1`` the valid pixel count, for each region ``R`` of the protocol.
-        Used by the torchmetrics wrapper; :meth:`summarise` turns stacked rows into a result.
+        Column `k < K` holds `Σ w·metric_k`, column `K` `Σ w` and column
+        `K + 1` the valid pixel count, for each region `R` of the protocol.
+        Used by the torchmetrics wrapper; [`summarise`][spherekit.metrics.accumulator.FlowMetricAccumulator.summarise] turns stacked rows into a result.
         """
         saved, size = self._rows, self._size
         self._rows = []
@@ -239,7 +239,7 @@ class FlowMetricAccumulator:
         return xp.reshape(v, (n, H, W))
 
     def _image_row(self, xp: Any, pred: Any, gt: Any, valid: Any, st: _Static) -> Any:
-        """``(R, K + 2)`` float64 for one image: weighted sums of the K metrics, Σ weights, pixel count."""
+        """`(R, K + 2)` float64 for one image: weighted sums of the K metrics, Σ weights, pixel count."""
         p = self.protocol
         ok = xp.isfinite(gt[0]) & xp.isfinite(gt[1])
         if valid is not None:
@@ -271,14 +271,14 @@ class FlowMetricAccumulator:
         return xp.concat([xp.where(hit, xp.full_like(row[:, :K], math.nan), row[:, :K]), row[:, K:]], axis=1)
 
     def compute(self) -> FlowMetrics:
-        """Summarise everything accumulated since the last :meth:`reset` (does not reset)."""
+        """Summarise everything accumulated since the last [`reset`][spherekit.metrics.accumulator.FlowMetricAccumulator.reset] (does not reset)."""
         if self._size is None or not self._rows:
             raise RuntimeError("compute() called before any update()")
         rows = np.concatenate([_to_numpy(r) for r in self._rows], axis=0)
         return self.summarise(rows, self._size)
 
     def summarise(self, rows: Any, size: tuple[int, int]) -> FlowMetrics:
-        """:class:`FlowMetrics` from stacked per-image rows ``(N, R, K + 2)`` (see :meth:`batch_rows`)."""
+        """[`FlowMetrics`][spherekit.metrics.accumulator.FlowMetrics] from stacked per-image rows `(N, R, K + 2)` (see [`batch_rows`][spherekit.metrics.accumulator.FlowMetricAccumulator.batch_rows])."""
         p = self.protocol
         rows = _to_numpy(rows).astype(np.float64)
         K = len(METRICS)
@@ -309,13 +309,13 @@ class FlowMetricAccumulator:
 
 
 def _region_sums(xp: Any, pred: Any, gt: Any, s: Any, ok: Any, wrap: bool, st: _Static) -> Any:
-    """``(R, K + 2)`` rows of one image from its flows ``(2, H, W)`` and SEPE map ``s``.
+    """`(R, K + 2)` rows of one image from its flows `(2, H, W)` and SEPE map `s`.
 
-    ``ok`` is the ``(H, W)`` validity (the flows are zero where it is false, so
-    every map is finite there), or ``None`` when every pixel is valid: then
+    `ok` is the `(H, W)` validity (the flows are zero where it is false, so
+    every map is finite there), or `None` when every pixel is valid: then
     Σ weights and the counts are the cached ones. Per block of rows, the K
-    float64 metric maps (and a row of ones) form a ``(K [+ 1], n)`` matrix
-    whose product with the block's region weights ``(R, n)`` (times ``ok``;
+    float64 metric maps (and a row of ones) form a `(K [+ 1], n)` matrix
+    whose product with the block's region weights `(R, n)` (times `ok`;
     and the masks, for the counts of area-weighted regions) gives every sum at once.
     """
     H, W = int(gt.shape[-2]), int(gt.shape[-1])
@@ -368,7 +368,7 @@ def _region_sums(xp: Any, pred: Any, gt: Any, s: Any, ok: Any, wrap: bool, st: _
 
 
 def _nonfinite(xp: Any, flow: Any) -> Any:
-    """``(H, W)`` bool: pixels of ``flow (2, H, W)`` with a NaN or infinite component; numpy: ``None`` if none."""
+    """`(H, W)` bool: pixels of `flow (2, H, W)` with a NaN or infinite component; numpy: `None` if none."""
     if not is_torch(flow):
         with np.errstate(over="ignore", invalid="ignore"):
             if np.isfinite(flow.sum()):  # one reduction for the usual case (an overflowing sum looks closer)

@@ -1,19 +1,19 @@
 """Per-pixel flow errors on the ERP image: EPE, SEPE (geodesic angle), MPF-Net RAD, thresholds, Fl.
 
-Every function takes flows ``(..., 2, H, W)`` (channel 0 = ``du``, channel 1
-= ``dv``, pixels; numpy or torch) and returns a per-pixel map ``(..., H, W)``
+Every function takes flows `(..., 2, H, W)` (channel 0 = `du`, channel 1
+= `dv`, pixels; numpy or torch) and returns a per-pixel map `(..., H, W)`
 in the caller's array type, device and floating dtype.
 
-Endpoint of pixel ``(x, y)`` with flow ``(u, v)`` (``endpoint=``):
+Endpoint of pixel `(x, y)` with flow `(u, v)` (`endpoint=`):
 
-* ``"sphere"`` (default): the ray ``pixel_to_ray(x + u, y + v)``. The ERP
+* `"sphere"` (default): the ray `pixel_to_ray(x + u, y + v)`. The ERP
   formulas continue across the poles (a row above row 0 is the row on the
   other side of the pole, half a turn of longitude away), so no clamping.
-* ``"official"``: PriOr-Flow's ``flow2endpoint``: the endpoint row is clamped
-  to ``[−0.5, H − 0.5]``, so a flow that crosses a pole ends *on* the pole.
-  Reproduces ``calculate_great_circle_distance`` of the official code.
-* ``"torus"``: the 360° Optical Flow using Tangent Images (TanImg) code's
-  ``flow_warp_meshgrid``: rows wrap modulo ``H`` (an endpoint above the north
+* `"official"`: PriOr-Flow's `flow2endpoint`: the endpoint row is clamped
+  to `[−0.5, H − 0.5]`, so a flow that crosses a pole ends *on* the pole.
+  Reproduces `calculate_great_circle_distance` of the official code.
+* `"torus"`: the 360° Optical Flow using Tangent Images (TanImg) code's
+  `flow_warp_meshgrid`: rows wrap modulo `H` (an endpoint above the north
   pole reappears at the south pole).
 
 Inside the image the three agree; they differ only for endpoints beyond a pole.
@@ -72,7 +72,7 @@ def _check_endpoint(endpoint: str) -> None:
 
 
 def wrap_flow_u(flow: Any) -> Any:
-    """Flow with the horizontal component wrapped into ``[−W/2, W/2)`` (same motion on the sphere).
+    """Flow with the horizontal component wrapped into `[−W/2, W/2)` (same motion on the sphere).
 
     Examples:
         >>> import numpy as np
@@ -88,14 +88,14 @@ def wrap_flow_u(flow: Any) -> Any:
 
 
 def epe(pred: Any, gt: Any, *, wrap: bool = False) -> Any:
-    """End-point error: Euclidean norm of the pixel flow difference, ``(..., H, W)``, pixels.
+    """End-point error: Euclidean norm of the pixel flow difference, `(..., H, W)`, pixels.
 
     Args:
-        pred: predicted flow ``(..., 2, H, W)``.
+        pred: predicted flow `(..., 2, H, W)`.
         gt: ground-truth flow, same shape.
-        wrap: wrap the horizontal difference into ``[−W/2, W/2)`` first (the
-            published tables do *not*: ``wrap=False`` counts ``u = W/2`` vs
-            ``u = −W/2`` — the same motion — as an error of ``W`` pixels).
+        wrap: wrap the horizontal difference into `[−W/2, W/2)` first (the
+            published tables do *not*: `wrap=False` counts `u = W/2` vs
+            `u = −W/2` — the same motion — as an error of `W` pixels).
 
     Examples:
         >>> import numpy as np
@@ -108,7 +108,7 @@ def epe(pred: Any, gt: Any, *, wrap: bool = False) -> Any:
 
 
 def _epe(xp: Any, pred: Any, gt: Any, wrap: bool) -> Any:
-    """:func:`epe` of checked flows; torch gets a zero (not NaN) gradient where ``pred == gt``."""
+    """[`epe`][spherekit.metrics.pointwise.epe] of checked flows; torch gets a zero (not NaN) gradient where `pred == gt`."""
     du = pred[..., 0, :, :] - gt[..., 0, :, :]
     dv = pred[..., 1, :, :] - gt[..., 1, :, :]
     if wrap:
@@ -125,7 +125,7 @@ def _epe(xp: Any, pred: Any, gt: Any, wrap: bool) -> Any:
 
 
 def angle_between(a: Any, b: Any) -> Any:
-    """Angle (radians) between vectors ``(..., 3)``: ``atan2(|a × b|, a · b)``, accurate at 0 and π.
+    """Angle (radians) between vectors `(..., 3)`: `atan2(|a × b|, a · b)`, accurate at 0 and π.
 
     Examples:
         >>> import numpy as np
@@ -151,10 +151,10 @@ def _rows(xp: Any, flow: Any) -> Any:
 
 
 def _endpoint_rows(xp: Any, y: Any, v: Any, H: int, endpoint: str) -> tuple[Any, Any, Any]:
-    """``(t, flip, shift)`` of endpoints: ``t = y_end + ½ ∈ [0, H]`` after folding, flip = crossed a pole.
+    """`(t, flip, shift)` of endpoints: `t = y_end + ½ ∈ [0, H]` after folding, flip = crossed a pole.
 
-    ``shift`` is what was added to ``v`` by the endpoint rule other than folding
-    (clamp or torus wrap), so that ``v + shift`` is the effective vertical flow.
+    `shift` is what was added to `v` by the endpoint rule other than folding
+    (clamp or torus wrap), so that `v + shift` is the effective vertical flow.
     """
     t = (y + 0.5) + v
     if endpoint == "official":
@@ -172,21 +172,21 @@ def _endpoint_rows(xp: Any, y: Any, v: Any, H: int, endpoint: str) -> tuple[Any,
 def sepe(pred: Any, gt: Any, *, endpoint: str = "sphere") -> Any:
     """Spherical end-point error: geodesic angle (radians) between predicted and true endpoint rays.
 
-    Mathematically ``atan2(|a × b|, a · b)`` for the two endpoint rays, but
-    evaluated from the flow *differences* (``2·atan2(√h, √(1 − h))`` with the
-    haversine ``h`` and its complement each written as a sum of non-negative
+    Mathematically `atan2(|a × b|, a · b)` for the two endpoint rays, but
+    evaluated from the flow *differences* (`2·atan2(√h, √(1 − h))` with the
+    haversine `h` and its complement each written as a sum of non-negative
     terms), so it stays accurate to a few ulps for tiny angles (no
-    cancellation in ``x + u``) and near π, in float32 as well as float64.
+    cancellation in `x + u`) and near π, in float32 as well as float64.
 
     Args:
-        pred: predicted flow ``(..., 2, H, W)``.
+        pred: predicted flow `(..., 2, H, W)`.
         gt: ground-truth flow, same shape.
-        endpoint: ``"sphere"`` (exact, continues across the poles),
-            ``"official"`` (rows clamped like PriOr-Flow's ``flow2endpoint``) or
-            ``"torus"`` (rows wrapped like the TanImg code); see the module docstring.
+        endpoint: `"sphere"` (exact, continues across the poles),
+            `"official"` (rows clamped like PriOr-Flow's `flow2endpoint`) or
+            `"torus"` (rows wrapped like the TanImg code); see the module docstring.
 
     Returns:
-        ``(..., H, W)`` angles in ``[0, π]``. Multiply by ``W/(2π)`` for
+        `(..., H, W)` angles in `[0, π]`. Multiply by `W/(2π)` for
         equatorial-pixel equivalents, by 1000 for the PriOr-Flow tables' figures.
         NaN where either flow is NaN or infinite (an infinite flow has no endpoint ray).
 
@@ -220,7 +220,7 @@ def sepe(pred: Any, gt: Any, *, endpoint: str = "sphere") -> Any:
 
 
 def _sepe_rows(xp: Any, pred: Any, gt: Any, y: Any, H: int, W: int, endpoint: str) -> Any:
-    """:func:`sepe` for the rows ``y`` (``(h, 1)`` row indices) of ``pred``/``gt`` ``(..., 2, h, W)``."""
+    """[`sepe`][spherekit.metrics.pointwise.sepe] for the rows `y` (`(h, 1)` row indices) of `pred`/`gt` `(..., 2, h, W)`."""
     up, vp = pred[..., 0, :, :], pred[..., 1, :, :]
     ug, vg = gt[..., 0, :, :], gt[..., 1, :, :]
     tp, fp, sp = _endpoint_rows(xp, y, vp, H, endpoint)
@@ -247,12 +247,12 @@ def _sepe_rows(xp: Any, pred: Any, gt: Any, y: Any, H: int, W: int, endpoint: st
 
 
 def _sepe_rows_inside(pred: np.ndarray, gt: np.ndarray, y: np.ndarray, H: int, W: int, out: np.ndarray) -> bool:
-    """:func:`_sepe_rows` (``"sphere"`` rule) for numpy rows whose endpoints all stay in the image, in place.
+    """`_sepe_rows` (`"sphere"` rule) for numpy rows whose endpoints all stay in the image, in place.
 
-    Where no endpoint crosses a pole (``y + ½ + v ∈ [0, H]`` for both flows, the
+    Where no endpoint crosses a pole (`y + ½ + v ∈ [0, H]` for both flows, the
     usual case away from the poles) the folding is the identity and the
-    formula loses its ``where`` calls: the same terms, in a few reused buffers.
-    Returns ``False`` (nothing written) when some endpoint leaves the image or is NaN.
+    formula loses its `where` calls: the same terms, in a few reused buffers.
+    Returns `False` (nothing written) when some endpoint leaves the image or is NaN.
     """
     up, vp = pred[..., 0, :, :], pred[..., 1, :, :]
     ug, vg = gt[..., 0, :, :], gt[..., 1, :, :]
@@ -302,7 +302,7 @@ def _sepe_rows_inside(pred: np.ndarray, gt: np.ndarray, y: np.ndarray, H: int, W
 
 
 def _hypot(xp: Any, a: Any, b: Any) -> Any:
-    """``sqrt(a² + b²)`` with a zero (not NaN) torch gradient at the origin."""
+    """`sqrt(a² + b²)` with a zero (not NaN) torch gradient at the origin."""
     if is_torch(a):
         import torch
 
@@ -311,11 +311,11 @@ def _hypot(xp: Any, a: Any, b: Any) -> Any:
 
 
 def sepe_endpoints(flow: Any, *, endpoint: str = "sphere") -> Any:
-    """Unit rays ``(..., H, W, 3)`` (channel last) of the flow endpoints that :func:`sepe` compares.
+    """Unit rays `(..., H, W, 3)` (channel last) of the flow endpoints that [`sepe`][spherekit.metrics.pointwise.sepe] compares.
 
-    With ``endpoint="sphere"`` these are the rays of
-    :func:`spherekit.flowfields.endpoint_rays` (which is channel first); the
-    other rules clamp (``"official"``) or wrap (``"torus"``) the endpoint row first.
+    With `endpoint="sphere"` these are the rays of
+    [`spherekit.flowfields.endpoint_rays`][spherekit.flowfields.endpoints.endpoint_rays] (which is channel first); the
+    other rules clamp (`"official"`) or wrap (`"torus"`) the endpoint row first.
 
     Examples:
         >>> import numpy as np
@@ -343,15 +343,15 @@ def sepe_endpoints(flow: Any, *, endpoint: str = "sphere") -> Any:
 def mpf_rad(pred: Any, gt: Any) -> Any:
     """MPF-Net's per-pixel "RAD" (equatorial pixels), *with* its vertical-scale quirk.
 
-    The official MPF-Net evaluation (``calculate_great_circle_distance`` in
-    ``compair_different_optical_flow_*.py``) converts the vertical flow with
-    ``v / (H/2) · π`` — twice the true ``π/H`` per row — before taking the
-    angle between the endpoint rays, then reports ``angle · W/(2π)``. So a
-    vertical error counts double: it equals :func:`sepe` of the flows with ``v``
+    The official MPF-Net evaluation (`calculate_great_circle_distance` in
+    `compair_different_optical_flow_*.py`) converts the vertical flow with
+    `v / (H/2) · π` — twice the true `π/H` per row — before taking the
+    angle between the endpoint rays, then reports `angle · W/(2π)`. So a
+    vertical error counts double: it equals [`sepe`][spherekit.metrics.pointwise.sepe] of the flows with `v`
     doubled (endpoints continue across the poles, no clamp), times
-    ``W/(2π)``. A purely vertical 1-px error at the equator is 2.0 here and 1.0
-    in :func:`sepe` × ``W/(2π)``. (The official code also uses float32
-    ``arccos`` of a clamped dot product, which returns 0 for angles below
+    `W/(2π)`. A purely vertical 1-px error at the equator is 2.0 here and 1.0
+    in [`sepe`][spherekit.metrics.pointwise.sepe] × `W/(2π)`. (The official code also uses float32
+    `arccos` of a clamped dot product, which returns 0 for angles below
     ~3e-4 rad; spherekit keeps the accurate formula.)
 
     Examples:
@@ -368,13 +368,13 @@ def mpf_rad(pred: Any, gt: Any) -> Any:
 
 
 def px_within(epe_map: Any, threshold: float) -> Any:
-    """Boolean map ``epe < threshold`` (the px1/px3/px5 accuracies of RAFT and ptlflow); NaN is never within."""
+    """Boolean map `epe < threshold` (the px1/px3/px5 accuracies of RAFT and ptlflow); NaN is never within."""
     check_array(epe_map, "epe_map", kinds=REAL)
     return epe_map < check_number(threshold, "threshold", finite=False)
 
 
 def fl_outliers(pred: Any, gt: Any, *, abs_px: float = 3.0, rel: float = 0.05, wrap: bool = False) -> Any:
-    """KITTI Fl outliers: ``EPE > abs_px`` **and** ``EPE > rel · |gt|``, boolean ``(..., H, W)``.
+    """KITTI Fl outliers: `EPE > abs_px` **and** `EPE > rel · |gt|`, boolean `(..., H, W)`.
 
     Fl-all is the fraction (KITTI prints a percentage) of valid pixels that are outliers.
     A pixel whose EPE is NaN (a NaN flow) is an outlier: a NaN is never counted as a success.
@@ -392,7 +392,7 @@ def fl_outliers(pred: Any, gt: Any, *, abs_px: float = 3.0, rel: float = 0.05, w
 
 
 def _outliers(xp: Any, e: Any, gt: Any, abs_px: float = 3.0, rel: float = 0.05) -> Any:
-    """The Fl-outlier test of :func:`fl_outliers` from an already computed EPE map ``e`` (NaN: an outlier)."""
+    """The Fl-outlier test of [`fl_outliers`][spherekit.metrics.pointwise.fl_outliers] from an already computed EPE map `e` (NaN: an outlier)."""
     with np.errstate(over="ignore"):  # (numpy) a huge flow's magnitude is inf
         mag = xp.sqrt(gt[..., 0, :, :] ** 2 + gt[..., 1, :, :] ** 2)
     return ~((e <= abs_px) | (e <= rel * mag))

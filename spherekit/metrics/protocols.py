@@ -1,29 +1,29 @@
 """Named evaluation protocols: every choice a flow-error summary makes, spelled out.
 
-A :class:`Protocol` fixes the unit of SEPE, the aggregation of each metric,
+A [`Protocol`][spherekit.metrics.protocols.Protocol] fixes the unit of SEPE, the aggregation of each metric,
 area weighting, the endpoint rule beyond the poles, the regions and how their
-boundary rows are rounded. :data:`PROTOCOLS` holds the published ones:
+boundary rows are rounded. `PROTOCOLS` holds the published ones:
 
-``"default"``
+`"default"`
     Plain, explicit: SEPE in radians, every metric pooled over all valid
-    pixels, no area weighting, exact endpoints (``"sphere"``), EPE as is.
-``"spherekit"``
+    pixels, no area weighting, exact endpoints (`"sphere"`), EPE as is.
+`"spherekit"`
     Recommended for new work: the default, but area weighted (each steradian
     counts alike) and with wrap-aware EPE.
-``"prior"``
-    PriOr-Flow's tables (``evaluate.py`` ``validate_*_regions``): EPE in px,
+`"prior"`
+    PriOr-Flow's tables (`evaluate.py` `validate_*_regions`): EPE in px,
     mean over all pixels of the dataset; SEPE = haversine distance of the
     official (row-clamped) endpoints, mean of per-image means, printed ×1000
-    (``unit="mrad"``); regions All/Equator/Poles/Center with the official
+    (`unit="mrad"`); regions All/Equator/Poles/Center with the official
     rounding; no valid mask, no area weighting, EPE not wrap-aware.
-``"mpf"``
+`"mpf"`
     MPF-Net (ECCV 2022): AEPE = mean of per-image mean EPE; "RAD" = mean of
     per-image mean angle in equatorial pixels, with MPF-Net's doubled
-    vertical scale (see :func:`spherekit.metrics.mpf_rad`).
-``"tanimg"``
+    vertical scale (see [`spherekit.metrics.mpf_rad`][spherekit.metrics.pointwise.mpf_rad]).
+`"tanimg"`
     360° Optical Flow using Tangent Images (BMVC 2021) "SEPE": per-image
     mean great-circle distance in radians over pixels with a valid, non-zero
-    ground truth, endpoint rows wrapped modulo ``H``, mean over images;
+    ground truth, endpoint rows wrapped modulo `H`, mean over images;
     horizontal flows wrapped before EPE.
 """
 
@@ -42,14 +42,14 @@ __all__ = ["AGGREGATIONS", "METRICS", "PROTOCOLS", "UNITS", "Protocol", "get_pro
 METRICS = ("epe", "sepe", "px1", "px3", "px5", "fl_all")
 #: Units of SEPE (EPE is always in pixels; px*/fl_all are fractions in [0, 1]).
 UNITS = ("rad", "mrad", "deg", "px_equator")
-#: ``"pixels"``: pooled over every valid pixel of every image; ``"images"``: mean of per-image means.
+#: `"pixels"`: pooled over every valid pixel of every image; `"images"`: mean of per-image means.
 AGGREGATIONS = ("pixels", "images")
 _REGIONS = ("all", "equator", "poles", "center")
 _SEPE_KINDS = ("geodesic", "mpf")
 
 
 def unit_scale(unit: str, W: int) -> float:
-    """Factor from radians to ``unit`` (``"px_equator"``: one equatorial pixel = ``2π/W`` rad)."""
+    """Factor from radians to `unit` (`"px_equator"`: one equatorial pixel = `2π/W` rad)."""
     if unit == "rad":
         return 1.0
     if unit == "mrad":
@@ -67,18 +67,18 @@ class Protocol:
 
     Attributes:
         name: label.
-        unit: SEPE unit, one of :data:`UNITS`.
-        aggregation: one of :data:`AGGREGATIONS`, or a mapping metric → aggregation
-            (missing metrics use ``"pixels"``).
-        area_weighted: weight pixels by their solid angle (:func:`spherekit.area.pixel_area`).
-        endpoint: endpoint rule for SEPE (``"sphere"``, ``"official"``, ``"torus"``).
-        sepe_kind: ``"geodesic"`` (:func:`~spherekit.metrics.sepe`) or ``"mpf"``
-            (:func:`~spherekit.metrics.mpf_rad`, MPF-Net's doubled vertical scale).
-        epe_wrap: wrap the horizontal flow difference into ``[−W/2, W/2)`` for EPE, px* and Fl.
+        unit: SEPE unit, one of `UNITS`.
+        aggregation: one of `AGGREGATIONS`, or a mapping metric → aggregation
+            (missing metrics use `"pixels"`).
+        area_weighted: weight pixels by their solid angle ([`spherekit.area.pixel_area`][spherekit.area.pixel_area]).
+        endpoint: endpoint rule for SEPE (`"sphere"`, `"official"`, `"torus"`).
+        sepe_kind: `"geodesic"` ([`sepe`][spherekit.metrics.pointwise.sepe]) or `"mpf"`
+            ([`mpf_rad`][spherekit.metrics.pointwise.mpf_rad], MPF-Net's doubled vertical scale).
+        epe_wrap: wrap the horizontal flow difference into `[−W/2, W/2)` for EPE, px* and Fl.
         ignore_zero_gt: also treat pixels whose ground truth is exactly zero or
-            larger than 1e7 px as invalid (the TanImg code's ``available_pixel``).
-        regions: region names (subset of ``all``, ``equator``, ``poles``, ``center``).
-        rounding: region boundary rule, ``"center"`` or ``"official"`` (:func:`spherekit.regions.region_masks`).
+            larger than 1e7 px as invalid (the TanImg code's `available_pixel`).
+        regions: region names (subset of `all`, `equator`, `poles`, `center`).
+        rounding: region boundary rule, `"center"` or `"official"` ([`spherekit.regions.region_masks`][spherekit.regions.region_masks]).
         polar_lat_deg: latitude of the equator/poles boundary (degrees).
         reference: where the protocol comes from.
     """
@@ -132,13 +132,13 @@ class Protocol:
             raise ValueError(f"polar_lat_deg must be a number in (0, 90), got {p!r}")
 
     def aggregation_of(self, metric: str) -> str:
-        """Aggregation used for ``metric``."""
+        """Aggregation used for `metric`."""
         if isinstance(self.aggregation, str):
             return self.aggregation
         return dict(self.aggregation).get(metric, "pixels")
 
     def with_(self, **changes: Any) -> Protocol:
-        """A copy with some fields changed (``None`` values are ignored)."""
+        """A copy with some fields changed (`None` values are ignored)."""
         changes = {k: v for k, v in changes.items() if v is not None}
         return replace(self, **changes) if changes else self
 
@@ -165,7 +165,7 @@ PROTOCOLS: dict[str, Protocol] = {
 
 
 def get_protocol(protocol: Any) -> Protocol:
-    """A :class:`Protocol` from a name in :data:`PROTOCOLS`, a Protocol, or ``None`` (``"default"``)."""
+    """A [`Protocol`][spherekit.metrics.protocols.Protocol] from a name in `PROTOCOLS`, a Protocol, or `None` (`"default"`)."""
     if protocol is None:
         return PROTOCOLS["default"]
     if isinstance(protocol, Protocol):

@@ -1,4 +1,4 @@
-"""One-shot flow-error summary with every choice named: :func:`flow_metrics`."""
+"""One-shot flow-error summary with every choice named: [`flow_metrics`][spherekit.metrics.summary.flow_metrics]."""
 
 from __future__ import annotations
 
@@ -27,31 +27,31 @@ def flow_metrics(
 ) -> FlowMetrics:
     """EPE, SEPE, px1/px3/px5 and Fl-all of predicted flows, per region, under an explicit protocol.
 
-    Every argument left ``None`` is taken from ``protocol`` (default
-    ``"default"``: SEPE in radians, pooled over all valid pixels, no area
+    Every argument left `None` is taken from `protocol` (default
+    `"default"`: SEPE in radians, pooled over all valid pixels, no area
     weighting, exact endpoints, regions all/equator/poles); any argument
     given replaces the protocol's choice. The result records the resolved
-    protocol. Equal to one :meth:`FlowMetricAccumulator.update` followed by
-    :meth:`~FlowMetricAccumulator.compute`, bit for bit.
+    protocol. Equal to one [`FlowMetricAccumulator.update`][spherekit.metrics.accumulator.FlowMetricAccumulator.update] followed by
+    [`compute`][spherekit.metrics.accumulator.FlowMetricAccumulator.compute], bit for bit.
 
     Args:
-        pred: predicted flows ``(..., 2, H, W)`` (numpy or torch; leading dims are images).
+        pred: predicted flows `(..., 2, H, W)` (numpy or torch; leading dims are images).
         gt: ground-truth flows, same shape.
-        valid: optional validity mask ``(..., H, W)`` (bool, or ``>= 0.5`` valid).
-        protocol: a name in :data:`~spherekit.metrics.PROTOCOLS` (``"default"``,
-            ``"spherekit"``, ``"prior"``, ``"mpf"``, ``"tanimg"``) or a :class:`~spherekit.metrics.Protocol`.
-        unit: SEPE unit: ``"rad"``, ``"mrad"``, ``"deg"`` or ``"px_equator"`` (``W/(2π)`` per rad).
-        aggregation: ``"pixels"`` (pooled over the dataset's valid pixels),
-            ``"images"`` (mean of per-image means), or a mapping metric → aggregation.
+        valid: optional validity mask `(..., H, W)` (bool, or `>= 0.5` valid).
+        protocol: a name in `PROTOCOLS` (`"default"`,
+            `"spherekit"`, `"prior"`, `"mpf"`, `"tanimg"`) or a [`Protocol`][spherekit.metrics.protocols.Protocol].
+        unit: SEPE unit: `"rad"`, `"mrad"`, `"deg"` or `"px_equator"` (`W/(2π)` per rad).
+        aggregation: `"pixels"` (pooled over the dataset's valid pixels),
+            `"images"` (mean of per-image means), or a mapping metric → aggregation.
         area_weighted: weight pixels by their solid angle.
-        regions: names among ``"all"``, ``"equator"``, ``"poles"``, ``"center"``.
-        endpoint: SEPE endpoint rule beyond the poles: ``"sphere"``, ``"official"``, ``"torus"``.
-        epe_wrap: wrap horizontal differences into ``[−W/2, W/2)`` for EPE, px* and Fl.
-        rounding: region boundary rounding, ``"center"`` or ``"official"``.
+        regions: names among `"all"`, `"equator"`, `"poles"`, `"center"`.
+        endpoint: SEPE endpoint rule beyond the poles: `"sphere"`, `"official"`, `"torus"`.
+        epe_wrap: wrap horizontal differences into `[−W/2, W/2)` for EPE, px* and Fl.
+        rounding: region boundary rounding, `"center"` or `"official"`.
         polar_lat_deg: equator/poles boundary latitude in degrees.
 
     Returns:
-        :class:`~spherekit.metrics.FlowMetrics` (``result["poles"]["sepe"]``, ``result.as_dict()``).
+        [`FlowMetrics`][spherekit.metrics.accumulator.FlowMetrics] (`result["poles"]["sepe"]`, `result.as_dict()`).
 
     Examples:
         >>> import numpy as np

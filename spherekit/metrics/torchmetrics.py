@@ -1,8 +1,8 @@
-"""``torchmetrics.Metric`` wrapper of :class:`~spherekit.metrics.FlowMetricAccumulator`.
+"""`torchmetrics.Metric` wrapper of [`FlowMetricAccumulator`][spherekit.metrics.accumulator.FlowMetricAccumulator].
 
-Importable only when torchmetrics is installed (``pip install torchmetrics``);
-``import spherekit.metrics`` never needs it. The per-image sums are the
-metric's state (``dist_reduce_fx="cat"``), so distributed evaluation gives the
+Importable only when torchmetrics is installed (`pip install torchmetrics`);
+`import spherekit.metrics` never needs it. The per-image sums are the
+metric's state (`dist_reduce_fx="cat"`), so distributed evaluation gives the
 same numbers as a single process.
 
 Examples:
@@ -46,15 +46,15 @@ def __getattr__(name: str) -> Any:
 if HAS_TORCHMETRICS:
 
     class SphericalFlowMetrics(Metric):
-        """EPE / SEPE / px1-3-5 / Fl-all per region as a torchmetrics ``Metric``.
+        """EPE / SEPE / px1-3-5 / Fl-all per region as a torchmetrics `Metric`.
 
         Args:
-            protocol: a name in :data:`~spherekit.metrics.PROTOCOLS`, a Protocol, or ``None``.
-            metric_kwargs: keyword arguments of ``torchmetrics.Metric`` (e.g. ``sync_on_compute``).
-            **overrides: :class:`~spherekit.metrics.Protocol` fields (``unit``, ``aggregation``, …).
+            protocol: a name in `PROTOCOLS`, a Protocol, or `None`.
+            metric_kwargs: keyword arguments of `torchmetrics.Metric` (e.g. `sync_on_compute`).
+            **overrides: [`Protocol`][spherekit.metrics.protocols.Protocol] fields (`unit`, `aggregation`, …).
 
-        ``compute()`` returns ``{"region/metric": float64 tensor}``;
-        :meth:`compute_result` returns the full :class:`~spherekit.metrics.FlowMetrics`.
+        `compute()` returns `{"region/metric": float64 tensor}`;
+        `compute_result` returns the full [`FlowMetrics`][spherekit.metrics.accumulator.FlowMetrics].
         """
 
         full_state_update = False
@@ -73,7 +73,7 @@ if HAS_TORCHMETRICS:
             return self._acc.protocol
 
         def update(self, pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor | None = None) -> None:
-            """Add a batch ``(..., 2, H, W)`` (optional ``valid`` ``(..., H, W)``)."""
+            """Add a batch `(..., 2, H, W)` (optional `valid` `(..., H, W)`)."""
             H, W = int(pred.shape[-2]), int(pred.shape[-1])
             if int(self.size[0]) and (int(self.size[0]), int(self.size[1])) != (H, W):
                 raise ValueError(f"all images must have the same size {tuple(self.size.tolist())}, got {(H, W)}")
@@ -81,12 +81,12 @@ if HAS_TORCHMETRICS:
             self.size = torch.tensor([H, W], dtype=torch.long, device=self.size.device)
 
         def compute_result(self) -> FlowMetrics:
-            """The full :class:`~spherekit.metrics.FlowMetrics` of the accumulated state."""
+            """The full [`FlowMetrics`][spherekit.metrics.accumulator.FlowMetrics] of the accumulated state."""
             if not int(self.size[0]):
                 raise RuntimeError("compute() called before any update()")
             rows = dim_zero_cat(self.rows)
             return self._acc.summarise(rows, (int(self.size[0]), int(self.size[1])))
 
         def compute(self) -> dict[str, torch.Tensor]:
-            """``{"region/metric": value}`` as float64 tensors."""
+            """`{"region/metric": value}` as float64 tensors."""
             return {k: torch.tensor(v, dtype=torch.float64) for k, v in self.compute_result().as_dict().items()}

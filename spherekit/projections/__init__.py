@@ -1,8 +1,8 @@
 """Projections on the same core: every image format maps pixels to rays and back.
 
-:class:`ERP`, :class:`Perspective`, :class:`Cubemap` and :class:`TangentImages`
-implement the :class:`Projection` interface; :func:`resample` converts images
-between any two of them, :func:`resample_flow` converts flows.
+[`ERP`][spherekit.projections.erp.ERP], [`Perspective`][spherekit.projections.perspective.Perspective], [`Cubemap`][spherekit.projections.cubemap.Cubemap] and [`TangentImages`][spherekit.projections.tangent.TangentImages]
+implement the [`Projection`][spherekit.projections.base.Projection] interface; [`resample`][spherekit.projections.any_to_any.resample] converts images
+between any two of them, [`resample_flow`][spherekit.projections.flow.resample_flow] converts flows.
 """
 
 from .antialias import antialias_factor, resample_antialiased

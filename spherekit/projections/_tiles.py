@@ -1,15 +1,15 @@
 """Projections made of square pinhole tiles laid out in one image (cubemaps, tangent images).
 
-A :class:`TiledProjection` is ``N`` square ``S × S`` pinhole tiles (tile ``t`` is
-a camera with rotation ``rotations[t]`` and focal length ``f`` pixels, centred)
-placed at cells ``(row, col)`` of a ``rows × cols`` grid of ``S × S`` cells.
-Every pixel follows the pixel-centre rule of ``docs/conventions.md`` inside
+A [`TiledProjection`][spherekit.projections._tiles.TiledProjection] is `N` square `S × S` pinhole tiles (tile `t` is
+a camera with rotation `rotations[t]` and focal length `f` pixels, centred)
+placed at cells `(row, col)` of a `rows × cols` grid of `S × S` cells.
+Every pixel follows the pixel-centre rule of `docs/conventions.md` inside
 its tile. A ray is assigned to the tile whose viewing direction is nearest to it
 (for a cube this is the usual largest-component face rule) or, where that tile
 does not image it, to the next nearest that does.
 
-Seamless sampling: :class:`TiledSamplingGrid` reads the tiles through an
-*atlas* in which every tile is padded by ``PAD`` pixels whose values come from
+Seamless sampling: [`TiledSamplingGrid`][spherekit.projections._tiles.TiledSamplingGrid] reads the tiles through an
+*atlas* in which every tile is padded by `PAD` pixels whose values come from
 the neighbouring tiles by ray geometry (the padded pixel's ray, on the tile's
 extended image plane, is interpolated bilinearly in the tile that images it).
 Bilinear and bicubic neighbours near a tile edge therefore come from the
@@ -38,7 +38,7 @@ _PAD_MAPS: "LRUCache[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]" = L
 
 
 def _take(table: Any, idx: Any) -> Any:
-    """``table[idx]`` along axis 0 for any-shaped integer ``idx`` (array API ``take`` wants 1-D indices)."""
+    """`table[idx]` along axis 0 for any-shaped integer `idx` (array API `take` wants 1-D indices)."""
     xp = array_namespace(idx)
     flat = xp.reshape(idx, (-1,))
     out = xp.take(table, flat, axis=0)
@@ -54,17 +54,17 @@ def _int_const(a: np.ndarray, like: Any) -> Any:
 
 
 class TiledProjection(Projection):
-    """``N`` square pinhole tiles in a grid of cells (base of :class:`Cubemap` and :class:`TangentImages`).
+    """`N` square pinhole tiles in a grid of cells (base of [`Cubemap`][spherekit.projections.cubemap.Cubemap] and [`TangentImages`][spherekit.projections.tangent.TangentImages]).
 
     Args:
-        tile_size: ``S``, the side of every tile in pixels.
-        rotations: ``(N, 3, 3)`` camera rotations (tile ``t`` shows world ray ``rotations[t] @ d``).
-        focal: focal length in pixels (``cx = cy = (S - 1) / 2``).
-        cells: ``N`` pairs ``(row, col)``: where each tile sits, in units of ``S``.
-        grid_shape: ``(rows, cols)`` of the cell grid; cells without a tile are blank.
+        tile_size: `S`, the side of every tile in pixels.
+        rotations: `(N, 3, 3)` camera rotations (tile `t` shows world ray `rotations[t] @ d`).
+        focal: focal length in pixels (`cx = cy = (S - 1) / 2`).
+        cells: `N` pairs `(row, col)`: where each tile sits, in units of `S`.
+        grid_shape: `(rows, cols)` of the cell grid; cells without a tile are blank.
 
-    Blank cells image no ray: :meth:`pixel_to_ray` gives the zero vector there,
-    :meth:`valid_mask` is False and samplers read 0.
+    Blank cells image no ray: [`pixel_to_ray`][spherekit.projections._tiles.TiledProjection.pixel_to_ray] gives the zero vector there,
+    [`valid_mask`][spherekit.projections._tiles.TiledProjection.valid_mask] is False and samplers read 0.
     """
 
     boundary = "tiles"
@@ -100,17 +100,17 @@ class TiledProjection(Projection):
 
     @property
     def centers(self) -> np.ndarray:
-        """``(N, 3)`` viewing directions of the tiles (the rays of their centre pixels)."""
+        """`(N, 3)` viewing directions of the tiles (the rays of their centre pixels)."""
         return np.ascontiguousarray(self.rotations[:, :, 0])
 
     def cameras(self) -> list[Perspective]:
-        """Every tile as a stand-alone :class:`Perspective` camera (``S × S``)."""
+        """Every tile as a stand-alone [`Perspective`][spherekit.projections.perspective.Perspective] camera (`S × S`)."""
         c = (self.S - 1) / 2.0
         K = np.array([[self.focal, 0.0, c], [0.0, self.focal, c], [0.0, 0.0, 1.0]])
         return [Perspective(self.S, K=K, R=R) for R in self.rotations]
 
     def _cells_of(self, x: Any, y: Any) -> tuple[Any, Any, Any, Any]:
-        """Layout positions → ``(tile, local x, local y, inside)``; ``tile`` is 0 where not ``inside``.
+        """Layout positions → `(tile, local x, local y, inside)`; `tile` is 0 where not `inside`.
 
         A position on the edge between a tile and a blank cell (or the layout's outer edge)
         belongs to the tile.
@@ -143,7 +143,7 @@ class TiledProjection(Projection):
         return tile, x - cc * self.S, y - rr * self.S, inside
 
     def pixel_to_ray(self, x: Any, y: Any) -> Any:
-        """Layout positions (any shape) → unit world rays ``(..., 3)``; zero vectors in blank cells."""
+        """Layout positions (any shape) → unit world rays `(..., 3)`; zero vectors in blank cells."""
         check_array(x, "x")
         check_array(y, "y")
         xp = array_namespace(x)
@@ -160,7 +160,7 @@ class TiledProjection(Projection):
         return xp.where(inside[..., None], ray, xp.zeros_like(ray))
 
     def _local(self, ray: Any, tile: Any) -> tuple[Any, Any, Any]:
-        """Rays → ``(local x, local y, ahead)`` in the given tiles (positions unbounded)."""
+        """Rays → `(local x, local y, ahead)` in the given tiles (positions unbounded)."""
         xp = array_namespace(ray)
         Rt = _take(const_like(self.rotations.reshape(-1, 9), ray), tile)  # (..., 9), row-major R_t
         x, y, z = ray[..., 0], ray[..., 1], ray[..., 2]
@@ -180,7 +180,7 @@ class TiledProjection(Projection):
     def _choose_tiles(self, ray: Any) -> Any:
         """The tile of every ray: the nearest centre, or else the nearest of the 4 nearest that images it.
 
-        Computed without autograd, in chunks of the ``rays × tiles`` dot matrix.
+        Computed without autograd, in chunks of the `rays × tiles` dot matrix.
         """
         xp = array_namespace(ray)
         r = ray.detach() if is_torch(ray) else ray
@@ -207,16 +207,16 @@ class TiledProjection(Projection):
         return xp.reshape(tile, shape)
 
     def _locate(self, ray: Any) -> tuple[Any, Any, Any, Any]:
-        """Rays → ``(tile, local x, local y, ahead)`` in their tile (:meth:`_choose_tiles`; positions unbounded)."""
+        """Rays → `(tile, local x, local y, ahead)` in their tile (`_choose_tiles`; positions unbounded)."""
         tile = self._choose_tiles(ray)
         return (tile,) + self._local(ray, tile)
 
     def ray_to_pixel(self, ray: Any) -> tuple[Any, Any, Any]:
-        """World rays ``(..., 3)`` → layout ``(x, y, valid)``: position in the ray's tile.
+        """World rays `(..., 3)` → layout `(x, y, valid)`: position in the ray's tile.
 
         The tile is the one with the nearest centre or, where that one does not image the ray
         (tiles with a small field of view), the nearest of the four nearest that does.
-        ``valid`` is False for zero rays and for rays no such tile images (gaps); those get
+        `valid` is False for zero rays and for rays no such tile images (gaps); those get
         far-away positions (sampled as 0).
         """
         check_array(ray, "ray", last_dims=(3,))
@@ -242,7 +242,7 @@ class TiledProjection(Projection):
         return mask
 
     def sampling_grid(self, x: Any, y: Any) -> "TiledSamplingGrid":
-        """A seamless :class:`TiledSamplingGrid` reading this projection's images at layout positions ``(x, y)``."""
+        """A seamless [`TiledSamplingGrid`][spherekit.projections._tiles.TiledSamplingGrid] reading this projection's images at layout positions `(x, y)`."""
         return TiledSamplingGrid(self, x, y)
 
     # ------------------------------------------------------------------ fast numpy grid builds
@@ -282,7 +282,7 @@ class TiledProjection(Projection):
 
     @property
     def inner_position(self) -> tuple[float, float]:
-        """The centre of the first tile in the atlas (the coordinates of :meth:`grid_positions`)."""
+        """The centre of the first tile in the atlas (the coordinates of [`grid_positions`][spherekit.projections._tiles.TiledProjection.grid_positions])."""
         c = PAD + (self.S - 1) / 2.0
         return (c, c)
 
@@ -553,12 +553,12 @@ class TiledSamplingGrid(SamplingGrid):
 
     @property
     def x(self) -> Any:  # type: ignore[override]
-        """Layout column positions ``(*gbatch, Ho, Wo)`` (far away where the grid reads nothing)."""
+        """Layout column positions `(*gbatch, Ho, Wo)` (far away where the grid reads nothing)."""
         return self._layout()[0]
 
     @property
     def y(self) -> Any:  # type: ignore[override]
-        """Layout row positions ``(*gbatch, Ho, Wo)``."""
+        """Layout row positions `(*gbatch, Ho, Wo)`."""
         return self._layout()[1]
 
     @property

@@ -1,11 +1,11 @@
-"""Anti-aliased any-to-any resampling: supersample each destination pixel with ``k × k`` sub-rays.
+"""Anti-aliased any-to-any resampling: supersample each destination pixel with `k × k` sub-rays.
 
-:func:`spherekit.resample` reads the source once per destination pixel centre,
+[`spherekit.resample`][spherekit.projections.any_to_any.resample] reads the source once per destination pixel centre,
 which aliases when the destination is much coarser than the source (an ERP
-panorama to a small perspective view or cubemap). :func:`resample_antialiased`
-samples ``k × k`` sub-pixel rays per destination pixel, at offsets
-``(i + 0.5) / k − 0.5`` pixel, and averages them (a box filter over the
-destination pixel's footprint). :func:`antialias_factor` picks ``k`` from the
+panorama to a small perspective view or cubemap). [`resample_antialiased`][spherekit.projections.antialias.resample_antialiased]
+samples `k × k` sub-pixel rays per destination pixel, at offsets
+`(i + 0.5) / k − 0.5` pixel, and averages them (a box filter over the
+destination pixel's footprint). [`antialias_factor`][spherekit.projections.antialias.antialias_factor] picks `k` from the
 ratio of pixel footprints: how many source pixels one destination pixel spans.
 """
 

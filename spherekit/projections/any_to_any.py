@@ -1,4 +1,4 @@
-"""Any-to-any resampling written once against :class:`~spherekit.projections.Projection`."""
+"""Any-to-any resampling written once against [`Projection`][spherekit.projections.base.Projection]."""
 
 from __future__ import annotations
 

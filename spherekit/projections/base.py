@@ -1,10 +1,10 @@
 """The projection-agnostic core: a `Projection` maps image pixels to rays on the unit sphere and back.
 
-Every projection uses the pixel-centre rule of ``docs/conventions.md``:
-pixel ``(m, n)`` is centred at continuous coordinates ``(m, n)``, so an
-``S``-pixel-wide image covers ``[-0.5, S - 0.5]``. Resampling
-(:func:`spherekit.resample`) is written once against this interface:
-``dst`` says which ray each output pixel looks along, ``src`` where that ray
+Every projection uses the pixel-centre rule of `docs/conventions.md`:
+pixel `(m, n)` is centred at continuous coordinates `(m, n)`, so an
+`S`-pixel-wide image covers `[-0.5, S - 0.5]`. Resampling
+([`spherekit.resample`][spherekit.projections.any_to_any.resample]) is written once against this interface:
+`dst` says which ray each output pixel looks along, `src` where that ray
 falls in the input image and how to sample there.
 """
 
@@ -51,15 +51,15 @@ def pixel_coords(n: int, sub: int = 1) -> np.ndarray:
 
 
 class Projection(ABC):
-    """A map between the pixels of an ``H × W`` image and unit rays.
+    """A map between the pixels of an `H × W` image and unit rays.
 
-    Subclasses implement :meth:`pixel_to_ray`, :meth:`ray_to_pixel` and
-    :attr:`size`; they may override :meth:`sampling_grid` when sampling needs more
-    than the ``"sphere"``/``"planar"`` boundary rules (e.g. across cube faces).
+    Subclasses implement [`pixel_to_ray`][spherekit.projections.base.Projection.pixel_to_ray], [`ray_to_pixel`][spherekit.projections.base.Projection.ray_to_pixel] and
+    [`size`][spherekit.projections.base.Projection.size]; they may override [`sampling_grid`][spherekit.projections.base.Projection.sampling_grid] when sampling needs more
+    than the `"sphere"`/`"planar"` boundary rules (e.g. across cube faces).
 
     Attributes:
-        boundary: how positions outside the pixel grid are sampled — ``"sphere"``
-            (ERP: wrap at the seam, reflect across the poles) or ``"planar"``
+        boundary: how positions outside the pixel grid are sampled — `"sphere"`
+            (ERP: wrap at the seam, reflect across the poles) or `"planar"`
             (clamp within half a pixel, zero beyond).
     """
 
@@ -68,38 +68,38 @@ class Projection(ABC):
     @property
     @abstractmethod
     def size(self) -> tuple[int, int]:
-        """``(H, W)`` of the image this projection describes."""
+        """`(H, W)` of the image this projection describes."""
 
     @abstractmethod
     def pixel_to_ray(self, x: Any, y: Any) -> Any:
-        """Continuous pixel coordinates (any shape) → unit rays ``(..., 3)`` in the caller's array type.
+        """Continuous pixel coordinates (any shape) → unit rays `(..., 3)` in the caller's array type.
 
         Pixels that image no ray (blank layout cells) give the zero vector.
         """
 
     @abstractmethod
     def ray_to_pixel(self, ray: Any) -> tuple[Any, Any, Any]:
-        """Rays ``(..., 3)`` → ``(x, y, valid)``; ``valid`` is False where the ray is not imaged.
+        """Rays `(..., 3)` → `(x, y, valid)`; `valid` is False where the ray is not imaged.
 
-        A zero vector stands for "no ray" (what :meth:`pixel_to_ray` returns for blank
+        A zero vector stands for "no ray" (what [`pixel_to_ray`][spherekit.projections.base.Projection.pixel_to_ray] returns for blank
         pixels, e.g. the empty cells of a dice cubemap) and is never valid.
         """
 
     def pixel_rays(self, *, like: Any = None, dtype: Any = None) -> Any:
-        """Rays of every pixel centre, ``(H, W, 3)``."""
+        """Rays of every pixel centre, `(H, W, 3)`."""
         from ..coords import pixel_grid
 
         x, y = pixel_grid(*self.size, like=like, dtype=dtype)
         return self.pixel_to_ray(x, y)
 
     def valid_mask(self, *, like: Any = None) -> Any:
-        """``(H, W)`` bool: pixel centres that image a ray (all True unless the layout has blank areas)."""
+        """`(H, W)` bool: pixel centres that image a ray (all True unless the layout has blank areas)."""
         rays = self.pixel_rays(like=like)
         _, _, valid = self.ray_to_pixel(rays)
         return valid
 
     def sampling_grid(self, x: Any, y: Any) -> SamplingGrid:
-        """A :class:`~spherekit.SamplingGrid` reading this projection's images at positions ``(x, y)``."""
+        """A [`SamplingGrid`][spherekit.sampling.grid.SamplingGrid] reading this projection's images at positions `(x, y)`."""
         return SamplingGrid(x, y, self.size, boundary=self.boundary)
 
     # ------------------------------------------------------------------ fast numpy grid builds (optional)

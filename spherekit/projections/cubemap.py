@@ -1,37 +1,38 @@
 """Cubemaps: six 90° pinhole faces, their layouts, and how they match py360convert.
 
-Face order and orientation (:data:`CUBE_FACES`, :data:`FACE_ROTATIONS`):
-    Face ``k`` is the :class:`~spherekit.projections.Perspective` view of
-    ``S × S`` pixels with a 90° field of view (across the outer pixel edges, so
-    ``f = S / 2``) and rotation ``FACE_ROTATIONS[k]``:
+Face order and orientation (`CUBE_FACES`, `FACE_ROTATIONS`):
 
-    | k | key   | looks along          | image right | image up |
-    |---|-------|----------------------|-------------|----------|
-    | 0 | ``F`` | ``+x`` (lon 0°)      | ``+y``      | ``+z``   |
-    | 1 | ``R`` | ``+y`` (lon +90°)    | ``−x``      | ``+z``   |
-    | 2 | ``B`` | ``−x`` (lon 180°)    | ``−y``      | ``+z``   |
-    | 3 | ``L`` | ``−y`` (lon −90°)    | ``+x``      | ``+z``   |
-    | 4 | ``U`` | ``+z`` (north pole)  | ``+y``      | ``−x``   |
-    | 5 | ``D`` | ``−z`` (south pole)  | ``+y``      | ``+x``   |
+Face `k` is the [`Perspective`][spherekit.projections.perspective.Perspective] view of
+`S × S` pixels with a 90° field of view (across the outer pixel edges, so
+`f = S / 2`) and rotation `FACE_ROTATIONS[k]`:
 
-    The four side faces are the front view turned right by 0°, 90°, 180° and 270°
-    (``R_z``); ``U``/``D`` are the front view pitched up/down by 90° (``R_y(∓90°)``),
-    so the bottom edge of ``U`` and the top edge of ``D`` touch the front face.
+| k | key | looks along       | image right | image up |
+|---|-----|-------------------|-------------|----------|
+| 0 | `F` | `+x` (lon 0°)     | `+y`        | `+z`     |
+| 1 | `R` | `+y` (lon +90°)   | `−x`        | `+z`     |
+| 2 | `B` | `−x` (lon 180°)   | `−y`        | `+z`     |
+| 3 | `L` | `−y` (lon −90°)   | `+x`        | `+z`     |
+| 4 | `U` | `+z` (north pole) | `+y`        | `−x`     |
+| 5 | `D` | `−z` (south pole) | `+y`        | `+x`     |
 
-Layouts (``layout=``), the same names and face arrangement as py360convert's
-``cube_format`` (tested against it; spherekit is channel-first where
-py360convert is channel-last ``(H, W, C)``):
+The four side faces are the front view turned right by 0°, 90°, 180° and 270°
+(`R_z`); `U`/`D` are the front view pitched up/down by 90° (`R_y(∓90°)`),
+so the bottom edge of `U` and the top edge of `D` touch the front face.
 
-* ``"stack"``: an array ``(..., 6, C, S, S)`` in the order above (py360convert has no
-  such format; its ``"list"`` is the same faces as a Python list);
-* ``"list"``: a list of six ``(..., C, S, S)`` arrays, order ``F R B L U D``;
-* ``"dict"``: ``{"F": ..., "R": ..., "B": ..., "L": ..., "U": ..., "D": ...}``;
-* ``"horizon"``: one strip ``(..., C, S, 6S)``, faces left to right ``F R B L U D``;
-* ``"dice"``: a cross ``(..., C, 3S, 4S)`` with rows ``. U . .``, ``L F R B``, ``. D . .``;
+Layouts (`layout=`), the same names and face arrangement as py360convert's
+`cube_format` (tested against it; spherekit is channel-first where
+py360convert is channel-last `(H, W, C)`):
+
+* `"stack"`: an array `(..., 6, C, S, S)` in the order above (py360convert has no
+  such format; its `"list"` is the same faces as a Python list);
+* `"list"`: a list of six `(..., C, S, S)` arrays, order `F R B L U D`;
+* `"dict"`: `{"F": ..., "R": ..., "B": ..., "L": ..., "U": ..., "D": ...}`;
+* `"horizon"`: one strip `(..., C, S, 6S)`, faces left to right `F R B L U D`;
+* `"dice"`: a cross `(..., C, 3S, 4S)` with rows `. U . .`, `L F R B`, `. D . .`;
   blank cells are zero and image no ray.
 
-:class:`Cubemap` is the projection of a ``"horizon"`` or ``"dice"`` image;
-sampling it is seamless (see :class:`~spherekit.projections.TiledSamplingGrid`).
+[`Cubemap`][spherekit.projections.cubemap.Cubemap] is the projection of a `"horizon"` or `"dice"` image;
+sampling it is seamless (see [`TiledSamplingGrid`][spherekit.projections._tiles.TiledSamplingGrid]).
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ __all__ = ["Cubemap", "CUBE_FACES", "FACE_ROTATIONS", "CUBE_LAYOUTS", "PY360_LAY
 #: Face keys in spherekit's (and py360convert's) face order.
 CUBE_FACES: tuple[str, ...] = ("F", "R", "B", "L", "U", "D")
 
-#: ``(6, 3, 3)`` float64 rotations of the faces (face ``k`` shows world ray ``FACE_ROTATIONS[k] @ d``).
+#: `(6, 3, 3)` float64 rotations of the faces (face `k` shows world ray `FACE_ROTATIONS[k] @ d`).
 FACE_ROTATIONS: np.ndarray = np.array([
     [[1, 0, 0], [0, 1, 0], [0, 0, 1]],      # F: R_z(0)
     [[0, -1, 0], [1, 0, 0], [0, 0, 1]],     # R: R_z(+90°)
@@ -66,11 +67,11 @@ FACE_ROTATIONS: np.ndarray = np.array([
 ], dtype=np.float64)
 FACE_ROTATIONS.setflags(write=False)
 
-#: All layout names accepted by :func:`faces_to_layout` / :func:`faces_from_layout`.
+#: All layout names accepted by `faces_to_layout` / `faces_from_layout`.
 CUBE_LAYOUTS: tuple[str, ...] = ("stack", "list", "dict", "horizon", "dice")
 
-#: spherekit layout name → py360convert ``cube_format`` (same face order ``F R B L U D`` and face orientation;
-#: py360convert images are channel-last). ``"stack"`` has no py360convert counterpart.
+#: spherekit layout name → py360convert `cube_format` (same face order `F R B L U D` and face orientation;
+#: py360convert images are channel-last). `"stack"` has no py360convert counterpart.
 PY360_LAYOUTS: dict[str, str] = {"list": "list", "dict": "dict", "horizon": "horizon", "dice": "dice"}
 
 _CELLS = {"horizon": ((1, 6), [(0, k) for k in range(6)]),
@@ -78,12 +79,12 @@ _CELLS = {"horizon": ((1, 6), [(0, k) for k in range(6)]),
 
 
 class Cubemap(TiledProjection):
-    """A cubemap image in the ``"horizon"`` (``S × 6S``) or ``"dice"`` (``3S × 4S``) layout.
+    """A cubemap image in the `"horizon"` (`S × 6S`) or `"dice"` (`3S × 4S`) layout.
 
     Args:
-        face_size: ``S``, the side of each face in pixels.
-        layout: ``"horizon"`` or ``"dice"`` (see the module docs; use
-            :func:`faces_to_layout` for the other layouts).
+        face_size: `S`, the side of each face in pixels.
+        layout: `"horizon"` or `"dice"` (see the module docs; use
+            [`faces_to_layout`][spherekit.projections.cubemap.faces_to_layout] for the other layouts).
 
     Examples:
         >>> import numpy as np

@@ -1,4 +1,4 @@
-"""The equirectangular projection as a :class:`~spherekit.projections.Projection`."""
+"""The equirectangular projection as a [`Projection`][spherekit.projections.base.Projection]."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ __all__ = ["ERP"]
 
 
 class ERP(Projection):
-    """An ``H × W`` equirectangular image (``docs/conventions.md``): seam-periodic, poles at the top/bottom edges.
+    """An `H × W` equirectangular image (`docs/conventions.md`): seam-periodic, poles at the top/bottom edges.
 
     Examples:
         >>> import numpy as np

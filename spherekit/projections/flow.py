@@ -1,28 +1,28 @@
 """Optical flow across projections: ERP flow ⇄ perspective views, cubemap faces and tangent tiles.
 
-A flow field ``(..., 2, H, W)`` (``du``, ``dv`` in pixels of its own image) is
-converted with the algorithm of :func:`spherekit.flowfields.convert_flow`
-(``docs/conventions.md``, "Flow fields"):
+A flow field `(..., 2, H, W)` (`du`, `dv` in pixels of its own image) is
+converted with the algorithm of [`spherekit.flowfields.convert_flow`][spherekit.flowfields.convert.convert_flow]
+(`docs/conventions.md`, "Flow fields"):
 
-1. the source flow's *ray displacement* ``δ(p) = ray(p + flow(p)) − ray(p)`` (a
+1. the source flow's *ray displacement* `δ(p) = ray(p + flow(p)) − ray(p)` (a
    smooth field on the sphere, unlike pixel flows near the poles or across tile
    edges; for ERP sources computed without cancellation) and the start rays
-   ``ray(p)`` are built in the source projection;
-2. both are sampled bilinearly at the ray ``r`` of every target pixel (seamless and
-   pole-aware for ERP sources, across faces for cubemaps), giving ``D`` and ``s``;
+   `ray(p)` are built in the source projection;
+2. both are sampled bilinearly at the ray `r` of every target pixel (seamless and
+   pole-aware for ERP sources, across faces for cubemaps), giving `D` and `s`;
    the interpolated start and end rays are normalised before their difference:
-   the endpoint ray is ``r + (s + D)/|s + D| − s/|s|``. Zero flow therefore stays
+   the endpoint ray is `r + (s + D)/|s + D| − s/|s|`. Zero flow therefore stays
    exactly zero, and the radial shrinkage of interpolated unit vectors cancels
    instead of scaling the motion;
 3. the endpoint ray is projected into the target; the new flow is its pixel
    position minus the target pixel's own (for ERP targets relative to the pixel,
-   wrapped into ``[-W/2, W/2)``, exactly as ``convert_flow``).
+   wrapped into `[-W/2, W/2)`, exactly as `convert_flow`).
 
 A target pixel is valid when its ray is imaged by the source (and the source
-``valid`` mask, if given, holds at all its bilinear neighbours) and its endpoint
+`valid` mask, if given, holds at all its bilinear neighbours) and its endpoint
 falls inside the target: inside the view, or for cubemap faces / tangent tiles
 inside the *same* face (each face is its own pinhole camera; flows are per face,
-``(..., N, 2, S, S)``). Invalid pixels hold 0.
+`(..., N, 2, S, S)`). Invalid pixels hold 0.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ def _check_valid(valid: Any, shape: tuple[int, ...], name: str = "valid") -> Non
 
 
 def _ray_fields(flow: Any, proj: Projection) -> Any:
-    """Ray displacements and start rays, ``(..., 6, H, W)``, of a flow given in ``proj``'s pixels."""
+    """Ray displacements and start rays, `(..., 6, H, W)`, of a flow given in `proj`'s pixels."""
     xp = array_namespace(flow)
     x, y = pixel_grid(*proj.size, like=flow, dtype=flow.dtype)
     d = proj.pixel_to_ray(x, y)
@@ -85,7 +85,7 @@ def _rotation_like(R: Any, like: Any) -> Any:
 
 def _sample_and_project(fields: Any, src: Projection, dst: Projection, R: Any, src_valid: Any,
                         like: Any) -> tuple[Any, Any]:
-    """Sample the fields (displacement, start ray) of ``src`` at ``dst``'s pixel rays; project into ``dst``."""
+    """Sample the fields (displacement, start ray) of `src` at `dst`'s pixel rays; project into `dst`."""
     xp = array_namespace(fields)
     dtype = fields.dtype
     rays = dst.pixel_rays(like=like, dtype=dtype)  # (Ho, Wo, 3)
@@ -126,20 +126,20 @@ def _prepare(flow: Any) -> tuple[Any, Any]:
 
 
 def resample_flow(flow: Any, src: Projection, dst: Projection, R: Any = None, *, valid: Any = None) -> tuple[Any, Any]:
-    """A flow in ``src``'s pixels → the same motion in ``dst``'s pixels, with a validity mask.
+    """A flow in `src`'s pixels → the same motion in `dst`'s pixels, with a validity mask.
 
     Args:
-        flow: ``(..., 2, H, W)`` in ``src`` pixels (numpy or torch; torch keeps autograd).
-        src: :class:`~spherekit.projections.ERP` or
-        dst: :class:`~spherekit.projections.ERP` or
-            :class:`~spherekit.projections.Perspective` (for tiled layouts use
-            :func:`erp_flow_to_tiles` / :func:`tiles_flow_to_erp`).
-        R: optional rotation ``(3, 3)``: target ray ``d`` is the source ray ``R · d``.
-        valid: optional ``(..., H, W)`` bool mask of valid source flow.
+        flow: `(..., 2, H, W)` in `src` pixels (numpy or torch; torch keeps autograd).
+        src: [`ERP`][spherekit.projections.erp.ERP] or
+        dst: [`ERP`][spherekit.projections.erp.ERP] or
+            [`Perspective`][spherekit.projections.perspective.Perspective] (for tiled layouts use
+            [`erp_flow_to_tiles`][spherekit.projections.flow.erp_flow_to_tiles] / [`tiles_flow_to_erp`][spherekit.projections.flow.tiles_flow_to_erp]).
+        R: optional rotation `(3, 3)`: target ray `d` is the source ray `R · d`.
+        valid: optional `(..., H, W)` bool mask of valid source flow.
 
     Returns:
-        ``(flow_dst (..., 2, Ho, Wo), valid (..., Ho, Wo))``. For ``ERP → ERP`` this is the
-        rotated-view flow of ``shared/CONVENTIONS.md`` (as :func:`spherekit.flowfields.convert_flow`).
+        `(flow_dst (..., 2, Ho, Wo), valid (..., Ho, Wo))`. For `ERP → ERP` this is the
+        rotated-view flow of `docs/conventions.md` (as [`spherekit.flowfields.convert_flow`][spherekit.flowfields.convert.convert_flow]).
 
     Examples:
         >>> import numpy as np
@@ -162,9 +162,9 @@ def resample_flow(flow: Any, src: Projection, dst: Projection, R: Any = None, *,
 
 
 def erp_flow_to_perspective(flow: Any, camera: Perspective, *, valid: Any = None) -> tuple[Any, Any]:
-    """ERP flow ``(..., 2, H, W)`` → flow ``(..., 2, h, w)`` in the pinhole view ``camera``, and its mask.
+    """ERP flow `(..., 2, H, W)` → flow `(..., 2, h, w)` in the pinhole view `camera`, and its mask.
 
-    Valid where the endpoint falls inside the view. Example: see :func:`resample_flow`.
+    Valid where the endpoint falls inside the view. Example: see [`resample_flow`][spherekit.projections.flow.resample_flow].
     """
     if not isinstance(camera, Perspective):
         raise TypeError(f"camera must be a Perspective, got {type(camera).__name__}")
@@ -173,7 +173,7 @@ def erp_flow_to_perspective(flow: Any, camera: Perspective, *, valid: Any = None
 
 
 def perspective_flow_to_erp(flow: Any, camera: Perspective, H: int, W: int, *, valid: Any = None) -> tuple[Any, Any]:
-    """Flow ``(..., 2, h, w)`` of the pinhole view ``camera`` → ERP flow ``(..., 2, H, W)`` and its mask.
+    """Flow `(..., 2, h, w)` of the pinhole view `camera` → ERP flow `(..., 2, H, W)` and its mask.
 
     Valid at ERP pixels the view sees (and whose bilinear neighbours in the view are valid).
     """
@@ -184,10 +184,10 @@ def perspective_flow_to_erp(flow: Any, camera: Perspective, H: int, W: int, *, v
 
 
 def erp_flow_to_tiles(flow: Any, tiles: TiledProjection, *, valid: Any = None) -> tuple[Any, Any]:
-    """ERP flow ``(..., 2, H, W)`` → per-tile flows ``(..., N, 2, S, S)`` and masks ``(..., N, S, S)``.
+    """ERP flow `(..., 2, H, W)` → per-tile flows `(..., N, 2, S, S)` and masks `(..., N, S, S)`.
 
-    Tile ``t`` is its own pinhole camera (:meth:`TiledProjection.cameras`); its flow is valid
-    where the endpoint stays inside tile ``t``.
+    Tile `t` is its own pinhole camera ([`TiledProjection.cameras`][spherekit.projections._tiles.TiledProjection.cameras]); its flow is valid
+    where the endpoint stays inside tile `t`.
     """
     if not isinstance(tiles, TiledProjection):
         raise TypeError(f"tiles must be a TiledProjection (Cubemap, TangentImages), got {type(tiles).__name__}")
@@ -204,7 +204,7 @@ def erp_flow_to_tiles(flow: Any, tiles: TiledProjection, *, valid: Any = None) -
 
 
 def tiles_flow_to_erp(flows: Any, tiles: TiledProjection, H: int, W: int, *, valid: Any = None) -> tuple[Any, Any]:
-    """Per-tile flows ``(..., N, 2, S, S)`` → ERP flow ``(..., 2, H, W)`` and its mask ``(..., H, W)``.
+    """Per-tile flows `(..., N, 2, S, S)` → ERP flow `(..., 2, H, W)` and its mask `(..., H, W)`.
 
     The endpoint ray fields of the tiles are sampled with the tiles' seamless sampler
     (neighbours across a tile edge come from the adjacent tile).
@@ -229,7 +229,7 @@ def tiles_flow_to_erp(flows: Any, tiles: TiledProjection, H: int, W: int, *, val
 
 
 def erp_flow_to_cubemap(flow: Any, face_size: int, *, valid: Any = None) -> tuple[Any, Any]:
-    """ERP flow ``(..., 2, H, W)`` → per-face flows ``(..., 6, 2, S, S)`` (order ``F R B L U D``) and masks.
+    """ERP flow `(..., 2, H, W)` → per-face flows `(..., 6, 2, S, S)` (order `F R B L U D`) and masks.
 
     A face pixel is valid where the flow's endpoint stays on the same face.
 
@@ -243,6 +243,6 @@ def erp_flow_to_cubemap(flow: Any, face_size: int, *, valid: Any = None) -> tupl
 
 
 def cubemap_flow_to_erp(faces: Any, H: int, W: int, *, valid: Any = None) -> tuple[Any, Any]:
-    """Per-face flows ``(..., 6, 2, S, S)`` (order ``F R B L U D``) → ERP flow ``(..., 2, H, W)`` and mask."""
+    """Per-face flows `(..., 6, 2, S, S)` (order `F R B L U D`) → ERP flow `(..., 2, H, W)` and mask."""
     check_array(faces, "faces", min_ndim=4)
     return tiles_flow_to_erp(faces, Cubemap(int(faces.shape[-1])), H, W, valid=valid)

@@ -1,22 +1,23 @@
-"""Pinhole (perspective) views as a :class:`~spherekit.projections.Projection`.
+"""Pinhole (perspective) views as a [`Projection`][spherekit.projections.base.Projection].
 
-Convention (``docs/conventions.md``, "Other projections"):
-    A view with rotation ``R = I`` looks along ``+x`` (the ERP image centre),
-    image right is ``+y`` (longitude increases to the right, as in the ERP) and
-    image up is ``+z``. The view rotated by ``R`` shows, at its pixel with
-    camera ray ``d``, the world ray ``R · d`` — the same rule as
-    :func:`spherekit.rotate_erp`.
+Convention (`docs/conventions.md`, "Other projections"):
 
-    Pixel ``(m, n)`` (column, row) is centred at continuous coordinates
-    ``(m, n)``, i.e. at ``(m + 0.5) / W`` of the image width; a ``W``-pixel-wide
-    image spans ``[-0.5, W - 0.5]``. A horizontal field of view ``fov`` spans the
-    *outer edges* of the first and last column: ``fx = W / (2 tan(fov / 2))`` and
-    ``cx = (W - 1) / 2``.
+A view with rotation `R = I` looks along `+x` (the ERP image centre),
+image right is `+y` (longitude increases to the right, as in the ERP) and
+image up is `+z`. The view rotated by `R` shows, at its pixel with
+camera ray `d`, the world ray `R · d` — the same rule as
+[`spherekit.rotate_erp`][spherekit.views.rotate_erp].
 
-    Intrinsics ``K = [[fx, s, cx], [0, fy, cy], [0, 0, 1]]`` use the OpenCV
-    camera frame (``x`` right, ``y`` down, ``z`` forward) with integer pixel
-    centres, so a ``K`` from OpenCV or kornia can be used as is. The spherekit
-    camera ray of OpenCV direction ``(X, Y, Z)`` is ``(Z, X, -Y)``.
+Pixel `(m, n)` (column, row) is centred at continuous coordinates
+`(m, n)`, i.e. at `(m + 0.5) / W` of the image width; a `W`-pixel-wide
+image spans `[-0.5, W - 0.5]`. A horizontal field of view `fov` spans the
+*outer edges* of the first and last column: `fx = W / (2 tan(fov / 2))` and
+`cx = (W - 1) / 2`.
+
+Intrinsics `K = [[fx, s, cx], [0, fy, cy], [0, 0, 1]]` use the OpenCV
+camera frame (`x` right, `y` down, `z` forward) with integer pixel
+centres, so a `K` from OpenCV or kornia can be used as is. The spherekit
+camera ray of OpenCV direction `(X, Y, Z)` is `(Z, X, -Y)`.
 """
 
 from __future__ import annotations
@@ -32,8 +33,8 @@ from .base import Projection, RayRegion, pixel_coords
 
 __all__ = ["Perspective", "view_rotation", "CV_TO_CAMERA", "pinhole_region"]
 
-#: Maps OpenCV camera directions ``(X right, Y down, Z forward)`` to spherekit camera rays
-#: ``(forward, right, up)``: ``d = CV_TO_CAMERA @ v_cv``. Its determinant is −1: spherekit's
+#: Maps OpenCV camera directions `(X right, Y down, Z forward)` to spherekit camera rays
+#: `(forward, right, up)`: `d = CV_TO_CAMERA @ v_cv`. Its determinant is −1: spherekit's
 #: camera frame (forward × right = up) is the mirror image of OpenCV's (forward × right = down).
 CV_TO_CAMERA: np.ndarray = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 CV_TO_CAMERA.setflags(write=False)
@@ -42,7 +43,7 @@ BEHIND = -1.0e4  # position given to rays the camera cannot see (the planar samp
 
 
 def const_like(a: np.ndarray, like: Any) -> Any:
-    """A float64 numpy constant in ``like``'s namespace, device and dtype."""
+    """A float64 numpy constant in `like`'s namespace, device and dtype."""
     if is_torch(like):
         import torch
 
@@ -88,18 +89,18 @@ def view_rotation(yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0, *, de
 
 
 class Perspective(Projection):
-    """A pinhole view of ``H × W`` pixels, given by a field of view or intrinsics, in any orientation.
+    """A pinhole view of `H × W` pixels, given by a field of view or intrinsics, in any orientation.
 
     Args:
-        size: ``(H, W)`` or ``S`` for a square ``S × S`` view.
+        size: `(H, W)` or `S` for a square `S × S` view.
         fov_deg: horizontal field of view in degrees (square pixels; the vertical field
-            follows from ``H``), or a pair ``(horizontal, vertical)``. Each spans the outer
-            edges of the border pixels. Exactly one of ``fov_deg`` and ``K`` is required.
-        K: intrinsics ``(3, 3)`` in OpenCV form and pixel coordinates (integer pixel centres).
-        R: camera rotation ``(3, 3)`` (default identity: looking along ``+x``, right ``+y``, up ``+z``).
+            follows from `H`), or a pair `(horizontal, vertical)`. Each spans the outer
+            edges of the border pixels. Exactly one of `fov_deg` and `K` is required.
+        K: intrinsics `(3, 3)` in OpenCV form and pixel coordinates (integer pixel centres).
+        R: camera rotation `(3, 3)` (default identity: looking along `+x`, right `+y`, up `+z`).
 
-    ``ray_to_pixel`` marks a ray valid when it is in front of the camera and falls
-    within the image area ``[-0.5, W - 0.5] × [-0.5, H - 0.5]`` (to a rounding tolerance
+    `ray_to_pixel` marks a ray valid when it is in front of the camera and falls
+    within the image area `[-0.5, W - 0.5] × [-0.5, H - 0.5]` (to a rounding tolerance
     of 1e-6 pixel in float64, 1e-3 in float32).
 
     Examples:
@@ -161,12 +162,12 @@ class Perspective(Projection):
 
     @property
     def fov_deg(self) -> tuple[float, float]:
-        """``(horizontal, vertical)`` field of view in degrees between the outer pixel edges (centred ``K``)."""
+        """`(horizontal, vertical)` field of view in degrees between the outer pixel edges (centred `K`)."""
         fx, fy = self.K[0, 0], self.K[1, 1]
         return (math.degrees(2 * math.atan(self.W / (2 * fx))), math.degrees(2 * math.atan(self.H / (2 * fy))))
 
     def pixel_to_ray(self, x: Any, y: Any) -> Any:
-        """Continuous pixel coordinates (any shape; beyond the image too) → unit world rays ``(..., 3)``."""
+        """Continuous pixel coordinates (any shape; beyond the image too) → unit world rays `(..., 3)`."""
         check_array(x, "x")
         check_array(y, "y")
         xp = array_namespace(x)
@@ -221,16 +222,16 @@ class Perspective(Projection):
 
     # ------------------------------------------------------------------ variants and interop
     def rotated(self, R: Any) -> "Perspective":
-        """The same camera turned by ``R`` (world frame): its rotation becomes ``R @ self.R``."""
+        """The same camera turned by `R` (world frame): its rotation becomes `R @ self.R`."""
         return Perspective((self.H, self.W), K=self.K, R=_as_matrix(R) @ self.R)
 
     def to_kornia(self, *, device: Any = None, dtype: Any = None) -> Any:
-        """This view as a ``kornia.geometry.camera.PinholeCamera`` (batch 1, zero translation).
+        """This view as a `kornia.geometry.camera.PinholeCamera` (batch 1, zero translation).
 
-        Convention: kornia's world frame is the OpenCV frame of the ``R = I`` spherekit view,
-        ``w_kornia = CV_TO_CAMERA.T @ w`` (``x`` = spherekit ``+y``, ``y`` = ``-z``, ``z`` = ``+x``), so
-        the extrinsic rotation is ``CV_TO_CAMERA.T @ R.T @ CV_TO_CAMERA`` (identity for ``R = I``).
-        ``camera.project(CV_TO_CAMERA.T @ w)`` is the pixel of world ray ``w``.
+        Convention: kornia's world frame is the OpenCV frame of the `R = I` spherekit view,
+        `w_kornia = CV_TO_CAMERA.T @ w` (`x` = spherekit `+y`, `y` = `-z`, `z` = `+x`), so
+        the extrinsic rotation is `CV_TO_CAMERA.T @ R.T @ CV_TO_CAMERA` (identity for `R = I`).
+        `camera.project(CV_TO_CAMERA.T @ w)` is the pixel of world ray `w`.
         """
         import torch
         from kornia.geometry.camera import PinholeCamera
@@ -245,7 +246,7 @@ class Perspective(Projection):
 
     @classmethod
     def from_kornia(cls, camera: Any, index: int = 0) -> "Perspective":
-        """The spherekit view of camera ``index`` of a kornia ``PinholeCamera`` (see :meth:`to_kornia`).
+        """The spherekit view of camera `index` of a kornia `PinholeCamera` (see [`to_kornia`][spherekit.projections.perspective.Perspective.to_kornia]).
 
         Only the orientation matters for a ray projection: the camera's translation is ignored.
         """
@@ -281,7 +282,7 @@ def edge_tol(x: Any) -> float:
 
 
 def _apply(M: np.ndarray, v: Any) -> Any:
-    """``M @ v`` for a float64 numpy ``(3, 3)`` constant and vectors ``v (..., 3)`` of any backend."""
+    """`M @ v` for a float64 numpy `(3, 3)` constant and vectors `v (..., 3)` of any backend."""
     xp = array_namespace(v)
     Mc = const_like(M, v)
     return xp.stack([v[..., 0] * Mc[i, 0] + v[..., 1] * Mc[i, 1] + v[..., 2] * Mc[i, 2] for i in range(3)], axis=-1)

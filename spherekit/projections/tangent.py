@@ -1,23 +1,23 @@
 """Gnomonic tangent images: square pinhole tiles tangent to the sphere at a set of points (the TanImg setting).
 
 Each tile is the gnomonic projection of the sphere onto the plane tangent at its
-centre ``c``: a :class:`~spherekit.projections.Perspective` ``S × S`` camera looking
-along ``c`` with image right = east (increasing longitude) and image up = north
-(at a pole, right = ``+y`` as for the cube faces). The tiles are laid out left to
-right in one strip ``(..., C, S, N·S)``; :meth:`~TangentImages.to_tiles` gives the
-stack ``(..., N, C, S, S)``.
+centre `c`: a [`Perspective`][spherekit.projections.perspective.Perspective] `S × S` camera looking
+along `c` with image right = east (increasing longitude) and image up = north
+(at a pole, right = `+y` as for the cube faces). The tiles are laid out left to
+right in one strip `(..., C, S, N·S)`; [`to_tiles`][spherekit.projections._tiles.TiledProjection.to_tiles] gives the
+stack `(..., N, C, S, S)`.
 
-Tangent points: the 20 face centres of an icosahedron (``"icosahedron"``, with
-``level`` loop subdivisions: ``20 · 4**level`` tiles, as in Eder et al.,
+Tangent points: the 20 face centres of an icosahedron (`"icosahedron"`, with
+`level` loop subdivisions: `20 · 4**level` tiles, as in Eder et al.,
 "Tangent Images for Mitigating Spherical Distortion", CVPR 2020), a
-Fibonacci lattice (``"fibonacci"``), or any ``(N, 3)`` array. The icosahedron
+Fibonacci lattice (`"fibonacci"`), or any `(N, 3)` array. The icosahedron
 has vertices at the poles and its upper vertex ring at longitudes 0°, 72°, ….
 
-Overlap control: ``fov_deg`` is each tile's field of view (across the outer pixel
+Overlap control: `fov_deg` is each tile's field of view (across the outer pixel
 edges). Every ray is assigned to its nearest tile centre (or, where that tile does
-not image it, to the nearest tile that does); :func:`coverage_fov_deg` is the
+not image it, to the nearest tile that does); [`coverage_fov_deg`][spherekit.projections.tangent.coverage_fov_deg] is the
 smallest field of view for which the nearest tiles cover the whole sphere, and the
-default. A larger ``fov_deg`` makes neighbouring tiles overlap; a smaller one leaves
+default. A larger `fov_deg` makes neighbouring tiles overlap; a smaller one leaves
 gaps (rays no tile images are invalid).
 """
 
@@ -51,7 +51,7 @@ def _icosahedron() -> tuple[np.ndarray, list[tuple[int, int, int]]]:
 
 
 def icosahedron_centers(level: int = 0) -> np.ndarray:
-    """Unit face centres ``(20 · 4**level, 3)`` of an icosahedron after ``level`` midpoint subdivisions.
+    """Unit face centres `(20 · 4**level, 3)` of an icosahedron after `level` midpoint subdivisions.
 
     Examples:
         >>> icosahedron_centers().shape, icosahedron_centers(1).shape
@@ -71,7 +71,7 @@ def icosahedron_centers(level: int = 0) -> np.ndarray:
 
 
 def fibonacci_centers(n: int) -> np.ndarray:
-    """``n`` quasi-uniform unit vectors ``(n, 3)`` on a Fibonacci lattice (a regular set of tangent points)."""
+    """`n` quasi-uniform unit vectors `(n, 3)` on a Fibonacci lattice (a regular set of tangent points)."""
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n must be a positive int, got {n!r}")
     k = np.arange(n) + 0.5
@@ -82,9 +82,9 @@ def fibonacci_centers(n: int) -> np.ndarray:
 
 
 def tangent_rotation(center: Any) -> np.ndarray:
-    """The camera rotation ``(3, 3)`` of the tile tangent at ``center``: columns (centre, east, north).
+    """The camera rotation `(3, 3)` of the tile tangent at `center`: columns (centre, east, north).
 
-    At the poles (no east direction) east is ``+y``, like the cube faces ``U`` and ``D``.
+    At the poles (no east direction) east is `+y`, like the cube faces `U` and `D`.
 
     Examples:
         >>> tangent_rotation([1.0, 0.0, 0.0]).tolist()   # the front view
@@ -117,8 +117,8 @@ def _centers(centers: Any, level: int) -> np.ndarray:
 def coverage_fov_deg(centers: Any, *, samples: int = 20000) -> float:
     """The smallest tile field of view (degrees) for which nearest-centre tiles cover the sphere.
 
-    Measured on a Fibonacci lattice of ``samples`` rays, plus a safety margin of two lattice
-    spacings (≈ 2.9° for the default), rounded up to 0.5°; a larger ``fov_deg`` makes
+    Measured on a Fibonacci lattice of `samples` rays, plus a safety margin of two lattice
+    spacings (≈ 2.9° for the default), rounded up to 0.5°; a larger `fov_deg` makes
     neighbouring tiles overlap more.
     """
     c = _centers(centers, 0)
@@ -140,14 +140,14 @@ def coverage_fov_deg(centers: Any, *, samples: int = 20000) -> float:
 
 
 class TangentImages(TiledProjection):
-    """``N`` gnomonic tangent tiles of ``S × S`` pixels in one strip ``(..., C, S, N·S)``.
+    """`N` gnomonic tangent tiles of `S × S` pixels in one strip `(..., C, S, N·S)`.
 
     Args:
-        tile_size: ``S`` pixels.
-        centers: ``"icosahedron"`` (default), ``"fibonacci"`` (then ``n`` points) or an ``(N, 3)`` array.
-        level: icosahedron subdivision level (``20 · 4**level`` tiles).
+        tile_size: `S` pixels.
+        centers: `"icosahedron"` (default), `"fibonacci"` (then `n` points) or an `(N, 3)` array.
+        level: icosahedron subdivision level (`20 · 4**level` tiles).
         n: number of Fibonacci points.
-        fov_deg: each tile's field of view; default :func:`coverage_fov_deg` of the centres.
+        fov_deg: each tile's field of view; default [`coverage_fov_deg`][spherekit.projections.tangent.coverage_fov_deg] of the centres.
 
     Examples:
         >>> tan = TangentImages(8)

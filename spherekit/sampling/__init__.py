@@ -1,7 +1,7 @@
 """Sampling images at continuous positions: seamless at ±180°, pole-aware, numpy and torch.
 
-See :class:`SamplingGrid` for the reusable grid object and the kernels,
-:func:`sample_erp` for one-off sampling of an ERP image, and :class:`ERPStack`
+See [`SamplingGrid`][spherekit.sampling.grid.SamplingGrid] for the reusable grid object and the kernels,
+[`sample_erp`][spherekit.sampling.grid.sample_erp] for one-off sampling of an ERP image, and `ERPStack`
 (torch) for stacks of maps sampled many times: one plane per query, windows,
 windows read through a rotation (the flow networks' cost lookups).
 """

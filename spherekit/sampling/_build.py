@@ -1,11 +1,11 @@
 """Building source positions for rotated ERP views, separably and in row blocks.
 
-For output pixel ``(m, n)`` of an ``Ho × Wo`` view with ray
-``d = (cos φ_n cos θ_m, cos φ_n sin θ_m, sin φ_n)``, the source ray is
-``e = R d``, whose component ``i`` is
-``cos φ_n · (R_i0 cos θ_m + R_i1 sin θ_m) + R_i2 sin φ_n``: an outer product of a
+For output pixel `(m, n)` of an `Ho × Wo` view with ray
+`d = (cos φ_n cos θ_m, cos φ_n sin θ_m, sin φ_n)`, the source ray is
+`e = R d`, whose component `i` is
+`cos φ_n · (R_i0 cos θ_m + R_i1 sin θ_m) + R_i2 sin φ_n`: an outer product of a
 column term and a row term. So the only per-pixel work is two multiply-adds
-per component and two ``atan2``; nothing of shape ``(..., 3, 3)`` per pixel.
+per component and two `atan2`; nothing of shape `(..., 3, 3)` per pixel.
 """
 
 from __future__ import annotations
@@ -38,11 +38,11 @@ def _positions_block(xp: Any, R: Any, cl: Any, sl: Any, ct: Any, st: Any, H: int
 
 
 def rotated_positions(R: Any, H: int, W: int, Ho: int, Wo: int) -> tuple[Any, Any]:
-    """Source positions ``(x, y)``, each ``(*B, Ho, Wo)``, of the view rotated by ``R (*B, 3, 3)``.
+    """Source positions `(x, y)`, each `(*B, Ho, Wo)`, of the view rotated by `R (*B, 3, 3)`.
 
-    The positions are canonical for the sphere boundary (``x ∈ [0, W]``, ``y ∈ [−0.5, H − 0.5]``).
+    The positions are canonical for the sphere boundary (`x ∈ [0, W]`, `y ∈ [−0.5, H − 0.5]`).
 
-    Computed in ``R``'s namespace, device and dtype (torch keeps autograd through ``R``).
+    Computed in `R`'s namespace, device and dtype (torch keeps autograd through `R`).
     """
     xp = array_namespace(R)
     like = R if is_torch(R) else None

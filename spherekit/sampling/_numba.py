@@ -1,7 +1,7 @@
 """The compiled sampling kernel (numba, optional): one pass, tiled, multi-threaded.
 
-Same rules as :mod:`spherekit.sampling._numpy` (see :mod:`._rules`). The grid
-hands the kernel a precomputed fast-path plan (:func:`plan`): for each output
+Same rules as `spherekit.sampling._numpy` (see `_rules`). The grid
+hands the kernel a precomputed fast-path plan (`plan`): for each output
 pixel the flat index of its top-left neighbour and the fractional weights, and
 the list of pixels whose neighbourhood touches the seam, a pole or the image
 border; those few take the general path from the float positions after the
@@ -64,7 +64,7 @@ def _store(out, c, p, v, is_int, lo, hi):
 
 @njit(cache=True)
 def _general(src, c, x, y, mode, boundary, H, W, a):
-    """Value of plane ``c`` at ``(x, y)`` with full boundary handling (the slow path).
+    """Value of plane `c` at `(x, y)` with full boundary handling (the slow path).
 
     NaN positions (the grid's mark for non-finite and out-of-range ones) give NaN.
     """
@@ -196,15 +196,15 @@ _kernel = twin_kernels(_kernel_body, globals(), boundscheck=False)
 
 
 def plan(xs: np.ndarray, ys: np.ndarray, mode: int, H: int, W: int) -> tuple[np.ndarray, ...]:
-    """Fast-path plan for positions ``(Ho, Wo)``: ``(base, fx, fy, slow int64, fast bool)``.
+    """Fast-path plan for positions `(Ho, Wo)`: `(base, fx, fy, slow int64, fast bool)`.
 
-    ``base`` is the flat index (``row * W + col``) of the top-left neighbour
+    `base` is the flat index (`row * W + col`) of the top-left neighbour
     (nearest: of the pixel itself), int32 while a plane has fewer than 2**31
-    pixels and int64 beyond; ``fx, fy`` are the fractional offsets. NaN positions
+    pixels and int64 beyond; `fx, fy` are the fractional offsets. NaN positions
     are slow.
-    ``slow`` lists the flat output indices whose neighbourhood leaves the image
-    (seam, poles, borders): their ``base`` is a safe in-image index, and the
-    kernel recomputes them with full boundary handling. ``fast`` is False when
+    `slow` lists the flat output indices whose neighbourhood leaves the image
+    (seam, poles, borders): their `base` is a safe in-image index, and the
+    kernel recomputes them with full boundary handling. `fast` is False when
     the image is too small for any in-image neighbourhood (every pixel is slow).
     """
     if mode == 0:
@@ -230,13 +230,13 @@ def plan(xs: np.ndarray, ys: np.ndarray, mode: int, H: int, W: int) -> tuple[np.
 
 
 def index_dtype(H: int, W: int) -> type:
-    """int32 for the flat pixel indices of an ``H × W`` plane while they fit, else int64."""
+    """int32 for the flat pixel indices of an `H × W` plane while they fit, else int64."""
     return np.int32 if H * W <= np.iinfo(np.int32).max else np.int64
 
 
 def sample(src: np.ndarray, xs: np.ndarray, ys: np.ndarray, mode: int, boundary: int, out: np.ndarray,
            plan_: tuple[np.ndarray, ...]) -> np.ndarray:
-    """Sample planes ``src (N, H, W)`` at ``(xs, ys) (Ho, Wo)`` into ``out (N, Ho, Wo)`` using ``plan_``."""
+    """Sample planes `src (N, H, W)` at `(xs, ys) (Ho, Wo)` into `out (N, Ho, Wo)` using `plan_`."""
     N, H, W = src.shape
     if out.dtype.kind in "iu":
         info = np.iinfo(out.dtype)

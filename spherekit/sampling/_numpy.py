@@ -1,7 +1,7 @@
 """The reference sampling kernel in plain numpy (always available).
 
 Vectorised gathers of the 1, 4 or 16 neighbours of every output position,
-following the rules of :mod:`._rules`. It is the definition the faster
+following the rules of `_rules`. It is the definition the faster
 kernels are tested against.
 """
 
@@ -35,9 +35,9 @@ def _flat_index(r: np.ndarray, q: np.ndarray, H: int, W: int, boundary: int) -> 
 
 def sample(src: np.ndarray, xs: np.ndarray, ys: np.ndarray, mode: int, boundary: int, out: np.ndarray,
            check_nan: bool = True) -> np.ndarray:
-    """Sample planes ``src (N, H, W)`` at ``(xs, ys) (Ho, Wo)`` into ``out (N, Ho, Wo)``.
+    """Sample planes `src (N, H, W)` at `(xs, ys) (Ho, Wo)` into `out (N, Ho, Wo)`.
 
-    NaN positions give NaN (``check_nan=False`` skips looking for them, when there are none).
+    NaN positions give NaN (`check_nan=False` skips looking for them, when there are none).
     """
     N, H, W = src.shape
     flat = src.reshape(N, H * W)

@@ -1,11 +1,11 @@
-"""The torch sampling kernel: ``grid_sample`` (nearest, bilinear) or a 16-tap gather (bicubic) on a sphere-padded image.
+"""The torch sampling kernel: `grid_sample` (nearest, bilinear) or a 16-tap gather (bicubic) on a sphere-padded image.
 
 Differentiable with respect to the image and the positions, and runs on any
 device. The sphere boundary is made explicit by padding: two columns wrapped
 from the other side of the seam and two rows beyond each pole (the rows next
-to the pole, in reverse order, shifted by ``W/2``), so that ``grid_sample``
+to the pole, in reverse order, shifted by `W/2`), so that `grid_sample`
 never reaches its own border handling and implements the rules of
-:mod:`._rules` exactly.
+`_rules` exactly.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ _MODES = {0: "nearest", 1: "bilinear", 2: "bicubic"}
 
 
 def pad_sphere(img: torch.Tensor, pad: int = _PAD) -> torch.Tensor:
-    """Pad ``(N, C, H, W)`` by ``pad`` rows beyond each pole and ``pad`` wrapped columns each side."""
+    """Pad `(N, C, H, W)` by `pad` rows beyond each pole and `pad` wrapped columns each side."""
     H, W = img.shape[-2:]
     dev = img.device
     cols = torch.arange(-pad, W + pad, device=dev)
@@ -36,10 +36,10 @@ def pad_sphere(img: torch.Tensor, pad: int = _PAD) -> torch.Tensor:
 
 def sample(img: torch.Tensor, xs: torch.Tensor, ys: torch.Tensor, mode: int, boundary: int,
            check_nan: bool = True) -> torch.Tensor:
-    """Sample ``img (N, C, H, W)`` at positions ``xs, ys (N or 1, Ho, Wo)`` → ``(N, C, Ho, Wo)``.
+    """Sample `img (N, C, H, W)` at positions `xs, ys (N or 1, Ho, Wo)` → `(N, C, Ho, Wo)`.
 
-    ``img`` must be floating; positions are canonical (see :class:`SamplingGrid`).
-    NaN positions give NaN (``check_nan=False`` skips looking for them, when there are none).
+    `img` must be floating; positions are canonical (see [`SamplingGrid`][spherekit.sampling.grid.SamplingGrid]).
+    NaN positions give NaN (`check_nan=False` skips looking for them, when there are none).
     """
     N, C, H, W = img.shape
     if xs.shape[0] != N:
@@ -94,7 +94,7 @@ def _cubic(t: torch.Tensor) -> torch.Tensor:
 
 
 def _bicubic(src: torch.Tensor, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-    """Bicubic sampling of ``src (N, C, Hs, Ws)`` at pixel positions ``x, y (N, Ho, Wo)`` (indices clamped)."""
+    """Bicubic sampling of `src (N, C, Hs, Ws)` at pixel positions `x, y (N, Ho, Wo)` (indices clamped)."""
     N, C, Hs, Ws = src.shape
     Ho, Wo = x.shape[-2:]
     x0, y0 = torch.floor(x), torch.floor(y)

@@ -1,25 +1,25 @@
 """`SamplingGrid`: precomputed source positions, applied to any number of images.
 
 A grid holds, for every output pixel, the continuous source pixel position
-``(x, y)`` it reads (``docs/conventions.md`` pixel-centre rule), already
-canonicalised for the source's boundary: for ERP sources (``boundary="sphere"``)
-positions beyond a pole are reflected across it (``y → −1 − y`` or
-``2H − 1 − y`` with ``x → x + W/2``) and columns are wrapped into ``[0, W)``.
+`(x, y)` it reads (`docs/conventions.md` pixel-centre rule), already
+canonicalised for the source's boundary: for ERP sources (`boundary="sphere"`)
+positions beyond a pole are reflected across it (`y → −1 − y` or
+`2H − 1 − y` with `x → x + W/2`) and columns are wrapped into `[0, W)`.
 Two float arrays are all it stores (8 bytes per output pixel in float32); the
 kernels derive neighbours and weights on the fly.
 
-Kernels (``kernel=`` argument; ``"auto"`` picks the fastest correct one):
+Kernels (`kernel=` argument; `"auto"` picks the fastest correct one):
 
-* ``"numba"`` — compiled, multi-threaded, for numpy arrays and CPU tensors that
+* `"numba"` — compiled, multi-threaded, for numpy arrays and CPU tensors that
   need no gradient (numba, a core dependency, imported on first use);
-* ``"numpy"`` — the reference implementation, always available;
-* ``"torch"`` — ``grid_sample`` on a sphere-padded image, differentiable with
+* `"numpy"` — the reference implementation, always available;
+* `"torch"` — `grid_sample` on a sphere-padded image, differentiable with
   respect to the image and the positions, any device.
 
-All three implement the same rules (see :mod:`spherekit.sampling._rules`) and
+All three implement the same rules (see `spherekit.sampling._rules`) and
 agree to float rounding, non-finite values included: a position that is NaN,
-infinite or beyond ``±MAX_POSITION`` px samples NaN (the grid marks it once, at
-construction; integer images raise ``ValueError`` there), and NaN pixel values
+infinite or beyond `±MAX_POSITION` px samples NaN (the grid marks it once, at
+construction; integer images raise `ValueError` there), and NaN pixel values
 propagate to every output that reads them.
 """
 
@@ -56,14 +56,14 @@ class SamplingGrid:
     """Source positions for an output grid, reusable across images.
 
     Args:
-        x: source column positions, shape ``(*gbatch, Ho, Wo)`` (numpy or torch).
-        y: source row positions, same shape and array type as ``x``.
-        src_size: ``(H, W)`` of the images this grid reads.
-        boundary: ``"sphere"`` for ERP sources (seam wrap, pole reflection) or
-            ``"planar"`` for flat images (edge clamp within half a pixel, zero beyond).
+        x: source column positions, shape `(*gbatch, Ho, Wo)` (numpy or torch).
+        y: source row positions, same shape and array type as `x`.
+        src_size: `(H, W)` of the images this grid reads.
+        boundary: `"sphere"` for ERP sources (seam wrap, pole reflection) or
+            `"planar"` for flat images (edge clamp within half a pixel, zero beyond).
 
-    Applying a grid to an image ``(*batch, C, H, W)`` gives
-    ``(*broadcast(batch, gbatch), C, Ho, Wo)`` of the image's array type, device
+    Applying a grid to an image `(*batch, C, H, W)` gives
+    `(*broadcast(batch, gbatch), C, Ho, Wo)` of the image's array type, device
     and dtype (integer images are rounded, not truncated; non-native numpy byte
     order gives native order; float16/bfloat16 are computed in float32).
     `channel_axis=-1` reads and returns channels-last `(..., H, W, C)` images
@@ -72,10 +72,10 @@ class SamplingGrid:
     channels-last array seen as `(..., C, H, W)` (`np.moveaxis(img, -1, -3)`)
     gives a result of the same kind.
 
-    Positions that are NaN, infinite or beyond ``±MAX_POSITION`` (2**24) px in
+    Positions that are NaN, infinite or beyond `±MAX_POSITION` (2**24) px in
     either coordinate are stored as NaN and sample NaN in every mode and kernel;
     an integer image cannot hold NaN, so sampling one with such a grid raises
-    ``ValueError``. Empty positions (``Ho`` or ``Wo`` = 0) give empty results.
+    `ValueError`. Empty positions (`Ho` or `Wo` = 0) give empty results.
 
     Examples:
         >>> import numpy as np, spherekit as sk
@@ -123,18 +123,18 @@ class SamplingGrid:
         dtype: Any = None,
         like: Any = None,
     ) -> "SamplingGrid":
-        """The grid of the ERP view rotated by ``R``: output ray ``d`` reads the source at ``R·d``.
+        """The grid of the ERP view rotated by `R`: output ray `d` reads the source at `R·d`.
 
         Args:
-            R: rotation ``(3, 3)`` or batched ``(*B, 3, 3)`` (numpy, torch or nested lists).
+            R: rotation `(3, 3)` or batched `(*B, 3, 3)` (numpy, torch or nested lists).
             H: source ERP height.
             W: source ERP width.
-            out_size: ``(Ho, Wo)`` of the output view (default ``(H, W)``).
-            dtype: float dtype of the positions (default: ``R``'s float dtype for
+            out_size: `(Ho, Wo)` of the output view (default `(H, W)`).
+            dtype: float dtype of the positions (default: `R`'s float dtype for
                 tensors, float32 for numpy; use float64 for float64 images).
             like: build in this array's namespace and device (e.g. the image).
 
-        The positions are built separably (``O(Ho + Wo)`` trigonometry for the
+        The positions are built separably (`O(Ho + Wo)` trigonometry for the
         output rays, no per-pixel matrices) in row blocks, so that peak extra memory
         stays a fraction of the grid's own size.
         """
@@ -159,12 +159,12 @@ class SamplingGrid:
     # ------------------------------------------------------------------ properties
     @property
     def out_size(self) -> tuple[int, int]:
-        """``(Ho, Wo)`` of the sampled output."""
+        """`(Ho, Wo)` of the sampled output."""
         return tuple(self.x.shape[-2:])  # type: ignore[return-value]
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
-        """Leading batch dimensions of the grid (``()`` for a single grid)."""
+        """Leading batch dimensions of the grid (`()` for a single grid)."""
         return tuple(self.x.shape[:-2])
 
     @property
@@ -179,9 +179,9 @@ class SamplingGrid:
 
     # ------------------------------------------------------------------ sampling
     def prepare(self, mode: str = "bilinear") -> "SamplingGrid":
-        """Precompute the compiled kernel's plan for ``mode`` now (it is otherwise built on first use).
+        """Precompute the compiled kernel's plan for `mode` now (it is otherwise built on first use).
 
-        Returns the grid itself, so ``grid = SamplingGrid.from_rotation(R, H, W).prepare()`` works.
+        Returns the grid itself, so `grid = SamplingGrid.from_rotation(R, H, W).prepare()` works.
         """
         code = check_mode(mode)
         n = self.x.numel() if is_torch(self.x) else self.x.size
@@ -323,7 +323,7 @@ class SamplingGrid:
         return self._positions(("torch", str(image.device)), lambda a: torch.from_numpy(a).to(image.device))
 
     def _plan(self, code: int) -> Any:
-        """The numba kernel's fast-path plan for ``mode`` (computed once per mode, then cached)."""
+        """The numba kernel's fast-path plan for `mode` (computed once per mode, then cached)."""
         key = ("plan", code)
         if key not in self._copies:
             xs, ys = self._numpy_positions()
@@ -460,7 +460,7 @@ def _pair(v: Any, name: str) -> tuple[Any, Any]:
 
 
 def _empty(image: Any, shape: tuple[int, ...]) -> Any:
-    """The empty result of sampling ``image``: ``shape`` (one dimension 0), its array type, dtype and device."""
+    """The empty result of sampling `image`: `shape` (one dimension 0), its array type, dtype and device."""
     if is_torch(image):
         import torch
 
@@ -469,10 +469,10 @@ def _empty(image: Any, shape: tuple[int, ...]) -> Any:
 
 
 def _mark_invalid(x: Any, y: Any) -> tuple[Any, Any, bool | None]:
-    """``(x, y, invalid)``: NaN in both where either coordinate is non-finite or beyond ``±MAX_POSITION``.
+    """`(x, y, invalid)`: NaN in both where either coordinate is non-finite or beyond `±MAX_POSITION`.
 
-    numpy: four reductions find out whether there is anything to mark (``invalid`` is
-    then exact); torch: marked elementwise without a host synchronisation (``invalid`` None).
+    numpy: four reductions find out whether there is anything to mark (`invalid` is
+    then exact); torch: marked elementwise without a host synchronisation (`invalid` None).
     """
     lim = MAX_POSITION
     if is_torch(x):
@@ -488,7 +488,7 @@ def _mark_invalid(x: Any, y: Any) -> tuple[Any, Any, bool | None]:
 
 
 def _canonical_sphere(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
-    """Reflect rows across the poles (shifting by W/2) and wrap columns into ``[0, W)``."""
+    """Reflect rows across the poles (shifting by W/2) and wrap columns into `[0, W)`."""
     xp = array_namespace(x)
     t = xp.remainder(y + 0.5, float(2 * H))
     flip = t > H
@@ -530,10 +530,10 @@ def sample_erp(image: Any, x: Any, y: Any, mode: str = "bilinear", *, kernel: st
 
 
 def _stacked(work: np.ndarray, H: int, W: int) -> np.ndarray | None:
-    """``work (..., C, H, W)`` as planes ``(N, H, W)`` whose pixels flatten to ``(N, H·W)``, without a copy; else None.
+    """`work (..., C, H, W)` as planes `(N, H, W)` whose pixels flatten to `(N, H·W)`, without a copy; else None.
 
-    Contiguous images qualify, and so do channels-last images seen as ``(C, H, W)``
-    (``np.moveaxis(img_hwc, -1, -3)``): the kernels index planes by strides, and for
+    Contiguous images qualify, and so do channels-last images seen as `(C, H, W)`
+    (`np.moveaxis(img_hwc, -1, -3)`): the kernels index planes by strides, and for
     channels-last data a neighbour's channels share a cache line (a 3-channel
     rotation measured ~30% faster than from planar data).
     """
@@ -565,6 +565,6 @@ def _new_output(img: np.ndarray, shape: tuple[int, ...], dtype: Any) -> np.ndarr
 
 
 def _planes(work: np.ndarray, H: int, W: int) -> np.ndarray:
-    """:func:`_stacked`, or a contiguous copy when ``work`` is no such stack."""
+    """`_stacked`, or a contiguous copy when `work` is no such stack."""
     planes = _stacked(work, H, W)
     return planes if planes is not None else np.ascontiguousarray(work).reshape(-1, H, W)
