@@ -24,6 +24,9 @@ nav:
   - Migrating from pyequilib / py360convert: migrating.md
 plugins:
   - search
+  # cross-references: `[text][spherekit.name]` in pages and docstrings; a target that is not
+  # rendered on some page is a warning, so `strict: true` fails the build on it
+  - autorefs
   - mkdocstrings:
       handlers:
         python:

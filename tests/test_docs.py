@@ -1,4 +1,4 @@
-"""The documentation builds without warnings (mkdocs --strict), and its figure script runs."""
+"""The documentation's figure script runs (the site build itself: tests/test_docs_build.py)."""
 
 import subprocess
 import sys
@@ -7,16 +7,6 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-@pytest.mark.slow
-def test_mkdocs_build_strict(tmp_path):
-    pytest.importorskip("mkdocs")
-    pytest.importorskip("mkdocstrings")
-    r = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-q", "-d", str(tmp_path / "site")],
-                       cwd=REPO, capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert (tmp_path / "site" / "index.html").exists()
 
 
 def test_figure_script_runs(tmp_path):
