@@ -32,8 +32,8 @@ from ._array import REAL, REAL_OR_BOOL, check_array, check_number, check_size, i
 
 __all__ = ["REGIONS", "band_means", "latitude_bands", "official_equator_rows", "region_masks"]
 
-#: Names of the masks returned by `region_masks`.
 REGIONS = ("all", "equator", "poles", "center")
+"""Names of the masks returned by `region_masks`."""
 
 
 def _as_like(mask: np.ndarray, like: Any) -> Any:

@@ -35,9 +35,10 @@ __all__ = [
     "check_rotation",
 ]
 
-#: The PriOr-Flow orthogonal-view rotation `R_o = R_x(−90°)` (float64).
-#: `orthogonal_view(I) = rotate_erp(I, R_ORTHO)`: output ray `d` shows `R_o d = (x, z, −y)`.
 R_ORTHO: np.ndarray = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+"""The PriOr-Flow orthogonal-view rotation `R_o = R_x(−90°)` (float64).
+`orthogonal_view(I) = rotate_erp(I, R_ORTHO)`: output ray `d` shows `R_o d = (x, z, −y)`.
+"""
 R_ORTHO.setflags(write=False)
 
 

@@ -42,20 +42,22 @@ __all__ = [
     "save_png",
 ]
 
-#: Default saturation rule of `flow_to_color`: this percentile of the finite flow magnitudes, each pixel
-#: weighted by its solid angle (so 5 % of the sphere is shown fully saturated).
 SATURATION_PERCENTILE = 95.0
-#: Default error (px, or equatorial pixels for SEPE) of one unit of `ERROR_MAP_EDGES_PX`, shared by
-#: `error_map`, `spherekit viz --gt` and `spherekit demo`.
+"""Default saturation rule of `flow_to_color`: this percentile of the finite flow magnitudes, each pixel
+weighted by its solid angle (so 5 % of the sphere is shown fully saturated).
+"""
 ERROR_SCALE_PX = 1.0
-#: RGB colour of a non-finite flow pixel (`flow_to_color`) and of an invalid or non-finite error (`error_map`).
+"""Default error (px, or equatorial pixels for SEPE) of one unit of `ERROR_MAP_EDGES_PX`, shared by
+`error_map`, `spherekit viz --gt` and `spherekit demo`.
+"""
 INVALID_COLOR = (0, 0, 0)
-#: Error-map bin edges in units of `scale_px` (KITTI devkit palette bins): 0, 1/16, ..., 16, inf.
+"""RGB colour of a non-finite flow pixel (`flow_to_color`) and of an invalid or non-finite error (`error_map`)."""
 ERROR_MAP_EDGES_PX = (0.0, 0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, float("inf"))
-#: RGB colour of each error-map bin, from small (blue) to large (red) errors.
+"""Error-map bin edges in units of `scale_px` (KITTI devkit palette bins): 0, 1/16, ..., 16, inf."""
 ERROR_MAP_COLORS = np.array([
     (49, 54, 149), (69, 117, 180), (116, 173, 209), (171, 217, 233), (224, 243, 248),
     (254, 224, 144), (253, 174, 97), (244, 109, 67), (215, 48, 39), (165, 0, 38)], dtype=np.uint8)
+"""RGB colour of each error-map bin, from small (blue) to large (red) errors."""
 
 
 def make_colorwheel() -> np.ndarray:

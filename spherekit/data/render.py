@@ -150,7 +150,7 @@ def render_view(
         W: output width.
         rotation: camera orientation `C` `(3, 3)` (default identity).
         position: camera position `o` `(3,)` in metres (default origin); must be inside the room.
-        view: view rotation `R` (default identity; `R_ORTHO` for the orthogonal view):
+        view: view rotation `R` (default identity; [`R_ORTHO`][spherekit.rotations.R_ORTHO] for the orthogonal view):
             pixel ray `d` shows the world direction `C R d`.
         supersample: sub-rays per pixel side (1 = no anti-aliasing).
         kernel: `"numba"` (compiled, multi-threaded; needs numba, a core dependency), `"numpy"`
@@ -215,7 +215,7 @@ def camera_flow(
         position1: camera-1 position `o₁` in metres (default origin).
         rotation2: camera-2 orientation `C₂` (default identity).
         position2: camera-2 position `o₂` in metres (default origin).
-        view: view rotation `R` (default identity; `R_ORTHO` for the orthogonal view).
+        view: view rotation `R` (default identity; [`R_ORTHO`][spherekit.rotations.R_ORTHO] for the orthogonal view).
         kernel: as in [`render_view`][spherekit.data.render.render_view] (both compute in float64 and agree to ~1e-9 px).
 
     Returns:

@@ -27,8 +27,8 @@ _READERS: dict[str, Callable[[PathLike], np.ndarray]] = {
 _WRITERS: dict[str, Callable[[PathLike, Any], None]] = {
     ".flo": write_flo, ".pfm": write_pfm, ".npy": write_npy, ".npz": write_npz, ".png": write_kitti_flow,
 }
-#: Extensions `read_flow` and `write_flow` understand.
 FLOW_EXTENSIONS = tuple(_READERS)
+"""Extensions `read_flow` and `write_flow` understand."""
 
 
 def _extension(path: PathLike) -> str:

@@ -15,8 +15,8 @@ from spherekit.io._common import FlowFileError, PathLike, as_flow_array, check_p
 
 __all__ = ["read_flo", "write_flo", "FLO_MAGIC"]
 
-#: The float32 tag every `.flo` file starts with (the bytes `b"PIEH"`).
 FLO_MAGIC = np.float32(202021.25)
+"""The float32 tag every `.flo` file starts with (the bytes `b"PIEH"`)."""
 _MAGIC_BYTES = FLO_MAGIC.astype("<f4").tobytes()
 _HEADER_BYTES = 12
 

@@ -41,8 +41,8 @@ from spherekit.io.png import read_png, write_png
 
 __all__ = ["IMAGE_EXTENSIONS", "ImageFileError", "read_image", "write_image", "png_header"]
 
-#: File extensions `read_image` and `write_image` understand (case-insensitive).
 IMAGE_EXTENSIONS: tuple[str, ...] = (".png", ".jpg", ".jpeg")
+"""File extensions `read_image` and `write_image` understand (case-insensitive)."""
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _PIL_CHANNELS = {"L": 1, "LA": 2, "RGB": 3, "RGBA": 4}

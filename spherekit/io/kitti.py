@@ -17,8 +17,8 @@ from spherekit.io.png import read_png, write_png
 
 __all__ = ["read_kitti_flow", "write_kitti_flow", "KITTI_SCALE", "KITTI_OFFSET"]
 
-#: Stored integer = flow * KITTI_SCALE + KITTI_OFFSET.
 KITTI_SCALE = 64.0
+"""Stored integer = flow * KITTI_SCALE + KITTI_OFFSET."""
 KITTI_OFFSET = 2**15
 
 

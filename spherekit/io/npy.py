@@ -18,8 +18,8 @@ from spherekit.io._common import FlowFileError, PathLike, as_flow_array, check_p
 
 __all__ = ["read_npy", "write_npy", "read_npz", "write_npz", "NPZ_FLOW_KEY"]
 
-#: Name of the array `write_npz` stores and `read_npz` looks for first.
 NPZ_FLOW_KEY = "flow"
+"""Name of the array `write_npz` stores and `read_npz` looks for first."""
 # deflate cannot expand data by more than about 1032:1
 _MAX_DEFLATE_RATIO = 1032
 

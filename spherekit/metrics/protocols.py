@@ -38,12 +38,12 @@ from .pointwise import ENDPOINTS
 
 __all__ = ["AGGREGATIONS", "METRICS", "PROTOCOLS", "UNITS", "Protocol", "get_protocol", "unit_scale"]
 
-#: Metrics every summary reports, per region.
 METRICS = ("epe", "sepe", "px1", "px3", "px5", "fl_all")
-#: Units of SEPE (EPE is always in pixels; px*/fl_all are fractions in [0, 1]).
+"""Metrics every summary reports, per region."""
 UNITS = ("rad", "mrad", "deg", "px_equator")
-#: `"pixels"`: pooled over every valid pixel of every image; `"images"`: mean of per-image means.
+"""Units of SEPE (EPE is always in pixels; px*/fl_all are fractions in [0, 1])."""
 AGGREGATIONS = ("pixels", "images")
+"""`"pixels"`: pooled over every valid pixel of every image; `"images"`: mean of per-image means."""
 _REGIONS = ("all", "equator", "poles", "center")
 _SEPE_KINDS = ("geodesic", "mpf")
 
@@ -67,8 +67,8 @@ class Protocol:
 
     Attributes:
         name: label.
-        unit: SEPE unit, one of `UNITS`.
-        aggregation: one of `AGGREGATIONS`, or a mapping metric → aggregation
+        unit: SEPE unit, one of [`UNITS`][spherekit.metrics.protocols.UNITS].
+        aggregation: one of [`AGGREGATIONS`][spherekit.metrics.protocols.AGGREGATIONS], or a mapping metric → aggregation
             (missing metrics use `"pixels"`).
         area_weighted: weight pixels by their solid angle ([`spherekit.area.pixel_area`][spherekit.area.pixel_area]).
         endpoint: endpoint rule for SEPE (`"sphere"`, `"official"`, `"torus"`).

@@ -143,8 +143,8 @@ class Projection(ABC):
         """The sampling grid of positions made by `grid_positions`."""
         return self.sampling_grid(x, y)
 
-    #: position given to output pixels that image no ray (their samples are masked to 0)
     blank_position: float = 0.0
+    """position given to output pixels that image no ray (their samples are masked to 0)"""
 
     @property
     def inner_position(self) -> tuple[float, float]:

@@ -1,6 +1,7 @@
 """Cubemaps: six 90° pinhole faces, their layouts, and how they match py360convert.
 
-Face order and orientation (`CUBE_FACES`, `FACE_ROTATIONS`):
+Face order and orientation ([`CUBE_FACES`][spherekit.projections.cubemap.CUBE_FACES],
+[`FACE_ROTATIONS`][spherekit.projections.cubemap.FACE_ROTATIONS]):
 
 Face `k` is the [`Perspective`][spherekit.projections.perspective.Perspective] view of
 `S × S` pixels with a 90° field of view (across the outer pixel edges, so
@@ -53,10 +54,9 @@ __all__ = ["Cubemap", "CUBE_FACES", "FACE_ROTATIONS", "CUBE_LAYOUTS", "PY360_LAY
            "faces_from_layout", "arrange_faces", "layout_faces", "layout_face_size", "check_stack", "faces_inward",
            "faces_outward"]
 
-#: Face keys in spherekit's (and py360convert's) face order.
 CUBE_FACES: tuple[str, ...] = ("F", "R", "B", "L", "U", "D")
+"""Face keys in spherekit's (and py360convert's) face order."""
 
-#: `(6, 3, 3)` float64 rotations of the faces (face `k` shows world ray `FACE_ROTATIONS[k] @ d`).
 FACE_ROTATIONS: np.ndarray = np.array([
     [[1, 0, 0], [0, 1, 0], [0, 0, 1]],      # F: R_z(0)
     [[0, -1, 0], [1, 0, 0], [0, 0, 1]],     # R: R_z(+90°)
@@ -65,14 +65,16 @@ FACE_ROTATIONS: np.ndarray = np.array([
     [[0, 0, -1], [0, 1, 0], [1, 0, 0]],     # U: R_y(-90°)
     [[0, 0, 1], [0, 1, 0], [-1, 0, 0]],     # D: R_y(+90°)
 ], dtype=np.float64)
+"""`(6, 3, 3)` float64 rotations of the faces (face `k` shows world ray `FACE_ROTATIONS[k] @ d`)."""
 FACE_ROTATIONS.setflags(write=False)
 
-#: All layout names accepted by `faces_to_layout` / `faces_from_layout`.
 CUBE_LAYOUTS: tuple[str, ...] = ("stack", "list", "dict", "horizon", "dice")
+"""All layout names accepted by `faces_to_layout` / `faces_from_layout`."""
 
-#: spherekit layout name → py360convert `cube_format` (same face order `F R B L U D` and face orientation;
-#: py360convert images are channel-last). `"stack"` has no py360convert counterpart.
 PY360_LAYOUTS: dict[str, str] = {"list": "list", "dict": "dict", "horizon": "horizon", "dice": "dice"}
+"""spherekit layout name → py360convert `cube_format` (same face order `F R B L U D` and face orientation;
+py360convert images are channel-last). `"stack"` has no py360convert counterpart.
+"""
 
 _CELLS = {"horizon": ((1, 6), [(0, k) for k in range(6)]),
           "dice": ((3, 4), [(1, 1), (1, 2), (1, 3), (1, 0), (0, 1), (2, 1)])}

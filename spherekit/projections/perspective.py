@@ -33,10 +33,11 @@ from .base import Projection, RayRegion, pixel_coords
 
 __all__ = ["Perspective", "view_rotation", "CV_TO_CAMERA", "pinhole_region"]
 
-#: Maps OpenCV camera directions `(X right, Y down, Z forward)` to spherekit camera rays
-#: `(forward, right, up)`: `d = CV_TO_CAMERA @ v_cv`. Its determinant is −1: spherekit's
-#: camera frame (forward × right = up) is the mirror image of OpenCV's (forward × right = down).
 CV_TO_CAMERA: np.ndarray = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+"""Maps OpenCV camera directions `(X right, Y down, Z forward)` to spherekit camera rays
+`(forward, right, up)`: `d = CV_TO_CAMERA @ v_cv`. Its determinant is −1: spherekit's
+camera frame (forward × right = up) is the mirror image of OpenCV's (forward × right = down).
+"""
 CV_TO_CAMERA.setflags(write=False)
 
 BEHIND = -1.0e4  # position given to rays the camera cannot see (the planar sampler reads 0 there)
