@@ -10,7 +10,7 @@
   a synthetic dataset on disk in the FlowScape layout (numpy and pillow, no torch);
   :func:`sample_motion`, the random camera motions of the datasets.
 
-See ``docs/data.md``.
+See `docs/data.md`.
 """
 
 from .augment import (
