@@ -19,7 +19,6 @@ SOURCES = sorted((REPO / "spherekit").rglob("*.py"))
 OUTSIDE = re.compile(r"shared/|CONVENTIONS\.md")
 REST = re.compile(r"``|:(?:py:)?(?:func|meth|class|data|attr|mod|exc|obj|const|ref):`")
 # Converted by the same script in a later change; every other module is Markdown already.
-REST_PENDING = {"spherekit/flow", "spherekit/cli", "spherekit/data/dataset.py", "spherekit/data/writer.py"}
 
 
 def rel(path: Path) -> str:
@@ -46,8 +45,7 @@ def test_no_outside_paths(path):
     assert not found, "cite docs/conventions.md or tests/fixtures/ instead:\n" + "\n".join(found)
 
 
-@pytest.mark.parametrize("path", [p for p in SOURCES if not any(rel(p) == d or rel(p).startswith(d + "/")
-                                                                 for d in REST_PENDING)], ids=rel)
+@pytest.mark.parametrize("path", SOURCES, ids=rel)
 def test_docstrings_are_markdown(path):
     found = hits(path, REST)
     assert not found, "use `code` and [`name`][spherekit.full.name] (mkdocstrings autorefs):\n" + "\n".join(found)

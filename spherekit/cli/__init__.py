@@ -1,18 +1,18 @@
-"""The ``spherekit`` command line (also ``python -m spherekit``).
+"""The `spherekit` command line (also `python -m spherekit`).
 
 Commands:
-    * ``spherekit demo`` — the main job on built-in data (no arguments needed);
-    * ``spherekit rotate IN OUT --ortho|--prim|--euler …|--axis-angle …`` — images, flows, folders;
-    * ``spherekit convert-flow IN OUT --to ortho|prim`` — flows between rotated views;
-    * ``spherekit eval PRED GT --protocol NAME`` — metrics by region, of two flow files or two folders;
-    * ``spherekit viz FLOW OUT.png [--gt GT]`` — flow colour coding and error maps;
-    * model and dataset commands (``flow``, ``train``, ``evaluate``, ``make-dataset``) appear when
-      the modules providing them (:mod:`spherekit.flow`, :mod:`spherekit.data`) are installed.
+    * `spherekit demo` — the main job on built-in data (no arguments needed);
+    * `spherekit rotate IN OUT --ortho|--prim|--euler …|--axis-angle …` — images, flows, folders;
+    * `spherekit convert-flow IN OUT --to ortho|prim` — flows between rotated views;
+    * `spherekit eval PRED GT --protocol NAME` — metrics by region, of two flow files or two folders;
+    * `spherekit viz FLOW OUT.png [--gt GT]` — flow colour coding and error maps;
+    * model and dataset commands (`flow`, `train`, `evaluate`, `make-dataset`) appear when
+      the modules providing them ([`spherekit.flow`][spherekit.projections.flow], `spherekit.data`) are installed.
 
-Every command has ``--help`` with an example, reports user errors as one line
-on stderr with exit code 2 (``--debug`` for the traceback), checks its outputs
+Every command has `--help` with an example, reports user errors as one line
+on stderr with exit code 2 (`--debug` for the traceback), checks its outputs
 against each other, its inputs and existing files before any work
-(`check_outputs`), and overwrites nothing without ``--force``. Only the handler
+(`check_outputs`), and overwrites nothing without `--force`. Only the handler
 of the command that runs imports heavy modules (matplotlib, pillow, torch).
 """
 
@@ -55,12 +55,6 @@ __all__ = [
 
 _BUILTIN = (demo, rotate, convert_flow, eval_cmd, viz)
 
-#: Commands provided by other spherekit modules: name -> (module, function, help).
-#: The command is listed only when its module is installed, and imported only when run.
-#: A module with ``build_parser(parser)`` and ``run(args) -> int`` lends its options to
-#: a ``spherekit`` parser (`run_command`: one-line usage errors, ``--force``, ``--debug``);
-#: otherwise ``function(argv) -> int`` gets the remaining arguments. ``{models}`` in a help
-#: text is replaced by the registered flow models (`spherekit.flow.list_models()`).
 EXTERNAL_COMMANDS: dict[str, tuple[str, str, str]] = {
     "flow": ("spherekit.flow.infer", "main", "estimate optical flow with a flow model ({models}; needs torch)"),
     "train": ("spherekit.flow.train", "main", "train a flow model ({models}; needs torch)"),
@@ -68,6 +62,13 @@ EXTERNAL_COMMANDS: dict[str, tuple[str, str, str]] = {
                  "evaluate a flow model's checkpoint on a dataset ({models}; needs torch)"),
     "make-dataset": ("spherekit.data.writer", "main", "write a synthetic panoramic flow dataset (FlowScape layout)"),
 }
+"""Commands provided by other spherekit modules: name -> (module, function, help).
+The command is listed only when its module is installed, and imported only when run.
+A module with `build_parser(parser)` and `run(args) -> int` lends its options to
+a `spherekit` parser (`run_command`: one-line usage errors, `--force`, `--debug`);
+otherwise `function(argv) -> int` gets the remaining arguments. `{models}` in a help
+text is replaced by the registered flow models (`spherekit.flow.list_models()`).
+"""
 
 _EPILOG = """examples:
   spherekit demo                                   # the main job on built-in data
@@ -80,7 +81,7 @@ run 'spherekit COMMAND --help' for the options of a command."""
 
 
 def _module_exists(name: str) -> bool:
-    """Whether module ``name`` can be imported, found without executing it or its parent packages."""
+    """Whether module `name` can be imported, found without executing it or its parent packages."""
     parts = name.split(".")
     try:
         spec = importlib.util.find_spec(parts[0])
@@ -94,7 +95,7 @@ def _module_exists(name: str) -> bool:
 
 
 def available_external_commands() -> list[str]:
-    """Names of the :data:`EXTERNAL_COMMANDS` whose module is installed."""
+    """Names of the `EXTERNAL_COMMANDS` whose module is installed."""
     return [name for name, (module, _, _) in EXTERNAL_COMMANDS.items() if _module_exists(module)]
 
 
@@ -116,7 +117,7 @@ def _external_help(name: str, models: list[str] | None) -> str:
 
 
 def build_parser(*, with_models: bool = False) -> ArgumentParser:
-    """The ``spherekit`` argument parser with every available command.
+    """The `spherekit` argument parser with every available command.
 
     Args:
         with_models: name the registered flow models in the help of the model commands (imports
@@ -139,7 +140,7 @@ def build_parser(*, with_models: bool = False) -> ArgumentParser:
 
 
 def _run_external(name: str, argv: list[str]) -> int:
-    """Run external command ``name`` on ``argv``; its module is imported only now."""
+    """Run external command `name` on `argv`; its module is imported only now."""
     module_name, func_name, _ = EXTERNAL_COMMANDS[name]
     prog = f"spherekit {name}"
     debug = "--debug" in argv
@@ -165,10 +166,10 @@ def _run_external(name: str, argv: list[str]) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``spherekit`` command line.
+    """Run the `spherekit` command line.
 
     Args:
-        argv: the arguments after the program name (default ``sys.argv[1:]``).
+        argv: the arguments after the program name (default `sys.argv[1:]`).
 
     Returns:
         The exit code: 0 on success, 2 for user errors (missing files, wrong

@@ -1,12 +1,12 @@
-"""Shared pieces of the ``spherekit`` commands: errors, ``--force``/``--debug``, outputs, options, progress.
+"""Shared pieces of the `spherekit` commands: errors, `--force`/`--debug`, outputs, options, progress.
 
 Every command reports a user error (missing file, wrong format, bad option)
-as one line ``spherekit <command>: error: <message>`` on stderr and exits with
-code 2; ``--debug`` shows the traceback instead. Every command checks its
+as one line `spherekit <command>: error: <message>` on stderr and exits with
+code 2; `--debug` shows the traceback instead. Every command checks its
 output paths with `check_outputs` before any work: no two outputs and no
 output and input name the same file, and nothing is overwritten without
-``--force``. Heavy modules (matplotlib, pillow, torch) are imported only by
-the functions that need them, so ``spherekit --help`` starts fast.
+`--force`. Heavy modules (matplotlib, pillow, torch) are imported only by
+the functions that need them, so `spherekit --help` starts fast.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ __all__ = [
 ]
 
 EXIT_OK = 0
-#: Unexpected failure (a bug or an environment problem); the message says to rerun with ``--debug``.
+#: Unexpected failure (a bug or an environment problem); the message says to rerun with `--debug`.
 EXIT_ERROR = 1
 #: User error: missing file, wrong format, bad option (argparse uses 2 too).
 EXIT_USAGE = 2
@@ -71,7 +71,7 @@ T = TypeVar("T")
 
 
 class CLIError(Exception):
-    """A user error: reported as one line on stderr, exit code 2 (:data:`EXIT_USAGE`)."""
+    """A user error: reported as one line on stderr, exit code 2 (`EXIT_USAGE`)."""
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -79,14 +79,14 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """``argparse.ArgumentParser`` whose usage errors are one line on stderr (exit code 2)."""
+    """`argparse.ArgumentParser` whose usage errors are one line on stderr (exit code 2)."""
 
     def error(self, message: str) -> Any:  # type: ignore[override]
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
 def common_parent(*, force: bool = True) -> argparse.ArgumentParser:
-    """Parent parser with ``--debug`` (and ``--force`` for commands that write files)."""
+    """Parent parser with `--debug` (and `--force` for commands that write files)."""
     parent = argparse.ArgumentParser(add_help=False)
     if force:
         parent.add_argument("--force", action="store_true", help="overwrite existing output files")
@@ -138,11 +138,11 @@ def _error_message(exc: BaseException) -> str:
 def run_handler(handler: Callable[[argparse.Namespace], int | None], args: argparse.Namespace) -> int:
     """Run a command handler and turn exceptions into one-line messages and exit codes.
 
-    User errors (:class:`CLIError`, missing files and other ``OSError``,
-    ``ValueError``/``TypeError`` from spherekit's argument checks, including
-    :class:`spherekit.io.FlowFileError`, and missing optional dependencies)
-    exit with 2; anything else exits with 1 and asks for ``--debug``. With
-    ``args.debug`` the exception propagates (full traceback).
+    User errors (`CLIError`, missing files and other `OSError`,
+    `ValueError`/`TypeError` from spherekit's argument checks, including
+    [`spherekit.io.FlowFileError`][spherekit.io._common.FlowFileError], and missing optional dependencies)
+    exit with 2; anything else exits with 1 and asks for `--debug`. With
+    `args.debug` the exception propagates (full traceback).
 
     Returns:
         The exit code (the handler's return value, 0 when it returns None).
@@ -215,7 +215,7 @@ def run_command(
 
 
 def require_file(path: str | os.PathLike[str], what: str = "input file") -> Path:
-    """``path`` as a Path, or :class:`CLIError` when it is not an existing file."""
+    """`path` as a Path, or `CLIError` when it is not an existing file."""
     p = Path(path)
     if not p.exists():
         raise CLIError(f"{what} not found: {p}")
@@ -225,7 +225,7 @@ def require_file(path: str | os.PathLike[str], what: str = "input file") -> Path
 
 
 def require_dir(path: str | os.PathLike[str], what: str = "input folder") -> Path:
-    """``path`` as a Path, or :class:`CLIError` when it is not an existing folder."""
+    """`path` as a Path, or `CLIError` when it is not an existing folder."""
     p = Path(path)
     if not p.exists():
         raise CLIError(f"{what} not found: {p}")
@@ -431,11 +431,11 @@ def check_memory(option: str, what: str, needed: float, available: int | None = 
 
 
 def file_kind(path: str | os.PathLike[str], *, png: str = "image") -> str:
-    """``"image"`` or ``"flow"`` from the extension, :class:`CLIError` otherwise.
+    """`"image"` or `"flow"` from the extension, `CLIError` otherwise.
 
     Args:
         path: a file name.
-        png: what ``.png`` means: ``"image"`` (8-bit picture) or ``"flow"`` (KITTI 16-bit flow).
+        png: what `.png` means: `"image"` (8-bit picture) or `"flow"` (KITTI 16-bit flow).
     """
     from spherekit.io import FLOW_EXTENSIONS
 
@@ -464,7 +464,7 @@ def is_kitti_flow(path: str | os.PathLike[str]) -> bool:
 
 
 def iter_files(root: Path, extensions: Sequence[str]) -> tuple[list[Path], list[Path]]:
-    """Files under ``root`` (recursive, sorted) as paths relative to it: ``(matching, skipped)``."""
+    """Files under `root` (recursive, sorted) as paths relative to it: `(matching, skipped)`."""
     matching, skipped = [], []
     for p in sorted(root.rglob("*")):
         if p.is_file():
@@ -557,11 +557,11 @@ def write_image(path: str | os.PathLike[str], image: Any) -> None:
 
 
 def add_rotation_arguments(group: Any, *, views: bool = True) -> None:
-    """Add the rotation options to a mutually exclusive ``group``.
+    """Add the rotation options to a mutually exclusive `group`.
 
-    ``--ortho``/``--prim`` (when ``views``), ``--euler AXES A B C`` and
-    ``--axis-angle X Y Z``; ``--degrees`` and ``--frame`` are added by
-    :func:`add_rotation_modifiers`.
+    `--ortho`/`--prim` (when `views`), `--euler AXES A B C` and
+    `--axis-angle X Y Z`; `--degrees` and `--frame` are added by
+    `add_rotation_modifiers`.
     """
     if views:
         group.add_argument("--ortho", action="store_true",
@@ -576,7 +576,7 @@ def add_rotation_arguments(group: Any, *, views: bool = True) -> None:
 
 
 def add_rotation_modifiers(parser: argparse.ArgumentParser) -> None:
-    """``--degrees`` and ``--frame`` for ``--euler``/``--axis-angle``."""
+    """`--degrees` and `--frame` for `--euler`/`--axis-angle`."""
     parser.add_argument("--degrees", action="store_true", help="angles of --euler/--axis-angle are in degrees")
     parser.add_argument("--frame", choices=("extrinsic", "intrinsic"),
                         help="for --euler: 'extrinsic' rotates about the fixed world axes (first letter first), "
@@ -585,7 +585,7 @@ def add_rotation_modifiers(parser: argparse.ArgumentParser) -> None:
 
 
 def rotation_from_args(args: argparse.Namespace) -> np.ndarray | None:
-    """The ``(3, 3)`` rotation the options name (None when no rotation option was given)."""
+    """The `(3, 3)` rotation the options name (None when no rotation option was given)."""
     import spherekit as sk
 
     scale = np.pi / 180.0 if getattr(args, "degrees", False) else 1.0

@@ -1,9 +1,9 @@
-"""``spherekit convert-flow``: flows between rotated views (primitive ⇄ orthogonal, or any rotation).
+"""`spherekit convert-flow`: flows between rotated views (primitive ⇄ orthogonal, or any rotation).
 
 Views are named by their rotation relative to the primitive (original) view:
-``prim`` = identity, ``ortho`` = ``R_ORTHO``, ``--euler``/``--axis-angle`` = that
-rotation. A flow in view A goes to view B through the rotation ``R_Aᵀ R_B``
-with :func:`spherekit.flowfields.convert_flow` (exact endpoint geometry).
+`prim` = identity, `ortho` = `R_ORTHO`, `--euler`/`--axis-angle` = that
+rotation. A flow in view A goes to view B through the rotation `R_Aᵀ R_B`
+with [`spherekit.flowfields.convert_flow`][spherekit.flowfields.convert.convert_flow] (exact endpoint geometry).
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ folder, 8-bit .png images and other files are skipped."""
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
-    """Register ``convert-flow`` on the ``spherekit`` subparsers."""
+    """Register `convert-flow` on the `spherekit` subparsers."""
     p = sub.add_parser("convert-flow", parents=[common_parent()], formatter_class=HelpFormatter, epilog=EPILOG,
                        help="convert flows between the primitive, orthogonal or any rotated view",
                        description="Express optical flow in another rotated view of the panorama (exact: "
@@ -66,7 +66,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def view_rotation(name: str) -> np.ndarray:
-    """The rotation of a named view relative to the primitive view (``prim`` → I, ``ortho`` → ``R_ORTHO``)."""
+    """The rotation of a named view relative to the primitive view (`prim` → I, `ortho` → `R_ORTHO`)."""
     from spherekit.rotations import R_ORTHO
 
     if name == "prim":
@@ -77,7 +77,7 @@ def view_rotation(name: str) -> np.ndarray:
 
 
 def conversion_rotation(args: argparse.Namespace) -> np.ndarray:
-    """The rotation ``R_fromᵀ R_to`` that takes a flow from the ``--from`` view to the target view."""
+    """The rotation `R_fromᵀ R_to` that takes a flow from the `--from` view to the target view."""
     if args.to is not None:
         from_view = args.from_view or ("ortho" if args.to == "prim" else "prim")
         if from_view == args.to:
@@ -90,9 +90,9 @@ def conversion_rotation(args: argparse.Namespace) -> np.ndarray:
 
 
 def convert_flow_array(flow: np.ndarray, R: np.ndarray, mode: str = "bilinear") -> np.ndarray:
-    """A ``(2, H, W)`` flow expressed in the view rotated by ``R`` (NaN = invalid pixels stay NaN).
+    """A `(2, H, W)` flow expressed in the view rotated by `R` (NaN = invalid pixels stay NaN).
 
-    ``mode`` interpolates the ray-displacement field (:func:`spherekit.flowfields.convert_flow`).
+    `mode` interpolates the ray-displacement field ([`spherekit.flowfields.convert_flow`][spherekit.flowfields.convert.convert_flow]).
     """
     try:
         from spherekit.flowfields import convert_flow
@@ -102,7 +102,7 @@ def convert_flow_array(flow: np.ndarray, R: np.ndarray, mode: str = "bilinear") 
 
 
 def _is_flow_file(path: Path) -> bool:
-    """Whether a file found in a folder is a flow: any flow extension; a ``.png`` only when it is a KITTI flow."""
+    """Whether a file found in a folder is a flow: any flow extension; a `.png` only when it is a KITTI flow."""
     return path.suffix.lower() != ".png" or is_kitti_flow(path)
 
 
@@ -115,7 +115,7 @@ def _convert_file(src: Path, dst: Path, R: np.ndarray, mode: str) -> tuple[int, 
 
 
 def run(args: argparse.Namespace) -> int:
-    """Handler of ``spherekit convert-flow``."""
+    """Handler of `spherekit convert-flow`."""
     from spherekit.io import FLOW_EXTENSIONS
 
     R = conversion_rotation(args)

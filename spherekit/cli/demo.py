@@ -1,7 +1,7 @@
-"""``spherekit demo``: the main job on built-in data, no arguments needed.
+"""`spherekit demo`: the main job on built-in data, no arguments needed.
 
 Renders a synthetic panoramic frame pair with exact ground-truth flow
-(:func:`spherekit.data.render_pair`), writes the orthogonal view, colour
+([`spherekit.data.render_pair`][spherekit.data.render.render_pair]), writes the orthogonal view, colour
 codings of the flow in both views, converts the flow between the views and
 back (reporting the errors), evaluates a perturbed flow against the ground
 truth with EPE and SEPE by region, plots the error against latitude and prints
@@ -32,10 +32,9 @@ __all__ = ["add_parser", "run", "run_demo", "DEFAULT_OUT", "DEFAULT_SIZE", "OUTP
 
 DEFAULT_OUT = "spherekit_demo"
 DEFAULT_SIZE = 256
-#: Peak memory of the demo per panorama pixel (measured: about 360 bytes), for the size check.
 BYTES_PER_PIXEL = 400
+"""Peak memory of the demo per panorama pixel (measured: about 360 bytes), for the size check."""
 
-#: What the demo writes into the output folder, and what each file holds.
 OUTPUT_FILES: dict[str, str] = {
     "image1.png": "frame 1 (primitive view)",
     "image2.png": "frame 2 (camera rotated and moved)",
@@ -49,6 +48,7 @@ OUTPUT_FILES: dict[str, str] = {
     "pred_error_sepe.png": "SEPE map of the prediction (same bins in equatorial px), colour bar in mrad",
     "error_vs_latitude.png": "mean EPE and angular error of the prediction per latitude band",
 }
+"""What the demo writes into the output folder, and what each file holds."""
 
 EPILOG = """examples:
   spherekit demo                          # writes spherekit_demo/ (256 x 512)
@@ -65,7 +65,7 @@ _NOISE_PX = 0.5
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
-    """Register ``demo`` on the ``spherekit`` subparsers."""
+    """Register `demo` on the `spherekit` subparsers."""
     p = sub.add_parser("demo", parents=[common_parent()], formatter_class=HelpFormatter, epilog=EPILOG,
                        help="the main job on built-in data (renders, converts, evaluates, plots)",
                        description="Render a synthetic panoramic pair with exact flow, write the orthogonal "
@@ -92,19 +92,19 @@ def _epe_stats(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
 
 def run_demo(out: Path, size: int = DEFAULT_SIZE, *, seed: int = 0, force: bool = False,
              echo: Any = print) -> dict[str, Any]:
-    """Run the demo into the folder ``out`` and return its numbers.
+    """Run the demo into the folder `out` and return its numbers.
 
     Args:
         out: output folder (created).
-        size: panorama height ``H``; the width is ``2H``.
+        size: panorama height `H`; the width is `2H`.
         seed: scene and perturbation seed.
         force: overwrite files of an earlier run.
-        echo: called with each report line (``print`` by default).
+        echo: called with each report line (`print` by default).
 
     Returns:
-        A dict with ``files`` (paths written), ``size`` ``(H, W)``, ``conversion``
-        and ``round_trip`` EPE statistics (px), ``metrics`` (region → values) and
-        ``seconds`` (wall time per step).
+        A dict with `files` (paths written), `size` `(H, W)`, `conversion`
+        and `round_trip` EPE statistics (px), `metrics` (region → values) and
+        `seconds` (wall time per step).
     """
     import spherekit as sk
     from spherekit.data import render_pair
@@ -234,6 +234,6 @@ def _metrics_table(metrics: Any) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Handler of ``spherekit demo``."""
+    """Handler of `spherekit demo`."""
     run_demo(Path(args.out), args.size, seed=args.seed, force=args.force)
     return 0

@@ -1,4 +1,4 @@
-"""``spherekit eval``: metrics of predicted flows against ground truth, by region, in a protocol's units."""
+"""`spherekit eval`: metrics of predicted flows against ground truth, by region, in a protocol's units."""
 
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ Flow files: .flo, .pfm, .npy, .npz, KITTI 16-bit .png (invalid pixels are exclud
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
-    """Register ``eval`` on the ``spherekit`` subparsers."""
+    """Register `eval` on the `spherekit` subparsers."""
     from spherekit.metrics import PROTOCOLS
 
     p = sub.add_parser("eval", parents=[common_parent()], formatter_class=HelpFormatter, epilog=EPILOG,
@@ -61,11 +61,11 @@ def pair_files(pred_dir: Path, gt_dir: Path) -> list[tuple[str, Path, Path]]:
     """Pair the flow files of two folders by relative path without extension.
 
     Returns:
-        ``(name, pred_path, gt_path)`` sorted by name.
+        `(name, pred_path, gt_path)` sorted by name.
 
     Raises:
         CLIError: a folder holds no flows, a name appears twice in one folder
-            (``a.flo`` and ``a.pfm``), or the two sets of names differ.
+            (`a.flo` and `a.pfm`), or the two sets of names differ.
     """
     from spherekit.io import FLOW_EXTENSIONS
 
@@ -94,7 +94,7 @@ def pair_files(pred_dir: Path, gt_dir: Path) -> list[tuple[str, Path, Path]]:
 
 
 def pair_inputs(pred: Path, gt: Path) -> list[tuple[str, Path, Path]]:
-    """The ``(name, pred_path, gt_path)`` pairs of two flow files (one pair) or of two folders (`pair_files`).
+    """The `(name, pred_path, gt_path)` pairs of two flow files (one pair) or of two folders (`pair_files`).
 
     Raises:
         CLIError: a path is missing, one is a file and the other a folder, or a file is not a flow file.
@@ -121,7 +121,7 @@ def _fmt(v: float) -> str:
 
 
 def metric_units(protocol: Any) -> dict[str, str]:
-    """Unit of each metric under a :class:`spherekit.metrics.Protocol` (for table headers and CSV columns)."""
+    """Unit of each metric under a [`spherekit.metrics.Protocol`][spherekit.metrics.protocols.Protocol] (for table headers and CSV columns)."""
     return {"epe": "px", "sepe": protocol.unit, "px1": "fraction", "px3": "fraction", "px5": "fraction",
             "fl_all": "fraction"}
 
@@ -130,7 +130,7 @@ def format_table(metrics: Any, units: Mapping[str, str] | None = None) -> str:
     """A plain-text table: one row per region, one column per metric.
 
     Args:
-        metrics: a :class:`spherekit.metrics.FlowMetrics` (its protocol gives the
+        metrics: a [`spherekit.metrics.FlowMetrics`][spherekit.metrics.accumulator.FlowMetrics] (its protocol gives the
             units) or a mapping region name → metric name → value.
         units: metric name → unit shown in the header (default: from the protocol).
 
@@ -171,7 +171,7 @@ def _regions(args: argparse.Namespace) -> tuple[str, ...]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Handler of ``spherekit eval``."""
+    """Handler of `spherekit eval`."""
     from spherekit.io import read_flow
     from spherekit.metrics import FlowMetricAccumulator, flow_metrics
 

@@ -1,7 +1,7 @@
-"""``spherekit rotate``: rotated views of ERP images, flows and whole folders.
+"""`spherekit rotate`: rotated views of ERP images, flows and whole folders.
 
-Images are resampled (``J(d) = I(R·d)``, seamless, uint8 kept and rounded);
-flows are *converted* to the rotated view with :func:`spherekit.flowfields.convert_flow`
+Images are resampled (`J(d) = I(R·d)`, seamless, uint8 kept and rounded);
+flows are *converted* to the rotated view with [`spherekit.flowfields.convert_flow`][spherekit.flowfields.convert.convert_flow]
 (the endpoints are rotated, not the pixel values resampled).
 """
 
@@ -54,7 +54,7 @@ blue = valid flag): it is detected and converted as a flow, never resampled like
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
-    """Register ``rotate`` on the ``spherekit`` subparsers."""
+    """Register `rotate` on the `spherekit` subparsers."""
     p = sub.add_parser("rotate", parents=[common_parent()], formatter_class=HelpFormatter, epilog=EPILOG,
                        help="rotated view of an image, a flow or a folder",
                        description="Write the view rotated by R of an ERP image or flow, or of every image "
@@ -77,7 +77,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 class _Rotator:
-    """Rotates images and flows by one ``R``, building each size's sampling grid once."""
+    """Rotates images and flows by one `R`, building each size's sampling grid once."""
 
     def __init__(self, R: np.ndarray, mode: str) -> None:
         self.R = R
@@ -101,7 +101,7 @@ class _Rotator:
 
 
 def _kind(src: Path) -> str:
-    """``"image"`` or ``"flow"`` of an input file: from the extension, and for a ``.png`` from its content."""
+    """`"image"` or `"flow"` of an input file: from the extension, and for a `.png` from its content."""
     kind = file_kind(src)
     if kind == "image" and src.suffix.lower() == ".png" and is_kitti_flow(src):
         return "flow"
@@ -109,7 +109,7 @@ def _kind(src: Path) -> str:
 
 
 def _check_pair(src: Path, dst: Path, kind: str) -> None:
-    """`CLIError` when the output's extension is not of the input's kind (a ``.png`` output of a flow is KITTI)."""
+    """`CLIError` when the output's extension is not of the input's kind (a `.png` output of a flow is KITTI)."""
     if file_kind(dst, png=kind) != kind:
         raise CLIError(f"{src} is {'an image' if kind == 'image' else 'a flow'}, so OUT must be one too "
                        f"(got {dst.name})")
@@ -148,7 +148,7 @@ def _rotation(args: argparse.Namespace) -> np.ndarray:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Handler of ``spherekit rotate``."""
+    """Handler of `spherekit rotate`."""
     from spherekit.io import FLOW_EXTENSIONS
 
     R = _rotation(args)

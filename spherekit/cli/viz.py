@@ -1,4 +1,4 @@
-"""``spherekit viz``: colour-code a flow file, optionally with an error map against a ground truth."""
+"""`spherekit viz`: colour-code a flow file, optionally with an error map against a ground truth."""
 
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ Flow files: .flo, .pfm, .npy, .npz, KITTI 16-bit .png. Output: .png or .jpg."""
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
-    """Register ``viz`` on the ``spherekit`` subparsers."""
+    """Register `viz` on the `spherekit` subparsers."""
     p = sub.add_parser("viz", parents=[common_parent()], formatter_class=HelpFormatter, epilog=EPILOG,
                        help="colour-code a flow (and its error against a ground truth)",
                        description="Write the colour coding of a flow file and, with --gt, an endpoint-error "
@@ -72,7 +72,7 @@ def _read(p: Path, what: str) -> np.ndarray:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Handler of ``spherekit viz``."""
+    """Handler of `spherekit viz`."""
     from spherekit.metrics import epe, sepe
     from spherekit.viz import error_map, flow_to_color, saturation_radius
 

@@ -1,14 +1,14 @@
 """Panoramic flow data: a synthetic ERP renderer with exact ground truth, datasets and loaders.
 
-* Renderer (numpy, optional numba kernel): :func:`render_pair`, :func:`render_view`,
-  :func:`camera_flow`, :func:`make_scene` / :class:`Scene`.
-* torch datasets (need torch): :class:`SyntheticPanoramaDataset`, and the loaders of the
-  public datasets :class:`FlowScapeDataset` and :class:`MPFDataset` (user-supplied root).
-* Augmentations that respect the sphere: :class:`SphericalAugment`, :func:`roll_yaw`,
-  :func:`flip_horizontal`, :func:`flip_vertical`, :func:`color_jitter`.
-* :func:`write_dataset` (``spherekit make-dataset`` / ``python -m spherekit.data.writer``):
+* Renderer (numpy, optional numba kernel): [`render_pair`][spherekit.data.render.render_pair], [`render_view`][spherekit.data.render.render_view],
+  [`camera_flow`][spherekit.data.render.camera_flow], [`make_scene`][spherekit.data.scene.make_scene] / [`Scene`][spherekit.data.scene.Scene].
+* torch datasets (need torch): [`SyntheticPanoramaDataset`][spherekit.data.dataset.SyntheticPanoramaDataset], and the loaders of the
+  public datasets [`FlowScapeDataset`][spherekit.data.flowscape.FlowScapeDataset] and [`MPFDataset`][spherekit.data.mpf.MPFDataset] (user-supplied root).
+* Augmentations that respect the sphere: [`SphericalAugment`][spherekit.data.augment.SphericalAugment], [`roll_yaw`][spherekit.data.augment.roll_yaw],
+  [`flip_horizontal`][spherekit.data.augment.flip_horizontal], [`flip_vertical`][spherekit.data.augment.flip_vertical], [`color_jitter`][spherekit.data.augment.color_jitter].
+* [`write_dataset`][spherekit.data.writer.write_dataset] (`spherekit make-dataset` / `python -m spherekit.data.writer`):
   a synthetic dataset on disk in the FlowScape layout (numpy and pillow, no torch);
-  :func:`sample_motion`, the random camera motions of the datasets.
+  [`sample_motion`][spherekit.data.motion.sample_motion], the random camera motions of the datasets.
 
 See `docs/data.md`.
 """

@@ -1,4 +1,4 @@
-"""``SyntheticPanoramaDataset``: a torch dataset of rendered ERP pairs with exact ground truth."""
+"""`SyntheticPanoramaDataset`: a torch dataset of rendered ERP pairs with exact ground truth."""
 
 from __future__ import annotations
 
@@ -16,30 +16,30 @@ __all__ = ["SyntheticPanoramaDataset", "sample_motion"]
 
 
 class SyntheticPanoramaDataset(torch.utils.data.Dataset):
-    """Rendered ERP frame pairs with exact flow (see :func:`spherekit.data.render_pair`).
+    """Rendered ERP frame pairs with exact flow (see [`spherekit.data.render_pair`][spherekit.data.render.render_pair]).
 
-    Sample ``i`` is a deterministic function of ``(seed, i)``: a new random scene and a
+    Sample `i` is a deterministic function of `(seed, i)`: a new random scene and a
     random camera motion per index, so workers and epochs see the same data.
 
     Args:
-        length: number of samples, or ``None`` for a virtually infinite dataset (every
-            non-negative index is valid; ``len()`` is ``2**31 − 1``).
-        size: ``(H, W)`` of the images.
-        rotation: camera rotation angle range in degrees, ``max`` or ``(min, max)``.
-        translation: camera translation length range in metres, ``max`` or ``(min, max)``.
-        scene: ``"room"``, ``"objects"`` or ``"mixed"`` (objects with probability ``objects_p``).
-        objects_p: probability of an occluding-objects scene when ``scene="mixed"``.
+        length: number of samples, or `None` for a virtually infinite dataset (every
+            non-negative index is valid; `len()` is `2**31 − 1`).
+        size: `(H, W)` of the images.
+        rotation: camera rotation angle range in degrees, `max` or `(min, max)`.
+        translation: camera translation length range in metres, `max` or `(min, max)`.
+        scene: `"room"`, `"objects"` or `"mixed"` (objects with probability `objects_p`).
+        objects_p: probability of an occluding-objects scene when `scene="mixed"`.
         seed: dataset seed.
-        image_scale: images are returned in ``[0, image_scale]`` (255 for PriOr-RAFT).
-        supersample: sub-rays per pixel side (see :func:`~spherekit.data.render_view`).
+        image_scale: images are returned in `[0, image_scale]` (255 for PriOr-RAFT).
+        supersample: sub-rays per pixel side (see [`render_view`][spherekit.data.render.render_view]).
         texture_size: texels per texture tile side.
-        transform: optional callable on the sample dict (e.g. :class:`~spherekit.data.SphericalAugment`).
+        transform: optional callable on the sample dict (e.g. [`SphericalAugment`][spherekit.data.augment.SphericalAugment]).
 
-    Each sample is a dict of torch tensors: ``image1``, ``image2`` ``(3, H, W)`` float32;
-    ``flow``, ``flow_orthogonal`` ``(2, H, W)`` float32 (pixels, frame 1 → frame 2, in the
-    primitive and in the orthogonal view); ``valid``, ``valid_orthogonal`` ``(H, W)`` float32
-    1/0 (0 = occluded in frame 2); ``depth`` ``(H, W)`` (metres); ``rotation`` ``(3, 3)``
-    and ``translation`` ``(3,)`` float64.
+    Each sample is a dict of torch tensors: `image1`, `image2` `(3, H, W)` float32;
+    `flow`, `flow_orthogonal` `(2, H, W)` float32 (pixels, frame 1 → frame 2, in the
+    primitive and in the orthogonal view); `valid`, `valid_orthogonal` `(H, W)` float32
+    1/0 (0 = occluded in frame 2); `depth` `(H, W)` (metres); `rotation` `(3, 3)`
+    and `translation` `(3,)` float64.
 
     Examples:
         >>> ds = SyntheticPanoramaDataset(4, size=(16, 32), texture_size=32)

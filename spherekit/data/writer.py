@@ -1,6 +1,6 @@
 """Write a synthetic panoramic flow dataset to disk in the FlowScape layout.
 
-Layout written (read back with ``FlowScapeDataset(root, split, scene=<scene_name>)``)::
+Layout written (read back with `FlowScapeDataset(root, split, scene=<scene_name>)`):
 
     <root>/Flow360/<split>/<scene_name>/img/<seq>/000000.jpg ... (frames 0..F-1)
     <root>/Flow360/<split>/<scene_name>/flow/<seq>/000000.flo ... (flow i: frame i -> i+1)
@@ -10,10 +10,10 @@ Each sequence is one random scene and a random camera trajectory: between
 consecutive frames the camera turns by a random rotation (angle in the
 rotation range) and moves by a random step (length in the translation
 range, in the camera frame of the earlier frame); the flows are exact
-(:func:`spherekit.data.camera_flow`), images are rendered (no warping).
+([`spherekit.data.camera_flow`][spherekit.data.render.camera_flow]), images are rendered (no warping).
 
-Command line: ``python -m spherekit.data.writer ROOT [options]`` (also
-``spherekit make-dataset``); ``--help`` lists the options.
+Command line: `python -m spherekit.data.writer ROOT [options]` (also
+`spherekit make-dataset`); `--help` lists the options.
 """
 
 from __future__ import annotations
@@ -32,13 +32,13 @@ from .scene import SCENE_KINDS, make_scene
 
 __all__ = ["BYTES_PER_PIXEL", "build_parser", "dataset_files", "main", "run", "sequence_poses", "write_dataset"]
 
-#: Peak memory of `write_dataset` per image pixel at `supersample=2` (measured: about 70 bytes), for the size check.
 BYTES_PER_PIXEL = 100
+"""Peak memory of `write_dataset` per image pixel at `supersample=2` (measured: about 70 bytes), for the size check."""
 
 
 def sequence_poses(rng: np.random.Generator, frames: int, rotation: tuple[float, float],
                    translation: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
-    """Camera orientations ``(F, 3, 3)`` and positions ``(F, 3)`` of a random trajectory (frame 0 at the origin)."""
+    """Camera orientations `(F, 3, 3)` and positions `(F, 3)` of a random trajectory (frame 0 at the origin)."""
     C = [np.eye(3)]
     o = [np.zeros(3)]
     for _ in range(frames - 1):
@@ -103,26 +103,26 @@ def write_dataset(
     progress: bool = True,
     overwrite: bool = False,
 ) -> Path:
-    """Render ``sequences`` sequences of ``frames`` frames and write them in the FlowScape layout.
+    """Render `sequences` sequences of `frames` frames and write them in the FlowScape layout.
 
     Args:
-        root: output directory (``Flow360/`` is created inside).
-        split: ``"train"`` or ``"test"``.
-        scene_name: the scene folder (FlowScape's are the weather names; default ``"synthetic"``).
+        root: output directory (`Flow360/` is created inside).
+        split: `"train"` or `"test"`.
+        scene_name: the scene folder (FlowScape's are the weather names; default `"synthetic"`).
         sequences: number of sequences.
-        frames: frames per sequence (``≥ 2``).
-        size: ``(H, W)``.
-        rotation: per-frame rotation angle range in degrees (``max`` or ``(min, max)``).
-        translation: per-frame translation length range in metres (``max`` or ``(min, max)``).
-        scene: ``"room"`` or ``"objects"``.
-        seed: dataset seed (sequence ``s`` uses ``(seed, s)``).
-        image_format: ``"jpg"`` (as FlowScape, ``quality`` applies) or ``"png"`` (lossless).
-        orthogonal: also write ``flow_orthogonal/`` (rendered in the orthogonal view).
+        frames: frames per sequence (`≥ 2`).
+        size: `(H, W)`.
+        rotation: per-frame rotation angle range in degrees (`max` or `(min, max)`).
+        translation: per-frame translation length range in metres (`max` or `(min, max)`).
+        scene: `"room"` or `"objects"`.
+        seed: dataset seed (sequence `s` uses `(seed, s)`).
+        image_format: `"jpg"` (as FlowScape, `quality` applies) or `"png"` (lossless).
+        orthogonal: also write `flow_orthogonal/` (rendered in the orthogonal view).
         progress: show tqdm progress bars.
         overwrite: allow writing into an existing sequence folder.
 
     Returns:
-        The ``<root>/Flow360/<split>/<scene_name>`` directory.
+        The `<root>/Flow360/<split>/<scene_name>` directory.
 
     Examples:
         >>> import tempfile

@@ -55,7 +55,7 @@ __all__ = [
     "FlowModelAdapter", "TorchvisionRAFTAdapter", "as_planar_model", "torchvision_raft",
 ]
 
-# The entry-point modules load on first use, so that ``python -m spherekit.flow.train`` (and ``evaluate``)
+# The entry-point modules load on first use, so that `python -m spherekit.flow.train` (and `evaluate`)
 # does not import them twice (runpy's warning about a module already in sys.modules).
 _LAZY = {"evaluate": ("evaluate", "evaluate"), "train": ("train", "train"), "TrainConfig": ("train", "TrainConfig")}
 

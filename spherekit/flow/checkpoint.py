@@ -1,16 +1,16 @@
 """Load official checkpoints (PriOr-RAFT, RAFT, ...) into spherekit's flow models.
 
-Accepted sources: a path (``torch.load`` with ``weights_only=True``) or an
+Accepted sources: a path (`torch.load` with `weights_only=True`) or an
 in-memory mapping; a bare state dict or a training checkpoint holding it under
-``"state_dict"``, ``"model"`` or ``"model_state_dict"``; keys with any number of
-``module.`` (DataParallel) or ``_orig_mod.`` (``torch.compile``) prefixes.
+`"state_dict"`, `"model"` or `"model_state_dict"`; keys with any number of
+`module.` (DataParallel) or `_orig_mod.` (`torch.compile`) prefixes.
 
-Planar → dual-view (RAFT → PriOr-RAFT, the official ``load_things_ckpt`` used to
+Planar → dual-view (RAFT → PriOr-RAFT, the official `load_things_ckpt` used to
 start training from FlyingThings weights): the model declares it
-(``FlowModel.planar_transfer``): the encoders and ``update_block`` load directly,
-and the primitive branch (``ODDC``) is copied from the planar ``update_block``
+(`FlowModel.planar_transfer`): the encoders and `update_block` load directly,
+and the primitive branch (`ODDC`) is copied from the planar `update_block`
 except its dual-view motion encoder, which keeps its initialisation (reported
-in ``missing``, the expected outcome, not an error).
+in `missing`, the expected outcome, not an error).
 """
 
 from __future__ import annotations
@@ -33,15 +33,15 @@ _PREFIXES = ("module.", "_orig_mod.")
 
 @dataclass
 class LoadReport:
-    """What :func:`load_checkpoint` did.
+    """What [`load_checkpoint`][spherekit.flow.checkpoint.load_checkpoint] did.
 
     Attributes:
         loaded: model keys taken from the checkpoint under the same name.
-        copied: ``{model_key: checkpoint_key}`` taken from another name (planar → dual-view).
+        copied: `{model_key: checkpoint_key}` taken from another name (planar → dual-view).
         missing: model keys left at their current values.
         unexpected: checkpoint keys not used.
-        mismatched: ``{key: (checkpoint_shape, model_shape)}`` skipped for their shape.
-        source: ``"dual-view"`` or ``"planar"`` (what the checkpoint looks like).
+        mismatched: `{key: (checkpoint_shape, model_shape)}` skipped for their shape.
+        source: `"dual-view"` or `"planar"` (what the checkpoint looks like).
     """
 
     loaded: list[str] = field(default_factory=list)
@@ -53,7 +53,7 @@ class LoadReport:
 
 
 def unwrap_state_dict(obj: Any) -> dict[str, torch.Tensor]:
-    """Find the state dict in a checkpoint object and strip ``module.`` / ``_orig_mod.`` prefixes."""
+    """Find the state dict in a checkpoint object and strip `module.` / `_orig_mod.` prefixes."""
     if not isinstance(obj, Mapping):
         raise TypeError(f"checkpoint must be a mapping (state dict or training checkpoint), got {type(obj).__name__}")
     for k in _WRAPPER_KEYS:
@@ -86,20 +86,20 @@ def load_checkpoint(
     map_location: str | torch.device = "cpu",
     weights_only: bool = True,
 ) -> LoadReport:
-    """Load official weights into ``model`` (any ``nn.Module``; a ``FlowModel`` may declare a planar transfer).
+    """Load official weights into `model` (any `nn.Module`; a `FlowModel` may declare a planar transfer).
 
     Args:
         model: the model to fill in place.
         path_or_state_dict: a checkpoint file or an already loaded mapping.
-        strict: raise ``KeyError`` on missing / unexpected keys and ``ValueError`` on
+        strict: raise `KeyError` on missing / unexpected keys and `ValueError` on
             shape mismatches (for a planar checkpoint in a dual-view model, the primitive
             branch's motion encoder may be missing).
-        map_location: passed to ``torch.load``.
-        weights_only: passed to ``torch.load``; set ``False`` only for trusted files
+        map_location: passed to `torch.load`.
+        weights_only: passed to `torch.load`; set `False` only for trusted files
             whose training state holds arbitrary Python objects.
 
     Returns:
-        A :class:`LoadReport`.
+        A [`LoadReport`][spherekit.flow.checkpoint.LoadReport].
 
     Examples:
         >>> from spherekit.flow import PriorRAFT, load_checkpoint

@@ -55,8 +55,8 @@ class DualViewFlowModel(FlowModel):
     official_geometry: ClassVar[Any] = OfficialPriorGeometry
     dual_view: ClassVar[bool] = True
     planar_transfer: ClassVar[tuple[str, str, str] | None] = ("ODDC.", "update_block.", "ODDC.encoder.")
-    #: groups of the group-wise confidences
     confidence_groups: int = 4
+    """groups of the group-wise confidences"""
 
     def __init__(self, geometry: str | Geometry = "spherical", view: Any = "x90", mixed_precision: bool = False) -> None:
         super().__init__(geometry, mixed_precision)

@@ -1,10 +1,10 @@
-"""Evaluate any registered flow model on flow datasets with spherekit's metrics (``spherekit evaluate``).
+"""Evaluate any registered flow model on flow datasets with spherekit's metrics (`spherekit evaluate`).
 
-:func:`evaluate` runs a model over sample dicts (the :mod:`spherekit.data`
-format: ``image1``, ``image2`` ``([B,] 3, H, W)``, ``flow`` ``([B,] 2, H, W)``,
-optional ``valid``) and summarises the errors with a
-:class:`~spherekit.metrics.FlowMetricAccumulator` under a named protocol
-(``"prior"`` reproduces the PriOr-Flow tables: 12 iterations, test mode).
+[`evaluate`][spherekit.flow.evaluate.evaluate] runs a model over sample dicts (the `spherekit.data`
+format: `image1`, `image2` `([B,] 3, H, W)`, `flow` `([B,] 2, H, W)`,
+optional `valid`) and summarises the errors with a
+[`FlowMetricAccumulator`][spherekit.metrics.accumulator.FlowMetricAccumulator] under a named protocol
+(`"prior"` reproduces the PriOr-Flow tables: 12 iterations, test mode).
 """
 
 from __future__ import annotations
@@ -35,8 +35,8 @@ from .registry import model_spec
 
 __all__ = ["DATASETS", "build_dataset", "build_parser", "check_dataset_options", "evaluate", "main", "run"]
 
-#: The datasets of `spherekit train / evaluate --dataset`.
 DATASETS = ("mpf", "flowscape", "synthetic")
+"""The datasets of `spherekit train / evaluate --dataset`."""
 
 
 def _batched(t: Any, dims: int, name: str) -> torch.Tensor:
@@ -59,27 +59,27 @@ def evaluate(
     per_image: list[Any] | None = None,
     progress: bool = False,
 ) -> Any:
-    """Summarise a model's flow errors over ``samples``.
+    """Summarise a model's flow errors over `samples`.
 
     Args:
-        model: a ``FlowModel`` (e.g. ``get_model("prior-raft")``; evaluated in eval mode on its own device).
+        model: a `FlowModel` (e.g. `get_model("prior-raft")`; evaluated in eval mode on its own device).
         samples: iterable of sample dicts, single or batched (e.g. a dataset or a DataLoader).
         iters: refinement iterations (12 in the official evaluation).
-        protocol: :mod:`spherekit.metrics` protocol name or object.
-        image_scale: factor bringing the sample images to 0..255 (``255`` for datasets
-            built with the default ``image_scale=1``).
-        use_valid: pass the samples' ``valid`` masks to the metrics; default: not for
-            ``"prior"`` (the official evaluation ignores them), yes otherwise.
+        protocol: `spherekit.metrics` protocol name or object.
+        image_scale: factor bringing the sample images to 0..255 (`255` for datasets
+            built with the default `image_scale=1`).
+        use_valid: pass the samples' `valid` masks to the metrics; default: not for
+            `"prior"` (the official evaluation ignores them), yes otherwise.
         orthogonal: also score a dual-view model's second branch against the ground truth
-            in view B (``flow_orthogonal`` if the samples have it, else ``flow`` converted
+            in view B (`flow_orthogonal` if the samples have it, else `flow` converted
             with the model's geometry and view).
         limit: stop after this many images.
-        per_image: if a list, receives one :class:`~spherekit.metrics.FlowMetrics` per image
+        per_image: if a list, receives one [`FlowMetrics`][spherekit.metrics.accumulator.FlowMetrics] per image
             of the primitive branch (same protocol, valid masks as above), in order.
         progress: show a tqdm progress bar (per sample or batch).
 
     Returns:
-        A :class:`~spherekit.metrics.FlowMetrics`, or ``(primitive, orthogonal)``.
+        A [`FlowMetrics`][spherekit.metrics.accumulator.FlowMetrics], or `(primitive, orthogonal)`.
     """
     from spherekit.metrics import FlowMetricAccumulator
 
@@ -144,11 +144,11 @@ def build_dataset(
     length: int = 100,
     seed: int = 0,
 ) -> Any:
-    """A :mod:`spherekit.data` dataset by name, images in 0..255.
+    """A `spherekit.data` dataset by name, images in 0..255.
 
-    ``"mpf"``, ``"flowscape"`` (files under ``root``) or ``"synthetic"``
-    (:class:`~spherekit.data.SyntheticPanoramaDataset` of ``length`` pairs of
-    ``size x 2 size``, seed ``seed``; ``root``, ``split`` and ``scene`` unused).
+    `"mpf"`, `"flowscape"` (files under `root`) or `"synthetic"`
+    ([`SyntheticPanoramaDataset`][spherekit.data.dataset.SyntheticPanoramaDataset] of `length` pairs of
+    `size x 2 size`, seed `seed`; `root`, `split` and `scene` unused).
     """
     from spherekit import data
 
@@ -259,9 +259,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``spherekit evaluate --checkpoint CKPT --dataset mpf --root DIR``: print (and save) the metrics.
+    """`spherekit evaluate --checkpoint CKPT --dataset mpf --root DIR`: print (and save) the metrics.
 
-    The same as ``spherekit evaluate ...``: user errors are one line on stderr and exit code 2.
+    The same as `spherekit evaluate ...`: user errors are one line on stderr and exit code 2.
 
     Returns:
         The exit code.
@@ -272,7 +272,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _write_per_image_csv(path: Path, per_image: list[Any], dataset: Any) -> None:
-    """One row per image and region: ``image, region, pixels, <metric>_<unit>...`` (as ``spherekit eval --csv``)."""
+    """One row per image and region: `image, region, pixels, <metric>_<unit>...` (as `spherekit eval --csv`)."""
     if not per_image:
         raise ValueError("no per-image metrics to write")
     names = list(next(iter(per_image[0].values.values())))

@@ -1,8 +1,8 @@
-"""RAFT feature and context encoders (``BasicEncoder``), official layer layout.
+"""RAFT feature and context encoders (`BasicEncoder`), official layer layout.
 
-Input ``(N, 3, H, W)`` normalised to ``[-1, 1]``; output ``(N, output_dim, H/8, W/8)``.
+Input `(N, 3, H, W)` normalised to `[-1, 1]`; output `(N, output_dim, H/8, W/8)`.
 Parameter names, shapes and registration order equal the official
-``core/extractor.py`` so official checkpoints load unchanged.
+`core/extractor.py` so official checkpoints load unchanged.
 """
 
 from __future__ import annotations
@@ -56,12 +56,12 @@ class ResidualBlock(nn.Module):
 
 
 class BasicEncoder(nn.Module):
-    """RAFT's ``BasicEncoder``: 7x7/2 stem, three residual stages (64, 96/2, 128/2), 1x1 output conv.
+    """RAFT's `BasicEncoder`: 7x7/2 stem, three residual stages (64, 96/2, 128/2), 1x1 output conv.
 
     Args:
-        output_dim: output channels (256 for features, ``hidden + context`` for context).
-        norm_fn: ``"instance"`` (feature net), ``"batch"`` (context net), ``"group"`` or ``"none"``.
-        dropout: ``Dropout2d`` probability applied to the output in training mode.
+        output_dim: output channels (256 for features, `hidden + context` for context).
+        norm_fn: `"instance"` (feature net), `"batch"` (context net), `"group"` or `"none"`.
+        dropout: `Dropout2d` probability applied to the output in training mode.
     """
 
     def __init__(self, output_dim: int = 128, norm_fn: str = "batch", dropout: float = 0.0) -> None:
@@ -95,7 +95,7 @@ class BasicEncoder(nn.Module):
         return nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor | Sequence[torch.Tensor]) -> torch.Tensor | tuple[torch.Tensor, ...]:
-        """Encode ``(N, 3, H, W)``, or a list of such tensors run as one batch (returns a tuple)."""
+        """Encode `(N, 3, H, W)`, or a list of such tensors run as one batch (returns a tuple)."""
         is_list = isinstance(x, (list, tuple))
         if is_list:
             batch_dim = x[0].shape[0]

@@ -49,15 +49,15 @@ from ..rotations import check_rotation, rotation_x, rotation_y, rotation_z
 
 __all__ = ["GEOMETRIES", "VIEWS", "Geometry", "View", "resolve_geometry", "resolve_view"]
 
-#: the geometry names every model accepts
 GEOMETRIES = ("spherical", "official")
+"""the geometry names every model accepts"""
 
-#: the named second views: official angle lists `(z, y, x)` in radians, view A → view B
 VIEWS: dict[str, tuple[float, float, float]] = {
     "x90": (0.0, 0.0, -math.pi / 2),
     "x45": (0.0, 0.0, -math.pi / 4),
     "y90": (0.0, -math.pi / 2, 0.0),
 }
+"""the named second views: official angle lists `(z, y, x)` in radians, view A → view B"""
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,13 +1,13 @@
-"""Flow estimation with a trained flow model, for panoramas of any size (``spherekit flow``).
+"""Flow estimation with a trained flow model, for panoramas of any size (`spherekit flow`).
 
-:func:`estimate_flow` brings the pair to a size the network accepts (multiples
+[`estimate_flow`][spherekit.flow.infer.estimate_flow] brings the pair to a size the network accepts (multiples
 of 8, at least the model's minimum) in one of two ways:
 
-* ``fit="resize"`` (default for the spherical geometry): resample seamlessly to
+* `fit="resize"` (default for the spherical geometry): resample seamlessly to
   the nearest valid size (ERP pixel-centre scaling, columns wrap), so the input
   stays a full 360° × 180° panorama, and bring the flow back to the input size
   (components rescaled to input pixels);
-* ``fit="pad"`` (default for the official geometry, like RAFT's ``InputPadder``):
+* `fit="pad"` (default for the official geometry, like RAFT's `InputPadder`):
   pad to the next multiple of 8 — circularly in columns, across the poles in rows
   (the row beyond a pole is the same row shifted by W/2) — and crop the flow.
   Padding keeps every input pixel, but the padded image is no longer an exact
@@ -92,20 +92,20 @@ def estimate_flow(
     orthogonal: bool = False,
     fit: str | None = None,
 ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
-    """Estimate the flow from ``image1`` to ``image2`` (ERP, values 0..255) at the input size.
+    """Estimate the flow from `image1` to `image2` (ERP, values 0..255) at the input size.
 
     Args:
-        model: a ``FlowModel`` (e.g. ``get_model("prior-raft")``; run in eval mode, restored afterwards).
-        image1: first frame, ``(3, H, W)`` or ``(B, 3, H, W)`` tensor (any size, any real dtype).
+        model: a `FlowModel` (e.g. `get_model("prior-raft")`; run in eval mode, restored afterwards).
+        image1: first frame, `(3, H, W)` or `(B, 3, H, W)` tensor (any size, any real dtype).
         image2: second frame, same shape.
         iters: refinement iterations.
         orthogonal: also return a dual-view model's second-branch flow (view-B pixels).
-        fit: ``"resize"`` or ``"pad"`` (see the module docstring); default ``"resize"`` for the
-            spherical geometry and ``"pad"`` for the official one. ``"pad"`` falls back to
-            ``"resize"`` below the model's minimum size.
+        fit: `"resize"` or `"pad"` (see the module docstring); default `"resize"` for the
+            spherical geometry and `"pad"` for the official one. `"pad"` falls back to
+            `"resize"` below the model's minimum size.
 
     Returns:
-        The primitive flow ``([B,] 2, H, W)`` in input pixels, or ``(primitive, orthogonal)``.
+        The primitive flow `([B,] 2, H, W)` in input pixels, or `(primitive, orthogonal)`.
     """
     single = image1.dim() == 3
     if single:
@@ -274,9 +274,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``spherekit flow IMAGE1 IMAGE2 OUT --checkpoint CKPT``: write the estimated flow (any spherekit flow format).
+    """`spherekit flow IMAGE1 IMAGE2 OUT --checkpoint CKPT`: write the estimated flow (any spherekit flow format).
 
-    The same as ``spherekit flow ...``: user errors are one line on stderr and exit code 2.
+    The same as `spherekit flow ...`: user errors are one line on stderr and exit code 2.
 
     Returns:
         The exit code.

@@ -16,9 +16,10 @@ import torch.nn.functional as F
 
 __all__ = ["CIRCULAR_COPY_MAX_ELEMENTS", "ERPConv2d", "convex_upsample", "set_circular"]
 
-#: circular `ERPConv2d` inputs up to this many elements are padded by a copy; larger ones get their
-#: seam columns recomputed instead (no copy; see `ERPConv2d` and `set_circular`)
 CIRCULAR_COPY_MAX_ELEMENTS = 1 << 22
+"""circular `ERPConv2d` inputs up to this many elements are padded by a copy; larger ones get their
+seam columns recomputed instead (no copy; see `ERPConv2d` and `set_circular`)
+"""
 
 
 class ERPConv2d(nn.Conv2d):

@@ -1,20 +1,20 @@
 """Training losses of PriOr-RAFT (paper Eq. 17–18): area-weighted sequence L1 on both branches.
 
-Per iteration ``i`` of ``N`` the L1 flow error ``|du| + |dv|`` (pixels) is
-weighted per pixel and the iterations by ``gamma ** (N - i - 1)``. Pixel
-weights (``weighting``):
+Per iteration `i` of `N` the L1 flow error `|du| + |dv|` (pixels) is
+weighted per pixel and the iterations by `gamma ** (N - i - 1)`. Pixel
+weights (`weighting`):
 
-* ``"area"`` (spherekit): each pixel's solid angle (`spherekit.pixel_weights`),
+* `"area"` (spherekit): each pixel's solid angle (`spherekit.pixel_weights`),
   normalised to sum 1 over the *valid* pixels of each image; the loss is the
   batch mean (so it is an area-weighted mean error per image, independent of
   batch size and of the number of valid pixels);
-* ``"official"``: the same weights normalised to sum 1 over the whole image (they
-  equal the official ``cos(latitude)`` mask to float32 rounding), invalid pixels
+* `"official"`: the same weights normalised to sum 1 over the whole image (they
+  equal the official `cos(latitude)` mask to float32 rounding), invalid pixels
   dropped without renormalising, summed over the batch (the official
-  ``uniform_loss``);
-* ``"uniform"``: RAFT's plain mean over all valid pixels and both components.
+  `uniform_loss`);
+* `"uniform"`: RAFT's plain mean over all valid pixels and both components.
 
-Pixels are valid where ``valid >= 0.5`` and ``|flow_gt| < max_flow``.
+Pixels are valid where `valid >= 0.5` and `|flow_gt| < max_flow`.
 """
 
 from __future__ import annotations
@@ -60,15 +60,15 @@ def sequence_loss(
     """Exponentially weighted L1 over the iterations of one branch.
 
     Args:
-        flow_preds: per-iteration predictions, each ``(B, 2, H, W)`` (pixels).
-        flow_gt: ``(B, 2, H, W)`` ground truth in the same view.
-        valid: ``(B, H, W)`` mask (``>= 0.5`` valid); all valid if ``None``.
+        flow_preds: per-iteration predictions, each `(B, 2, H, W)` (pixels).
+        flow_gt: `(B, 2, H, W)` ground truth in the same view.
+        valid: `(B, H, W)` mask (`>= 0.5` valid); all valid if `None`.
         gamma: iteration decay (later iterations weigh more).
         max_flow: ground-truth magnitudes at or above this are ignored (pixels).
-        weighting: ``"area"``, ``"official"`` or ``"uniform"`` (module docstring).
+        weighting: `"area"`, `"official"` or `"uniform"` (module docstring).
 
     Returns:
-        ``(loss, metrics)``: scalar tensor, and ``epe`` / ``1px`` / ``3px`` / ``5px`` of
+        `(loss, metrics)`: scalar tensor, and `epe` / `1px` / `3px` / `5px` of
         the last prediction over valid pixels (unweighted, like the official code).
 
     Examples:
@@ -128,15 +128,15 @@ def orthogonal_ground_truth(
     """Ground truth of a dual-view model's second branch: the primitive flow expressed in view B.
 
     Args:
-        flow_gt: ``(B, 2, H, W)`` primitive-view flow (pixels).
-        valid: ``(B, H, W)`` primitive-view mask, or ``None``.
-        geometry: ``"spherical"``: exact conversion (``spherekit.convert_flow``); valid where the
-            rotated mask is (bilinearly) fully valid. ``"official"``: the official ``flo_A2B`` and
-            ``valid_B = |du|, |dv| < 1000`` (the primitive mask is ignored, as there). Or a ``Geometry``.
-        view: the second view (``"x90"``, ``"x45"``, ``"y90"`` or a ``(3, 3)`` rotation).
+        flow_gt: `(B, 2, H, W)` primitive-view flow (pixels).
+        valid: `(B, H, W)` primitive-view mask, or `None`.
+        geometry: `"spherical"`: exact conversion (`spherekit.convert_flow`); valid where the
+            rotated mask is (bilinearly) fully valid. `"official"`: the official `flo_A2B` and
+            `valid_B = |du|, |dv| < 1000` (the primitive mask is ignored, as there). Or a `Geometry`.
+        view: the second view (`"x90"`, `"x45"`, `"y90"` or a `(3, 3)` rotation).
 
     Returns:
-        ``(flow_gt_B, valid_B)``, ``(B, 2, H, W)`` and ``(B, H, W)`` float.
+        `(flow_gt_B, valid_B)`, `(B, 2, H, W)` and `(B, H, W)` float.
     """
     flow_gt = _check_flow(flow_gt, "flow_gt")
     g = resolve_geometry(geometry, official=OfficialPriorGeometry)
@@ -156,10 +156,10 @@ def prior_sequence_loss(
     geometry: str | Geometry = "spherical",
     view: Any = "x90",
 ) -> tuple[torch.Tensor, dict[str, float]]:
-    """PriOr-RAFT's loss: :func:`sequence_loss` of both branches, summed (metrics prefixed ``A-`` / ``B-``).
+    """PriOr-RAFT's loss: [`sequence_loss`][spherekit.flow.loss.sequence_loss] of both branches, summed (metrics prefixed `A-` / `B-`).
 
     The orthogonal ground truth and mask are derived with
-    :func:`orthogonal_ground_truth` (``geometry``, ``view``) unless given.
+    [`orthogonal_ground_truth`][spherekit.flow.loss.orthogonal_ground_truth] (`geometry`, `view`) unless given.
     """
     if flow_gt_orthogonal is None:
         with torch.no_grad():

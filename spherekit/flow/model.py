@@ -35,8 +35,8 @@ from .official_geometry import OfficialRAFTGeometry
 
 __all__ = ["FlowModel", "FlowOutput", "coords_grid", "autocast_if", "no_autocast", "UPSAMPLE"]
 
-#: which iterations `forward_all` upsamples to full resolution
 UPSAMPLE = ("all", "last")
+"""which iterations `forward_all` upsamples to full resolution"""
 
 
 @dataclass
@@ -91,15 +91,16 @@ class FlowModel(nn.Module, ABC):
     `ERPConv2d` gets the geometry's padding.
     """
 
-    #: what `geometry="official"` builds for this model
     official_geometry: ClassVar[Callable[[], Geometry]] = OfficialRAFTGeometry
-    #: whether the model also predicts the flow of a second view (`flows_orthogonal`)
+    """what `geometry="official"` builds for this model"""
     dual_view: ClassVar[bool] = False
-    #: `(model_prefix, checkpoint_prefix, kept)`: a planar checkpoint's `checkpoint_prefix` keys fill
-    #: this model's `model_prefix` keys, except those starting with `kept` (left at initialisation)
+    """whether the model also predicts the flow of a second view (`flows_orthogonal`)"""
     planar_transfer: ClassVar[tuple[str, str, str] | None] = None
-    #: the second view of a dual-view model (`None` for planar ones)
+    """`(model_prefix, checkpoint_prefix, kept)`: a planar checkpoint's `checkpoint_prefix` keys fill
+    this model's `model_prefix` keys, except those starting with `kept` (left at initialisation)
+    """
     view: Any = None
+    """the second view of a dual-view model (`None` for planar ones)"""
     hidden_dim: int = 128
     context_dim: int = 128
     corr_levels: int = 4

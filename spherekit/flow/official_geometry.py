@@ -84,7 +84,7 @@ def official_rotation_x(theta: float, device: torch.device | str = "cpu") -> tor
 
 
 def plane_grid(B: int, H: int, W: int, device: torch.device | str) -> torch.Tensor:
-    """``(B, 2, H, W)`` float32 grid: channel 0 = column index, channel 1 = row index."""
+    """`(B, 2, H, W)` float32 grid: channel 0 = column index, channel 1 = row index."""
     xx = torch.arange(0, W, device=device).view(1, -1).repeat(H, 1)
     yy = torch.arange(0, H, device=device).view(-1, 1).repeat(1, W)
     grid = torch.stack([xx, yy], 0).float()
@@ -97,7 +97,7 @@ def _diverge_zero(x: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
 
 
 def official_samplegrid(B: int, H: int, W: int, R: torch.Tensor) -> torch.Tensor:
-    """``generate_samplegrid``: ``grid[q] = project(R @ unproject(q))``, ``(B, 2, H, W)`` float32 (m, n)."""
+    """`generate_samplegrid`: `grid[q] = project(R @ unproject(q))`, `(B, 2, H, W)` float32 (m, n)."""
     g = plane_grid(B, H, W, R.device)
     m, n = g[:, 0], g[:, 1]
     theta = ((m + 0.5) / W - 0.5) * 2 * np.pi
@@ -127,15 +127,15 @@ def raft_bilinear_sampler(img: torch.Tensor, coords: torch.Tensor) -> torch.Tens
 
 
 def seam_gap_sampler(img: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
-    """``cycle_bilinear_sampler`` / ``bilinear_sampler`` of the official code.
+    """`cycle_bilinear_sampler` / `bilinear_sampler` of the official code.
 
     Args:
-        img: ``(N, C, H, W)``.
-        coords: ``(N, Ho, Wo, 2)`` pixel coordinates (x, y).
+        img: `(N, C, H, W)`.
+        coords: `(N, Ho, Wo, 2)` pixel coordinates (x, y).
 
     Returns:
-        ``(N, C, Ho, Wo)``: ``x % W`` then ``grid_sample(align_corners=True)`` with
-        zero padding (the seam gap ``x ∈ (W-1, W)`` fades to zero).
+        `(N, C, Ho, Wo)`: `x % W` then `grid_sample(align_corners=True)` with
+        zero padding (the seam gap `x ∈ (W-1, W)` fades to zero).
     """
     H, W = img.shape[-2:]
     xgrid, ygrid = coords.split([1, 1], dim=-1)
@@ -147,12 +147,12 @@ def seam_gap_sampler(img: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
 
 
 def cycle_grid_sample(input_tensor: torch.Tensor, grid: torch.Tensor, is_grid: bool = False) -> torch.Tensor:
-    """The official gather-based ``cycle_grid_sample`` (x wraps, y clamps), without its in-place side effect.
+    """The official gather-based `cycle_grid_sample` (x wraps, y clamps), without its in-place side effect.
 
     Args:
-        input_tensor: ``(B, C, H, W)``.
-        grid: ``(B, 2, Hg, Wg)`` pixel positions (x, y).
-        is_grid: ``input_tensor`` is a coordinate map: its x channel is unwrapped
+        input_tensor: `(B, C, H, W)`.
+        grid: `(B, 2, Hg, Wg)` pixel positions (x, y).
+        is_grid: `input_tensor` is a coordinate map: its x channel is unwrapped
             relative to the first corner before blending.
     """
     B, C, H, W = input_tensor.shape
@@ -189,7 +189,7 @@ def cycle_grid_sample(input_tensor: torch.Tensor, grid: torch.Tensor, is_grid: b
 
 
 def flow2endpoint(start: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
-    """End points ``start + flow``: ``x → (x + 0.5) % W - 0.5``, ``y`` clamped to ``[-0.5, H - 0.5]``."""
+    """End points `start + flow`: `x → (x + 0.5) % W - 0.5`, `y` clamped to `[-0.5, H - 0.5]`."""
     _, _, H, W = start.shape
     end = start + flow
     e0 = (end[:, 0] + 0.5) % W - 0.5
@@ -198,23 +198,23 @@ def flow2endpoint(start: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
 
 
 def u_clip(u: torch.Tensor) -> torch.Tensor:
-    """Wrap horizontal flow ``(B, H, W)`` into ``[-W/2, W/2)``."""
+    """Wrap horizontal flow `(B, H, W)` into `[-W/2, W/2)`."""
     W = u.shape[-1]
     return (u + W / 2) % W - W / 2
 
 
 def official_img_rotate(image: torch.Tensor, sample_grid: torch.Tensor) -> torch.Tensor:
-    """``img_rotate``: ``out[q] = image(sample_grid[q])`` with the seam-gap sampler."""
+    """`img_rotate`: `out[q] = image(sample_grid[q])` with the seam-gap sampler."""
     return seam_gap_sampler(image, sample_grid.permute(0, 2, 3, 1))
 
 
 def official_flo_rotate(flow: torch.Tensor, grid_w2c: torch.Tensor, grid_c2w: torch.Tensor) -> torch.Tensor:
-    """``flo_rotate``: move a flow ``(B, 2, H, W)`` to the other view by resampling coordinates.
+    """`flo_rotate`: move a flow `(B, 2, H, W)` to the other view by resampling coordinates.
 
     Args:
         flow: flow in the source view, pixels.
-        grid_w2c: source pixel → target position (``generate_samplegrid(R.T)``).
-        grid_c2w: target pixel → source position (``generate_samplegrid(R)``).
+        grid_w2c: source pixel → target position (`generate_samplegrid(R.T)`).
+        grid_c2w: target pixel → source position (`generate_samplegrid(R)`).
     """
     B, _, H, W = flow.shape
     start = plane_grid(B, H, W, flow.device)

@@ -188,10 +188,10 @@ class PlanarOnSphereModel(FlowModel):
     """
 
     official_geometry = _no_official_geometry
-    #: the registered planar network this model runs
     planar_name: ClassVar[str] = "raft"
-    #: a planar checkpoint's keys fill `planar.*` (no key of the model starts with `planar.planar.`: none is kept)
+    """the registered planar network this model runs"""
     planar_transfer = ("planar.", "", "planar.planar.")
+    """a planar checkpoint's keys fill `planar.*` (no key of the model starts with `planar.planar.`: none is kept)"""
 
     def __init__(self, geometry: str | Geometry = "spherical", projection: Any = None, merge: str = "hann",
                  mixed_precision: bool = False, dropout: float = 0.0) -> None:

@@ -52,14 +52,14 @@ from ..projections.flow import tile_ray_fields
 
 __all__ = ["MERGE_PLANS", "MERGE_RULES", "MergePlan", "check_merge", "merge_plan", "merge_view_flows", "view_tiles"]
 
-#: the merge rules `merge_view_flows` takes (see the module docstring)
 MERGE_RULES = ("hann", "uniform", "nearest")
+"""the merge rules `merge_view_flows` takes (see the module docstring)"""
 
-#: the smallest weight of a view at a pixel it images
 WEIGHT_FLOOR = 1e-6
+"""the smallest weight of a view at a pixel it images"""
 
-#: merge plans by (views, ERP size, rule, position dtype), bounded in bytes
 MERGE_PLANS: LRUCache[MergePlan] = LRUCache(16, max_bytes=512 << 20)
+"""merge plans by (views, ERP size, rule, position dtype), bounded in bytes"""
 
 
 def view_tiles(projection: Any) -> TiledProjection:

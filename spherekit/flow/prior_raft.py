@@ -26,8 +26,8 @@ from .update import BasicUpdateBlock
 
 __all__ = ["PriorRAFT", "PriorRAFTOutput"]
 
-#: the outputs of `PriorRAFT.forward_all` (the drivers' `FlowOutput`)
 PriorRAFTOutput = FlowOutput
+"""the outputs of `PriorRAFT.forward_all` (the drivers' `FlowOutput`)"""
 
 
 @register_model("prior-raft", description="PriOr-RAFT: dual-view RAFT (primitive + orthogonal ERP view), "

@@ -1,17 +1,17 @@
-"""Train any registered flow model with the official recipe (``spherekit train --model NAME``).
+"""Train any registered flow model with the official recipe (`spherekit train --model NAME`).
 
-The recipe of the official ``train_flow.py``: AdamW (lr 2e-5, weight decay
-5e-5, eps 1e-8), one-cycle linear schedule over ``steps + 100`` with 5 % warm-up,
-gradient clipping at 1.0, 12 iterations, ``gamma = 0.8``, both branches' losses
+The recipe of the official `train_flow.py`: AdamW (lr 2e-5, weight decay
+5e-5, eps 1e-8), one-cycle linear schedule over `steps + 100` with 5 % warm-up,
+gradient clipping at 1.0, 12 iterations, `gamma = 0.8`, both branches' losses
 summed (dual-view models), BatchNorm frozen when fine-tuning, optional image noise
-and CUDA mixed precision. Batches are :mod:`spherekit.data` sample dicts; the loss
-is the model's (``FlowModel.loss``): for dual-view models the orthogonal ground
-truth is taken from the batch (``flow_orthogonal``) or converted with the model's
-geometry and view (:func:`~spherekit.flow.loss.orthogonal_ground_truth`).
+and CUDA mixed precision. Batches are `spherekit.data` sample dicts; the loss
+is the model's (`FlowModel.loss`): for dual-view models the orthogonal ground
+truth is taken from the batch (`flow_orthogonal`) or converted with the model's
+geometry and view ([`orthogonal_ground_truth`][spherekit.flow.loss.orthogonal_ground_truth]).
 
-Multi-GPU: the same script under ``torchrun`` (``torchrun --nproc_per_node=N -m
-spherekit.flow.train ...``) wraps the model in ``DistributedDataParallel`` (NCCL on
-CUDA, gloo on CPU), shards the data with a ``DistributedSampler`` (``--batch-size``
+Multi-GPU: the same script under `torchrun` (`torchrun --nproc_per_node=N -m
+spherekit.flow.train ...`) wraps the model in `DistributedDataParallel` (NCCL on
+CUDA, gloo on CPU), shards the data with a `DistributedSampler` (`--batch-size`
 is per process) and lets rank 0 alone print, log and write checkpoints.
 """
 
@@ -51,7 +51,7 @@ __all__ = ["TrainConfig", "build_parser", "fetch_optimizer", "main", "run", "tra
 
 
 def _core(model: nn.Module) -> nn.Module:
-    """The network inside a ``DistributedDataParallel`` wrapper (or ``model`` itself)."""
+    """The network inside a `DistributedDataParallel` wrapper (or `model` itself)."""
     return model.module if isinstance(model, DistributedDataParallel) else model
 
 
@@ -61,21 +61,21 @@ def _is_main_process() -> bool:
 
 @dataclass
 class TrainConfig:
-    """Training hyper-parameters (defaults: the official ``train_flow.py``; ``weighting`` is spherekit's).
+    """Training hyper-parameters (defaults: the official `train_flow.py`; `weighting` is spherekit's).
 
     Attributes:
         steps: optimiser steps.
         lr, weight_decay, epsilon: AdamW settings (peak learning rate of the one-cycle schedule).
         clip: gradient-norm clip.
-        gamma: iteration decay of :func:`~spherekit.flow.loss.sequence_loss`.
+        gamma: iteration decay of [`sequence_loss`][spherekit.flow.loss.sequence_loss].
         iters: refinement iterations per forward.
-        weighting: ``"area"``, ``"official"`` or ``"uniform"`` pixel weights.
+        weighting: `"area"`, `"official"` or `"uniform"` pixel weights.
         mixed_precision: CUDA autocast + gradient scaling.
         add_noise: add Gaussian noise of a random std in [0, 5) to the images (0..255).
         freeze_bn: keep BatchNorm in eval mode (the official fine-tuning on panoramas).
         image_scale: factor bringing the batch images to 0..255.
-        save_dir: where checkpoints go (``<step>.pth`` every ``save_every`` steps, ``final.pth``:
-            bare state dicts; ``state.pth``: the latest full training state, see :func:`train`).
+        save_dir: where checkpoints go (`<step>.pth` every `save_every` steps, `final.pth`:
+            bare state dicts; `state.pth`: the latest full training state, see [`train`][spherekit.flow.train.train]).
         save_every: checkpoint period in steps.
         snapshots: write `<step>.pth` every `save_every` steps (`False`: only `state.pth` is
             refreshed then, and `final.pth` written at the end).
@@ -108,7 +108,7 @@ class TrainConfig:
 
 
 def fetch_optimizer(model: nn.Module, cfg: TrainConfig) -> tuple[torch.optim.Optimizer, Any]:
-    """AdamW and the official one-cycle schedule (``steps + 100`` total, 5 % warm-up, linear)."""
+    """AdamW and the official one-cycle schedule (`steps + 100` total, 5 % warm-up, linear)."""
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, eps=cfg.epsilon)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, cfg.steps + 100, pct_start=0.05,
                                                 cycle_momentum=False, anneal_strategy="linear")
@@ -131,7 +131,7 @@ def train_step(
 ) -> dict[str, float]:
     """One optimiser step on a batch of samples; returns the loss and the metrics of both branches.
 
-    ``model`` may be wrapped in ``DistributedDataParallel`` (gradients are averaged over the processes).
+    `model` may be wrapped in `DistributedDataParallel` (gradients are averaged over the processes).
     """
     core = _core(model)
     device = next(model.parameters()).device
@@ -167,25 +167,25 @@ def train(
     callback: Callable[[int, dict[str, float]], None] | None = None,
     resume: str | Path | Mapping[str, Any] | None = None,
 ) -> nn.Module:
-    """Train ``model`` in place for ``cfg.steps`` steps, cycling over ``loader``.
+    """Train `model` in place for `cfg.steps` steps, cycling over `loader`.
 
-    With ``cfg.save_dir`` set, ``state.pth`` there holds the latest training state
-    (``model``, ``optimizer``, ``scheduler``, ``scaler``, ``step``), written with every
-    checkpoint; ``resume`` (that file or its loaded dict) restores it and continues at
+    With `cfg.save_dir` set, `state.pth` there holds the latest training state
+    (`model`, `optimizer`, `scheduler`, `scaler`, `step`), written with every
+    checkpoint; `resume` (that file or its loaded dict) restores it and continues at
     the next step with the same schedule (the loader starts a new pass).
 
     Args:
-        model: a ``FlowModel`` (e.g. ``get_model("prior-raft")``) on its target device, or one wrapped in
-            ``DistributedDataParallel`` (then only rank 0 writes checkpoints, which hold the
+        model: a `FlowModel` (e.g. `get_model("prior-raft")`) on its target device, or one wrapped in
+            `DistributedDataParallel` (then only rank 0 writes checkpoints, which hold the
             bare network's state dict).
-        loader: batches of sample dicts (re-iterated until ``cfg.steps`` steps ran; a
-            ``DistributedSampler`` gets ``set_epoch`` at every pass).
-        cfg: :class:`TrainConfig`.
-        callback: called as ``callback(step, metrics)`` after every step.
-        resume: a training state saved by a previous call (``state.pth``), or ``None``.
+        loader: batches of sample dicts (re-iterated until `cfg.steps` steps ran; a
+            `DistributedSampler` gets `set_epoch` at every pass).
+        cfg: [`TrainConfig`][spherekit.flow.train.TrainConfig].
+        callback: called as `callback(step, metrics)` after every step.
+        resume: a training state saved by a previous call (`state.pth`), or `None`.
 
     Returns:
-        The trained model (checkpoints written under ``cfg.save_dir`` if set).
+        The trained model (checkpoints written under `cfg.save_dir` if set).
     """
     device = next(model.parameters()).device
     optimizer, scheduler = fetch_optimizer(model, cfg)
@@ -255,7 +255,7 @@ def _build_train_dataset(args: argparse.Namespace) -> Any:
 
 
 def _init_distributed(device: str) -> tuple[int, int, str]:
-    """``(rank, world_size, device)``; joins the ``torchrun`` process group when ``WORLD_SIZE > 1``."""
+    """`(rank, world_size, device)`; joins the `torchrun` process group when `WORLD_SIZE > 1`."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world <= 1:
         return 0, 1, device
@@ -458,12 +458,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``spherekit train --dataset mpf --root DIR --save-dir checkpoints [--model NAME] [--restore-ckpt raft-things.pth]``.
+    """`spherekit train --dataset mpf --root DIR --save-dir checkpoints [--model NAME] [--restore-ckpt raft-things.pth]`.
 
-    The same as ``spherekit train ...`` (user errors are one line on stderr and exit code 2).
-    Under ``torchrun --nproc_per_node=N -m spherekit.flow.train ...`` every process trains
-    a ``DistributedDataParallel`` replica on its shard of the data (``--batch-size`` per
-    process); rank 0 prints, writes ``--csv`` and the checkpoints.
+    The same as `spherekit train ...` (user errors are one line on stderr and exit code 2).
+    Under `torchrun --nproc_per_node=N -m spherekit.flow.train ...` every process trains
+    a `DistributedDataParallel` replica on its shard of the data (`--batch-size` per
+    process); rank 0 prints, writes `--csv` and the checkpoints.
 
     Returns:
         The exit code.
