@@ -180,6 +180,29 @@ def dataset(height: int, length: int | None, seed: int, settings: Settings) -> A
                                     supersample=settings.supersample, texture_size=settings.texture_size, **DATA)
 
 
+#: below this ERP height, planar-on-sphere models use the smallest views their planar RAFT accepts
+PLANAR_DEFAULT_FROM = 256
+
+
+def planar_projection(model: str, height: int) -> Any:
+    """The views of a planar-on-sphere model (`tanimg-raft`, `cubemap-raft`) in a job of ERP height `height`.
+
+    From `PLANAR_DEFAULT_FROM` on, the model's registered default (`None`). Below it the defaults
+    (80 tangent images or 6 faces of 128-256 px) would cost tens of times the panorama's pixels, so the
+    jobs use the smallest views the planar RAFT accepts (128 px): the 20 level-0 tangent images, or
+    cube faces of 128 px. Their pixels are still finer than the panorama's, so these rows cost more
+    per step than the ERP models (the timing table shows how much).
+    """
+    from spherekit.flow import PlanarOnSphereModel, model_spec
+    from spherekit.projections import Cubemap, TangentImages
+
+    cls = model_spec(model).cls
+    if not issubclass(cls, PlanarOnSphereModel) or height >= PLANAR_DEFAULT_FROM:
+        return None
+    default = cls.default_projection()
+    return Cubemap(128) if isinstance(default, Cubemap) else TangentImages(128, level=0)
+
+
 def build_model(job: Job) -> Any:
     """The job's model, its weights drawn after `torch.manual_seed(job.seed)`."""
     import torch
@@ -187,14 +210,18 @@ def build_model(job: Job) -> Any:
     from spherekit.flow import get_model
 
     torch.manual_seed(job.seed)
-    options = {"view": job.view} if job.view else {}
+    options: dict[str, Any] = {"view": job.view} if job.view else {}
+    projection = planar_projection(job.model, job.height)
+    if projection is not None:
+        options["projection"] = projection
     return get_model(job.model, geometry=job.geometry, **options)
 
 
 def _config(job: Job, settings: Settings) -> dict[str, Any]:
     return {"job": asdict(job), "settings": {**asdict(settings), "eval_iters": list(settings.eval_iters)},
             "data": {k: list(v) if isinstance(v, tuple) else v for k, v in DATA.items()},
-            "train_seed": TRAIN_SEED + job.seed, "eval_seed": EVAL_SEED}
+            "train_seed": TRAIN_SEED + job.seed, "eval_seed": EVAL_SEED,
+            **({"projection": repr(p)} if (p := planar_projection(job.model, job.height)) is not None else {})}
 
 
 def _csv_rows(path: Path, upto: int) -> list[dict[str, str]]:

@@ -118,3 +118,19 @@ def test_report_means_spreads_and_changes(tmp_path, ablations) -> None:
     assert "| official | 12 | 1 | 2.00 | 8.00 | 4.00 | 20.0 | 80.0 | 40.0 | 900 |" in text
     assert "## Table 1: EPE and SEPE by region (64x128" in text and "(128x256, 12" not in text
     assert "Not finished (1): gma-spherical-64x128-s0" in text
+
+
+def test_planar_models_get_views_that_fit_small_jobs(ablations) -> None:
+    from spherekit.projections import Cubemap, TangentImages
+
+    tan, cube = ablations.planar_projection("tanimg-raft", 64), ablations.planar_projection("cubemap-raft", 64)
+    assert isinstance(tan, TangentImages) and (tan.num_tiles, tan.S) == (20, 128)
+    assert isinstance(cube, Cubemap) and cube.S == 128
+    assert ablations.planar_projection("raft", 64) is None and ablations.planar_projection("prior-raft", 64) is None
+    assert ablations.planar_projection("tanimg-raft", ablations.PLANAR_DEFAULT_FROM) is None  # the registered views
+    job = ablations.Job("cubemap-raft", "spherical", None, 64, 0)
+    model = ablations.build_model(job)
+    assert model.views == cube
+    config = ablations._config(job, ablations.Settings())
+    assert config["projection"] == repr(cube) and "projection" not in ablations._config(
+        ablations.Job("raft", "spherical", None, 64, 0), ablations.Settings())
