@@ -13,7 +13,7 @@ import importlib as _importlib
 from typing import Any as _Any
 
 from ._cache import clear_caches
-
+from .area import pixel_area, pixel_weights, quadrature_weights, row_areas
 from .coords import (
     column_longitudes,
     erp_rays,
@@ -27,7 +27,39 @@ from .coords import (
     row_latitudes,
     wrap_x,
 )
-from .views import orthogonal_view, primitive_view, rotate_erp, rotation_grid
+from .flowfields import (
+    angular_velocity_to_flow,
+    convert_flow,
+    endpoint_rays,
+    flow_endpoints,
+    flow_to_angular_velocity,
+    flow_to_orthogonal,
+    flow_to_primitive,
+    rotation_flow,
+    warp_erp,
+    wrap_flow,
+)
+from .io import (
+    FlowFileError,
+    ImageFileError,
+    read_flow,
+    read_image,
+    read_kitti_flow,
+    write_flow,
+    write_image,
+    write_kitti_flow,
+)
+from .metrics import (
+    PROTOCOLS,
+    FlowMetricAccumulator,
+    FlowMetrics,
+    Protocol,
+    epe,
+    fl_outliers,
+    flow_metrics,
+    mpf_rad,
+    sepe,
+)
 from .projections import (
     ERP,
     Cubemap,
@@ -48,6 +80,7 @@ from .projections import (
     resample_flow,
     view_rotation,
 )
+from .regions import latitude_bands, region_masks
 from .rotations import (
     R_ORTHO,
     axis_angle_to_matrix,
@@ -66,23 +99,7 @@ from .rotations import (
     yaw_pitch_roll_to_matrix,
 )
 from .sampling import SamplingGrid, has_numba, sample_erp
-from .area import pixel_area, pixel_weights, quadrature_weights, row_areas
-from .flowfields import (
-    angular_velocity_to_flow,
-    convert_flow,
-    endpoint_rays,
-    flow_endpoints,
-    flow_to_angular_velocity,
-    flow_to_orthogonal,
-    flow_to_primitive,
-    rotation_flow,
-    warp_erp,
-    wrap_flow,
-)
-from .metrics import PROTOCOLS, FlowMetricAccumulator, FlowMetrics, Protocol, epe, fl_outliers, flow_metrics, mpf_rad, sepe
-from .regions import latitude_bands, region_masks
-from .io import (FlowFileError, ImageFileError, read_flow, read_image, read_kitti_flow, write_flow, write_image,
-                 write_kitti_flow)
+from .views import orthogonal_view, primitive_view, rotate_erp, rotation_grid
 from .viz import error_map, flow_to_color, plot_error_vs_latitude, save_png
 
 __version__ = "0.1.0"

@@ -143,6 +143,20 @@ def float_dtype(x: Any) -> Any:
     return np.dtype(np.float64)
 
 
+def is_floating(x: Any) -> bool:
+    """Whether `x` (numpy array or torch tensor) has a floating dtype."""
+    return dtype_kind(x) == "f"
+
+
+def work_dtype(x: Any) -> Any:
+    """float32 of `x`'s array type: the dtype integer images are resampled in."""
+    if is_torch(x):
+        import torch
+
+        return torch.float32
+    return np.dtype(np.float32)
+
+
 def as_float(x: Any, dtype: Any = None) -> Any:
     """`x` cast to `dtype` (default `float_dtype(x)`, native byte order), without a copy when possible."""
     xp = array_namespace(x)
@@ -176,6 +190,15 @@ def to_numpy(x: Any) -> np.ndarray:
             t = t.float()
         return t.cpu().numpy()
     return native(np.asarray(x))
+
+
+def const_like(a: Any, like: Any) -> Any:
+    """A numpy constant (float64 tables, matrices) in `like`'s array type, device and dtype."""
+    if is_torch(like):
+        import torch
+
+        return torch.as_tensor(np.array(a), dtype=like.dtype, device=like.device)  # a copy: tables may be read-only
+    return np.asarray(a, dtype=like.dtype)
 
 
 def asarray_like(value: Any, like: Any, dtype: Any = None) -> Any:
@@ -251,10 +274,10 @@ def round_to_dtype(values: Any, like: Any) -> Any:
     if is_torch(like):
         import torch
 
-        info = torch.iinfo(like.dtype)
+        lo, hi = torch.iinfo(like.dtype).min, torch.iinfo(like.dtype).max
     else:
-        info = np.iinfo(like.dtype)
-    return xp.astype(xp.clip(xp.floor(values + 0.5), info.min, info.max), like.dtype)
+        lo, hi = np.iinfo(like.dtype).min, np.iinfo(like.dtype).max
+    return xp.astype(xp.clip(xp.floor(values + 0.5), lo, hi), like.dtype)
 
 
 def check_image(image: Any, name: str = "image", *, channels: int | None = None) -> None:
@@ -269,6 +292,33 @@ def check_image(image: Any, name: str = "image", *, channels: int | None = None)
                          f"got shape {tuple(image.shape)}")
     if image.shape[-1] < 1 or image.shape[-2] < 1:
         raise ValueError(f"{name} must have non-empty H and W, got shape {tuple(image.shape)}")
+
+
+def check_flow(flow: Any, name: str = "flow", *, size: tuple[int, int] | None = None) -> Any:
+    """Validate a flow `(..., 2, H, W)` (channel 0 = `du`, 1 = `dv`, pixels) and return it as floating.
+
+    The one rule for flow arguments: a numpy array or torch tensor of a real dtype (floating
+    dtypes are kept, float16/bfloat16 become float32, integers become float64 for numpy and
+    float32 for torch, see `float_dtype`); booleans and complex dtypes raise `TypeError`.
+
+    Args:
+        flow: the value to check.
+        name: argument name used in the messages.
+        size: required `(H, W)` (default: any non-empty size).
+
+    Raises:
+        TypeError: not an array, or a boolean, complex or non-numeric dtype.
+        ValueError: fewer than 3 dimensions, not 2 channels in dimension -3, empty `H` or `W`,
+            or another size than `size`.
+    """
+    check_array(flow, name, min_ndim=3, kinds=REAL)
+    shape = tuple(flow.shape)
+    want = "(..., 2, H, W)" if size is None else f"(..., 2, {size[0]}, {size[1]})"
+    if shape[-3] != 2 or (size is not None and shape[-2:] != tuple(size)):
+        raise ValueError(f"{name} must have shape {want} (channel 0 = du, 1 = dv), got shape {shape}")
+    if shape[-1] < 1 or shape[-2] < 1:
+        raise ValueError(f"{name} must have non-empty H and W, got shape {shape}")
+    return as_float(flow)
 
 
 def check_choice(value: Any, name: str, choices: Any) -> str:

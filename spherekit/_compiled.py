@@ -71,6 +71,14 @@ def kernels(name: str) -> ModuleType | None:
         return _MODULES[name]
 
 
+def require_kernels(name: str) -> ModuleType:
+    """`kernels(name)` for a caller that only runs with numba: `ImportError` without it."""
+    mod = kernels(name)
+    if mod is None:
+        raise ImportError(f"{name} needs numba: pip install numba")
+    return mod
+
+
 def warn_numpy_fallback(what: str = "images are sampled") -> None:
     """Warn once per process that the numpy reference kernel runs because numba is missing."""
     with _LOCK:

@@ -36,6 +36,8 @@ from typing import Any
 import numpy as np
 
 from ._array import check_size, float_dtype, is_torch
+from ._tables import row_table
+from .typing import Array, DType
 
 __all__ = ["pixel_area", "pixel_weights", "quadrature_weights", "row_areas"]
 
@@ -75,11 +77,10 @@ def row_areas(H: int, W: int) -> np.ndarray:
     product form has no cancellation, so ``W · sum`` is ``4π`` to a few ulps.
     """
     H, W = check_size(H, W)
-    lat = math.pi / 2 - (np.arange(H, dtype=np.float64) + 0.5) * (math.pi / H)
-    return (4.0 * math.pi / W) * math.sin(math.pi / (2 * H)) * np.cos(lat)
+    return (4.0 * math.pi / W) * math.sin(math.pi / (2 * H)) * row_table(H)[1]
 
 
-def pixel_area(H: int, W: int, *, like: Any = None, dtype: Any = None) -> Any:
+def pixel_area(H: int, W: int, *, like: Array = None, dtype: DType = None) -> Any:
     """Exact solid angle (steradians) of every ERP pixel, shape ``(H, W)``; sums to ``4π``.
 
     Args:
@@ -100,7 +101,7 @@ def pixel_area(H: int, W: int, *, like: Any = None, dtype: Any = None) -> Any:
     return _output(lambda: row_areas(H, W), H, W, like, dtype)
 
 
-def pixel_weights(H: int, W: int, *, like: Any = None, dtype: Any = None) -> Any:
+def pixel_weights(H: int, W: int, *, like: Array = None, dtype: DType = None) -> Any:
     """Pixel solid angles normalised to sum to 1 (``pixel_area / 4π``), shape ``(H, W)``.
 
     Equal (to float32 rounding) to the official ``spherical_mask(H, W)`` of
@@ -128,7 +129,7 @@ def _fejer1_nodes_weights(H: int) -> tuple[np.ndarray, np.ndarray]:
     return np.cos(theta), w
 
 
-def quadrature_weights(H: int, W: int, *, like: Any = None, dtype: Any = None) -> Any:
+def quadrature_weights(H: int, W: int, *, like: Array = None, dtype: DType = None) -> Any:
     """Quadrature weights at the ERP pixel centres (Fejér's first rule in ``z``, ``2π/W`` per column).
 
     ``Σ w · f(pixel centres) ≈ ∫ f dΩ``, exactly for ``f`` a polynomial in

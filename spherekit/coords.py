@@ -20,6 +20,8 @@ import math
 from typing import Any
 
 from ._array import REAL, array_namespace, as_float, check_array, check_size, float_dtype, is_torch
+from ._periodic import wrap_column
+from .typing import Array, DType
 
 __all__ = [
     "pixel_to_lonlat",
@@ -49,7 +51,7 @@ def _pair(a: Any, b: Any, names: tuple[str, str]) -> tuple[Any, Any, Any]:
     return xp, as_float(a, dt), as_float(b, dt)
 
 
-def pixel_to_lonlat(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
+def pixel_to_lonlat(x: Array, y: Array, H: int, W: int) -> tuple[Any, Any]:
     """Continuous ERP pixel coordinates → longitude and latitude (radians).
 
     Args:
@@ -75,7 +77,7 @@ def pixel_to_lonlat(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
     return lon, lat
 
 
-def lonlat_to_pixel(lon: Any, lat: Any, H: int, W: int) -> tuple[Any, Any]:
+def lonlat_to_pixel(lon: Array, lat: Array, H: int, W: int) -> tuple[Any, Any]:
     """Longitude/latitude (radians) → continuous ERP pixel coordinates (inverse of :func:`pixel_to_lonlat`).
 
     ``x = W(θ + π)/(2π) − 0.5`` and ``y = H(π/2 − φ)/π − 0.5``; no wrapping is applied
@@ -88,25 +90,21 @@ def lonlat_to_pixel(lon: Any, lat: Any, H: int, W: int) -> tuple[Any, Any]:
     return x, y
 
 
-def wrap_x(x: Any, W: int) -> Any:
+def wrap_x(x: Array, W: int) -> Any:
     """Wrap column coordinates into the canonical range ``[−0.5, W − 0.5)`` (period ``W``)."""
     check_array(x, "x", kinds=REAL)
     _, W = check_size(1, W)
-    xp = array_namespace(x)
-    x = as_float(x)
-    r = xp.remainder(x + 0.5, float(W)) - 0.5
-    # remainder can round up to exactly W for inputs just below a multiple of W
-    return xp.where(r >= W - 0.5, r - W, r)
+    return wrap_column(as_float(x), W)
 
 
-def lonlat_to_ray(lon: Any, lat: Any) -> Any:
+def lonlat_to_ray(lon: Array, lat: Array) -> Any:
     """Longitude/latitude (radians) → unit vectors ``(..., 3)``: ``(cos φ cos θ, cos φ sin θ, sin φ)``."""
     xp, lon, lat = _pair(lon, lat, ("lon", "lat"))
     c = xp.cos(lat)
     return xp.stack([c * xp.cos(lon), c * xp.sin(lon), xp.sin(lat)], axis=-1)
 
 
-def ray_to_lonlat(ray: Any) -> tuple[Any, Any]:
+def ray_to_lonlat(ray: Array) -> tuple[Any, Any]:
     """Rays ``(..., 3)`` (any non-zero length) → ``(lon, lat)`` in radians.
 
     ``lon = atan2(y, x) ∈ [−π, π]`` and ``lat = atan2(z, hypot(x, y))``, which is
@@ -121,7 +119,7 @@ def ray_to_lonlat(ray: Any) -> tuple[Any, Any]:
     return lon, lat
 
 
-def pixel_to_ray(x: Any, y: Any, H: int, W: int) -> Any:
+def pixel_to_ray(x: Array, y: Array, H: int, W: int) -> Any:
     """Continuous ERP pixel coordinates → unit rays ``(..., 3)``.
 
     Examples:
@@ -134,7 +132,7 @@ def pixel_to_ray(x: Any, y: Any, H: int, W: int) -> Any:
     return lonlat_to_ray(lon, lat)
 
 
-def ray_to_pixel(ray: Any, H: int, W: int) -> tuple[Any, Any]:
+def ray_to_pixel(ray: Array, H: int, W: int) -> tuple[Any, Any]:
     """Rays ``(..., 3)`` → ERP pixel coordinates ``(x, y)``.
 
     ``x`` is canonical, in ``[−0.5, W − 0.5)``; ``y ∈ [−0.5, H − 0.5]``.
@@ -148,7 +146,7 @@ def ray_to_pixel(ray: Any, H: int, W: int) -> tuple[Any, Any]:
     return x, y
 
 
-def column_longitudes(W: int, *, like: Any = None, dtype: Any = None) -> Any:
+def column_longitudes(W: int, *, like: Array = None, dtype: DType = None) -> Any:
     """Longitudes of the ``W`` column centres, shape ``(W,)`` (numpy unless ``like`` is a tensor)."""
     _, W = check_size(1, W)
     xp, dtype = _space(like, dtype)
@@ -156,7 +154,7 @@ def column_longitudes(W: int, *, like: Any = None, dtype: Any = None) -> Any:
     return (m + 0.5) * (_TWO_PI / W) - math.pi
 
 
-def row_latitudes(H: int, *, like: Any = None, dtype: Any = None) -> Any:
+def row_latitudes(H: int, *, like: Array = None, dtype: DType = None) -> Any:
     """Latitudes of the ``H`` row centres, shape ``(H,)``, north first."""
     H, _ = check_size(H, 1)
     xp, dtype = _space(like, dtype)
@@ -164,7 +162,7 @@ def row_latitudes(H: int, *, like: Any = None, dtype: Any = None) -> Any:
     return math.pi / 2 - (n + 0.5) * (math.pi / H)
 
 
-def pixel_grid(H: int, W: int, *, like: Any = None, dtype: Any = None) -> tuple[Any, Any]:
+def pixel_grid(H: int, W: int, *, like: Array = None, dtype: DType = None) -> tuple[Any, Any]:
     """Pixel-centre coordinates ``(x, y)``, each ``(H, W)``: ``x[n, m] = m``, ``y[n, m] = n``.
 
     Args:
@@ -180,7 +178,7 @@ def pixel_grid(H: int, W: int, *, like: Any = None, dtype: Any = None) -> tuple[
     return (xp.broadcast_to(x[None, :], (H, W)), xp.broadcast_to(y[:, None], (H, W)))
 
 
-def erp_rays(H: int, W: int, *, like: Any = None, dtype: Any = None) -> Any:
+def erp_rays(H: int, W: int, *, like: Array = None, dtype: DType = None) -> Any:
     """Unit rays of every ERP pixel centre, shape ``(H, W, 3)``, built separably (no per-pixel trig)."""
     lon = column_longitudes(W, like=like, dtype=dtype)
     lat = row_latitudes(H, like=like, dtype=dtype)

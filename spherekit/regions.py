@@ -29,6 +29,8 @@ from typing import Any
 import numpy as np
 
 from ._array import REAL, REAL_OR_BOOL, check_array, check_number, check_size, is_torch, to_numpy
+from ._tables import column_table, row_table
+from .typing import Array
 
 __all__ = ["REGIONS", "band_means", "latitude_bands", "official_equator_rows", "region_masks"]
 
@@ -67,7 +69,7 @@ def official_equator_rows(H: int, polar_lat_deg: float = 45.0) -> tuple[int, int
 
 
 def region_masks(
-    H: int, W: int, polar_lat_deg: float = 45.0, *, rounding: str = "center", like: Any = None
+    H: int, W: int, polar_lat_deg: float = 45.0, *, rounding: str = "center", like: Array = None
 ) -> dict[str, Any]:
     """Boolean region masks ``"all"``, ``"equator"``, ``"poles"``, ``"center"``, each ``(H, W)``.
 
@@ -92,12 +94,12 @@ def region_masks(
     p = _check_polar(polar_lat_deg)
     if rounding not in ("center", "official"):
         raise ValueError(f"rounding must be 'center' or 'official', got {rounding!r}")
-    lat = math.pi / 2 - (np.arange(H, dtype=np.float64) + 0.5) * (math.pi / H)
-    lon = (np.arange(W, dtype=np.float64) + 0.5) * (2 * math.pi / W) - math.pi
+    lat, cos_lat, _ = row_table(H)
+    _, _, sin_lon = column_table(W)
     if rounding == "center":
         poles_rows = np.abs(lat) > math.radians(p)
         poles = np.repeat(poles_rows[:, None], W, axis=1)
-        d_y = np.cos(lat)[:, None] * np.sin(lon)[None, :]
+        d_y = cos_lat[:, None] * sin_lon[None, :]
         center = np.abs(d_y) > math.sin(math.radians(p))
     else:
         start, stop = official_equator_rows(H, p)
@@ -118,7 +120,7 @@ def latitude_bands(
     n_bands: int | None = None,
     *,
     edges_deg: Sequence[float] | None = None,
-    like: Any = None,
+    like: Array = None,
 ) -> tuple[Any, np.ndarray]:
     """Masks of latitude bands for error-vs-latitude curves.
 
@@ -167,7 +169,7 @@ def latitude_bands(
     return _as_like(masks, like), edges
 
 
-def band_means(error: Any, masks: Any, *, weights: Any = None) -> np.ndarray:
+def band_means(error: Array, masks: Array, *, weights: Array = None) -> np.ndarray:
     """Mean of a per-pixel error map in each band (``nan`` for an empty band).
 
     Args:

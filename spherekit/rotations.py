@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ._array import REAL, array_namespace, as_float, check_array, check_flag, check_number, float_dtype, is_torch
+from .typing import Array, DType, RotationLike
 
 __all__ = [
     "R_ORTHO",
@@ -62,17 +63,17 @@ def _axis_rotation(angle: Any, axis: int) -> Any:
     return xp.stack([xp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
-def rotation_x(angle: Any) -> Any:
+def rotation_x(angle: Array) -> Any:
     """``R_x(α) = [[1,0,0],[0,cos α,−sin α],[0,sin α,cos α]]``, angle in radians, shape ``(..., 3, 3)``."""
     return _axis_rotation(angle, 0)
 
 
-def rotation_y(angle: Any) -> Any:
+def rotation_y(angle: Array) -> Any:
     """``R_y(α) = [[cos α,0,sin α],[0,1,0],[−sin α,0,cos α]]``, angle in radians."""
     return _axis_rotation(angle, 1)
 
 
-def rotation_z(angle: Any) -> Any:
+def rotation_z(angle: Array) -> Any:
     """``R_z(α) = [[cos α,−sin α,0],[sin α,cos α,0],[0,0,1]]``, angle in radians.
 
     For ERP views a rotation about ``z`` by ``α`` is a pure horizontal shift:
@@ -96,7 +97,7 @@ def _eye_like(xp: Any, like: Any) -> Any:
     return xp.eye(3, dtype=like.dtype)
 
 
-def axis_angle_to_matrix(rotvec: Any) -> Any:
+def axis_angle_to_matrix(rotvec: Array) -> Any:
     """Rotation vectors (axis × angle in radians) ``(..., 3)`` → matrices ``(..., 3, 3)`` (Rodrigues).
 
     Accurate and differentiable at zero angle (series expansion below 1e-4 rad).
@@ -119,7 +120,7 @@ def axis_angle_to_matrix(rotvec: Any) -> Any:
     return _eye_like(xp, v) + a * K + b * (K @ K)
 
 
-def matrix_to_axis_angle(R: Any) -> Any:
+def matrix_to_axis_angle(R: RotationLike) -> Any:
     """Rotation matrices ``(..., 3, 3)`` → rotation vectors ``(..., 3)`` with angle in ``[0, π]``."""
     return _quat_to_rotvec(matrix_to_quaternion(R))
 
@@ -138,7 +139,7 @@ def _quat_to_rotvec(q: Any) -> Any:
 _AXIS_FUNCS = {"x": rotation_x, "y": rotation_y, "z": rotation_z}
 
 
-def euler_to_matrix(angles: Any, axes: str, *, frame: str, degrees: bool = False) -> Any:
+def euler_to_matrix(angles: Array, axes: str, *, frame: str, degrees: bool = False) -> Any:
     """Euler angles ``(..., 3)`` → rotation matrices ``(..., 3, 3)``.
 
     Args:
@@ -173,7 +174,7 @@ def euler_to_matrix(angles: Any, axes: str, *, frame: str, degrees: bool = False
     return mats[0] @ mats[1] @ mats[2]
 
 
-def quaternion_to_matrix(q: Any, *, scalar_first: bool = True) -> Any:
+def quaternion_to_matrix(q: Array, *, scalar_first: bool = True) -> Any:
     """Quaternions ``(..., 4)`` → rotation matrices ``(..., 3, 3)``.
 
     Args:
@@ -198,7 +199,7 @@ def quaternion_to_matrix(q: Any, *, scalar_first: bool = True) -> Any:
     return xp.stack([xp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
-def matrix_to_quaternion(R: Any, *, scalar_first: bool = True) -> Any:
+def matrix_to_quaternion(R: RotationLike, *, scalar_first: bool = True) -> Any:
     """Rotation matrices ``(..., 3, 3)`` → unit quaternions ``(..., 4)`` with ``w ≥ 0``.
 
     Uses the numerically stable branch (largest diagonal term) for every element.
@@ -244,7 +245,7 @@ def from_scipy(rotation: Any) -> np.ndarray:
     return np.asarray(rotation.as_matrix(), dtype=np.float64)
 
 
-def to_scipy(R: Any) -> Any:
+def to_scipy(R: RotationLike) -> Any:
     """Rotation matrices ``(3, 3)`` or ``(N, 3, 3)`` (numpy or torch) → ``scipy.spatial.transform.Rotation``."""
     from scipy.spatial.transform import Rotation
 
@@ -282,7 +283,7 @@ def random_rotation(
     return R[0] if n is None else R
 
 
-def rotation_angle(R: Any) -> Any:
+def rotation_angle(R: RotationLike) -> Any:
     """Rotation angle in radians (``[0, π]``) of ``(..., 3, 3)`` matrices, accurate for tiny angles."""
     check_array(R, "R", last_dims=(3, 3), kinds=REAL)
     xp = array_namespace(R)
@@ -291,7 +292,7 @@ def rotation_angle(R: Any) -> Any:
     return 2.0 * xp.atan2(n, q[..., 0])
 
 
-def check_rotation(R: Any, name: str = "R", *, batch: bool = True, atol: float | None = None) -> Any:
+def check_rotation(R: RotationLike, name: str = "R", *, batch: bool = True, atol: float | None = None) -> Any:
     """Validate rotation matrices and return them as a floating array.
 
     Args:
@@ -333,6 +334,32 @@ def check_rotation(R: Any, name: str = "R", *, batch: bool = True, atol: float |
     if bool(xp.any(det < 0)):
         raise ValueError(f"{name} has determinant -1 (a reflection), not a rotation")
     return R
+
+
+def rotation_like(R: RotationLike, like: Array = None, *, dtype: DType = None, name: str = "R", batch: bool = True) -> Any:
+    """`R` validated by `check_rotation` and moved to the caller's array type, device and dtype.
+
+    Args:
+        R: rotation `(3, 3)` or batched `(*B, 3, 3)` (numpy, torch or nested lists).
+        like: the array whose type and device the result takes: a torch tensor gives a tensor on
+            its device (a tensor `R` keeps its autograd graph), anything else a numpy array (a
+            tensor `R` is detached and copied to the host).
+        dtype: the result's dtype (default: `R`'s floating dtype).
+        name: argument name for messages.
+        batch: allow leading batch dimensions.
+
+    Returns:
+        `R` as `like`'s array type, `(3, 3)` or `(*B, 3, 3)`.
+    """
+    R = check_rotation(R, name, batch=batch)
+    if like is not None and is_torch(like):
+        import torch
+
+        R = R if is_torch(R) else torch.as_tensor(np.array(R))  # a copy: constants such as R_ORTHO are read-only
+        return R.to(device=like.device, dtype=R.dtype if dtype is None else dtype)
+    if is_torch(R):
+        R = R.detach().cpu().numpy()
+    return np.asarray(R, dtype=dtype)
 
 
 def _float32_entries(xp: Any, R: Any) -> bool:

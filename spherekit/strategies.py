@@ -39,7 +39,7 @@ __all__ = [
     "smooth_images",
 ]
 
-_finite = dict(allow_nan=False, allow_infinity=False)
+_finite: dict[str, Any] = dict(allow_nan=False, allow_infinity=False)
 
 
 @st.composite
@@ -47,7 +47,7 @@ def unit_vectors(draw: Any, *, min_abs_z: float = 0.0, max_abs_z: float = 1.0) -
     """Unit vectors ``(3,)``, optionally restricted by ``|z|`` (e.g. ``max_abs_z=0.99`` avoids the poles)."""
     while True:
         v = np.array([draw(st.floats(-1.0, 1.0, **_finite)) for _ in range(3)])
-        n = np.linalg.norm(v)
+        n = float(np.linalg.norm(v))
         if n < 1e-3:
             v = np.array([1.0, 0.0, 0.0])
             n = 1.0

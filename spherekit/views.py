@@ -17,6 +17,7 @@ from ._array import check_size, image_layout, is_torch
 from ._cache import LRUCache
 from .rotations import R_ORTHO
 from .sampling import SamplingGrid
+from .typing import Array, ChannelAxis, DType, Mode, RotationLike
 
 __all__ = ["rotate_erp", "orthogonal_view", "primitive_view", "rotation_grid", "check_out_size"]
 
@@ -63,7 +64,7 @@ def _float_name(dtype: Any) -> str:
     return name
 
 
-def is_torch_dtype(dtype: Any) -> bool:
+def is_torch_dtype(dtype: DType) -> bool:
     """Whether `dtype` is a `torch.dtype` (without importing torch)."""
     return type(dtype).__module__ == "torch" and type(dtype).__name__ == "dtype"
 
@@ -77,7 +78,7 @@ def _grid_dtype(image: Any) -> Any:
 
 
 def rotation_grid(
-    R: Any, H: int, W: int, *, out_size: tuple[int, int] | None = None, dtype: Any = None, like: Any = None
+    R: RotationLike, H: int, W: int, *, out_size: tuple[int, int] | None = None, dtype: DType = None, like: Array = None
 ) -> SamplingGrid:
     """The reusable grid of `rotate_erp(·, R)` for `H × W` images.
 
@@ -104,8 +105,8 @@ def rotation_grid(
 
 
 def rotate_erp(
-    image: Any, R: Any, *, mode: str = "bilinear", out_size: tuple[int, int] | None = None, out: Any = None,
-    channel_axis: int | None = -3,
+    image: Array, R: RotationLike, *, mode: Mode = "bilinear", out_size: tuple[int, int] | None = None, out: Any = None,
+    channel_axis: ChannelAxis = -3,
 ) -> Any:
     """The ERP view rotated by `R`: `J(d) = I(R · d)` for every output ray `d`.
 
@@ -143,7 +144,7 @@ def rotate_erp(
     return layout.restore(grid.apply(img, mode, out=layout.out_view(out), layout=layout), out)
 
 
-def _cached_view(R: np.ndarray, key: str, image: Any, mode: str, out_size: tuple[int, int] | None, out: Any,
+def _cached_view(R: np.ndarray, key: str, image: Any, mode: Mode, out_size: tuple[int, int] | None, out: Any,
                  channel_axis: Any) -> Any:
     """`image` rotated by `R` through the grid cached under `key` (per size and dtype), in the caller's layout."""
     img, layout = image_layout(image, channel_axis)
@@ -157,8 +158,8 @@ def _cached_view(R: np.ndarray, key: str, image: Any, mode: str, out_size: tuple
 
 
 def orthogonal_view(
-    image: Any, *, mode: str = "bilinear", out_size: tuple[int, int] | None = None, out: Any = None,
-    channel_axis: int | None = -3,
+    image: Array, *, mode: Mode = "bilinear", out_size: tuple[int, int] | None = None, out: Any = None,
+    channel_axis: ChannelAxis = -3,
 ) -> Any:
     """The PriOr orthogonal view `rotate_erp(image, R_ORTHO)` (grids cached per size and dtype).
 
@@ -175,8 +176,8 @@ def orthogonal_view(
 
 
 def primitive_view(
-    image: Any, *, mode: str = "bilinear", out_size: tuple[int, int] | None = None, out: Any = None,
-    channel_axis: int | None = -3,
+    image: Array, *, mode: Mode = "bilinear", out_size: tuple[int, int] | None = None, out: Any = None,
+    channel_axis: ChannelAxis = -3,
 ) -> Any:
     """The primitive view of an orthogonal-view image: `rotate_erp(image, R_ORTHO.T)` (cached grids).
 

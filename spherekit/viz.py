@@ -25,6 +25,8 @@ from spherekit.area import pixel_area, row_areas
 from spherekit.metrics import epe, sepe
 from spherekit.regions import band_means, latitude_bands
 
+from .typing import Array
+
 __all__ = [
     "ERROR_MAP_COLORS",
     "ERROR_MAP_EDGES_PX",
@@ -109,7 +111,7 @@ def _radius(f: np.ndarray, percentile: float) -> float:
     return r if r > 0 else 1.0
 
 
-def saturation_radius(flow: Any, *, percentile: float = SATURATION_PERCENTILE) -> float:
+def saturation_radius(flow: Array, *, percentile: float = SATURATION_PERCENTILE) -> float:
     """The default saturation radius of `flow_to_color`: a solid-angle-weighted percentile of the flow magnitude.
 
     The radius `r` is the smallest finite magnitude `|flow|` such that the
@@ -145,7 +147,7 @@ def saturation_radius(flow: Any, *, percentile: float = SATURATION_PERCENTILE) -
     return _radius(np.asarray(to_numpy(flow), dtype=np.float64), float(percentile))
 
 
-def flow_to_color(flow: Any, max_radius: float | None = None, *, legend: bool = False) -> Any:
+def flow_to_color(flow: Array, max_radius: float | None = None, *, legend: bool = False) -> Any:
     """Colour a flow field with the Middlebury colour wheel.
 
     Hue is the flow direction (+u = red, +v (down) = yellow, −u = cyan,
@@ -290,7 +292,7 @@ def _flow_panel(radius: float, s: int) -> np.ndarray:
 
 def _with_panels(images: np.ndarray, panels: list[np.ndarray]) -> np.ndarray:
     """Each `(3, H, W)` image of `images` `(..., 3, H, W)` with its panel on the right, on white, stacked back."""
-    flat = images.reshape((-1,) + images.shape[-3:])
+    flat: np.ndarray = images.reshape((-1,) + images.shape[-3:])
     H, W = flat.shape[-2:]
     gap = 3 * _label_scale(H)
     ph = max(p.shape[1] for p in panels)
@@ -302,7 +304,7 @@ def _with_panels(images: np.ndarray, panels: list[np.ndarray]) -> np.ndarray:
     return out.reshape(images.shape[:-3] + out.shape[1:])
 
 
-def add_title(image: Any, title: str) -> Any:
+def add_title(image: Array, title: str) -> Any:
     """The image with a line of text above it, on white (for pictures a person reads without a caption).
 
     The text is drawn in black with the built-in 5×7 font (printable ASCII
@@ -369,7 +371,7 @@ def _valid_mask(valid: Any, shape: tuple[int, ...]) -> np.ndarray:
         raise ValueError(f"valid of shape {m.shape} does not broadcast to the flow's (..., H, W) = {shape}") from None
 
 
-def error_map(pred: Any, gt: Any, *, valid: Any = None, scale_px: float = ERROR_SCALE_PX,
+def error_map(pred: Array, gt: Array, *, valid: Array = None, scale_px: float = ERROR_SCALE_PX,
               metric: Literal["epe", "sepe"] = "epe", legend: bool = False) -> Any:
     """Colour image of the per-pixel flow error on a fixed scale.
 
@@ -406,7 +408,7 @@ def error_map(pred: Any, gt: Any, *, valid: Any = None, scale_px: float = ERROR_
         [[165, 0, 38], [49, 54, 149]]
     """
     scale_px = check_number(scale_px, "scale_px", positive=True)
-    metric = check_choice(metric, "metric", ("epe", "sepe"))
+    check_choice(metric, "metric", ("epe", "sepe"))
     legend = check_flag(legend, "legend")
     p, g = _check_pair(pred, gt)
     H, W = p.shape[-2:]
@@ -449,8 +451,8 @@ def _error_panel(name: str, unit: str, unit_value: float, s: int) -> np.ndarray:
     return panel
 
 
-def error_by_latitude(pred: Any, gt: Any, *, bins: int = 18, metric: Literal["epe", "angular"] = "epe",
-                      valid: Any = None) -> tuple[np.ndarray, np.ndarray]:
+def error_by_latitude(pred: Array, gt: Array, *, bins: int = 18, metric: Literal["epe", "angular"] = "epe",
+                      valid: Array = None) -> tuple[np.ndarray, np.ndarray]:
     """Mean error in equal-width latitude bands.
 
     Each pixel row belongs to the band holding its center latitude
@@ -493,9 +495,9 @@ def error_by_latitude(pred: Any, gt: Any, *, bins: int = 18, metric: Literal["ep
     return band_means(np.where(ok, err, 0.0).reshape(-1, height, width), masks, weights=weights), edges
 
 
-def plot_error_vs_latitude(pred: Any, gt: Any, path: str | os.PathLike[str] | None = None, ax: Any = None,
+def plot_error_vs_latitude(pred: Array, gt: Array, path: str | os.PathLike[str] | None = None, ax: Any = None,
                            bins: int = 18, metric: Literal["epe", "angular", "both"] = "both",
-                           valid: Any = None, label: str | None = None) -> Any:
+                           valid: Array = None, label: str | None = None) -> Any:
     """Plot the mean error per latitude band (see :func:`error_by_latitude`).
 
     Latitude (degrees, south to north) is on the x axis. With
@@ -555,7 +557,7 @@ def plot_error_vs_latitude(pred: Any, gt: Any, path: str | os.PathLike[str] | No
     return ax
 
 
-def save_png(path: str | os.PathLike[str], image: Any) -> None:
+def save_png(path: str | os.PathLike[str], image: Array) -> None:
     """Save a uint8 channel-first image as an 8-bit PNG with pillow.
 
     Args:

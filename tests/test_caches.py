@@ -7,7 +7,7 @@ import pytest
 
 import spherekit as sk
 from spherekit._cache import LRUCache, nbytes_of
-from spherekit.projections import PLAN_CACHE, ERP, Cubemap
+from spherekit.projections import ERP, PLAN_CACHE, Cubemap
 
 
 def test_entry_count_and_recency():

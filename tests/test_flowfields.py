@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 import spherekit as sk
 from spherekit import strategies as sks
+from spherekit.flowfields import _displacement as _disp
 from spherekit.flowfields import (
     angular_velocity_to_flow,
     convert_flow,
@@ -25,7 +26,6 @@ from spherekit.flowfields import (
     warp_erp,
     wrap_flow,
 )
-from spherekit.flowfields import _displacement as _disp
 from spherekit.metrics import sepe
 
 from .conftest import devices

@@ -15,7 +15,14 @@ from hypothesis import strategies as st
 
 import spherekit as sk
 from spherekit._array import CHANNEL_AXES, ImageLayout, check_channel_axis, image_layout
-from spherekit.projections import CUBE_LAYOUTS, Cubemap, TangentImages, faces_from_layout, faces_to_layout, view_rotation
+from spherekit.projections import (
+    CUBE_LAYOUTS,
+    Cubemap,
+    TangentImages,
+    faces_from_layout,
+    faces_to_layout,
+    view_rotation,
+)
 
 H, W, S = 16, 32, 8
 R1 = sk.random_rotation(seed=1)

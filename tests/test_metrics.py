@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from spherekit import R_ORTHO, erp_rays, pixel_grid, pixel_to_ray, ray_to_pixel, rotation_z
+from spherekit import R_ORTHO, erp_rays, pixel_grid, pixel_to_ray, ray_to_pixel, rotation_z, wrap_flow
 from spherekit import strategies as sks
 from spherekit.area import pixel_area
 from spherekit.metrics import (
@@ -254,16 +254,25 @@ def test_epe_and_wrap_at_half_width():
     assert np.all(epe(p, g) == W)
     assert np.all(epe(p, g, wrap=True) == 0)
     assert np.all(sepe(p, g) < 1e-12)
-    w = wrap_flow_u(p)
+    w = wrap_flow(p)
     assert np.all(w[0] == -W / 2) and np.all(w[1] == p[1])
 
 
+def test_wrap_flow_u_is_a_deprecated_alias_of_wrap_flow():
+    f = np.random.default_rng(0).uniform(-40, 40, (2, 4, 16))
+    with pytest.warns(DeprecationWarning, match="use spherekit.wrap_flow"):
+        w = wrap_flow_u(f)
+    np.testing.assert_array_equal(w, wrap_flow(f))
+    with pytest.warns(DeprecationWarning), pytest.raises(ValueError, match=r"flow must have shape \(\.\.\., 2, H, W\)"):
+        wrap_flow_u(np.zeros((3, 4, 16)))
+
+
 @given(st.integers(0, 10_000))
-def test_wrap_flow_u_range_and_sepe_invariance(seed):
+def test_wrap_flow_range_and_sepe_invariance(seed):
     rng = np.random.default_rng(seed)
     W = 16
     f = rng.uniform(-3 * W, 3 * W, (2, 4, W))
-    w = wrap_flow_u(f)
+    w = wrap_flow(f)
     assert np.all((w[0] >= -W / 2) & (w[0] < W / 2))
     np.testing.assert_allclose(np.remainder(w[0] - f[0], W) % W, 0, atol=1e-9)
     np.testing.assert_allclose(sepe(w, np.zeros_like(f)), sepe(f, np.zeros_like(f)), atol=1e-9)
@@ -551,8 +560,10 @@ def test_metric_input_errors():
         sepe(np.zeros((3, 4, 8)), z)
     with pytest.raises(ValueError, match="same shape"):
         epe(np.zeros((1, 2, 4, 8)), z)
-    with pytest.raises(TypeError, match="gt must be a floating array"):
-        sepe(z, z.astype(np.int32))
+    with pytest.raises(TypeError, match="gt must be a real floating or integer array, got dtype bool"):
+        sepe(z, z.astype(bool))
+    with pytest.raises(TypeError, match="gt must be a real floating or integer array, got dtype complex128"):
+        epe(z, z.astype(complex))
     with pytest.raises(TypeError, match="pred must be a numpy array or a torch tensor"):
         sepe(z.tolist(), z)
     with pytest.raises(ValueError, match="endpoint must be one of"):
@@ -562,8 +573,16 @@ def test_metric_input_errors():
     torch = pytest.importorskip("torch")
     with pytest.raises(TypeError, match="same array type"):
         sepe(torch.zeros(2, 4, 8), z)
-    with pytest.raises(TypeError, match="pred must be a floating tensor"):
-        epe(torch.zeros(2, 4, 8, dtype=torch.int64), torch.zeros(2, 4, 8))
+    with pytest.raises(TypeError, match="pred must be a real floating or integer tensor, got dtype torch.bool"):
+        epe(torch.zeros(2, 4, 8, dtype=torch.bool), torch.zeros(2, 4, 8))
+
+
+def test_integer_flows_are_measured_as_floats():
+    """The one flow rule (`check_flow`): integer flows are exact pixel values, measured in float."""
+    rng = np.random.default_rng(1)
+    p, g = rng.integers(-5, 6, (2, 4, 8)), rng.integers(-5, 6, (2, 4, 8))
+    np.testing.assert_array_equal(epe(p, g), epe(p.astype(float), g.astype(float)))
+    np.testing.assert_allclose(sepe(p, g), sepe(p.astype(float), g.astype(float)), rtol=0, atol=0)
 
 
 def test_accumulator_errors():

@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from .._periodic import wrap_centered
+
 __all__ = ["LayoutError", "PairDataset", "make_sample", "read_image"]
 
 
@@ -53,7 +55,7 @@ def make_sample(
 
     flow = np.asarray(flow, np.float32).copy()
     W = flow.shape[-1]
-    flow[0] = np.remainder(flow[0] + W / 2, W) - W / 2
+    flow[0] = wrap_centered(flow[0], float(W))
     finite = np.isfinite(flow).all(axis=0)
     if valid is None:
         valid = finite & (np.abs(np.nan_to_num(flow)) < 1000).all(axis=0)

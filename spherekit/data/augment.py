@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from .._array import is_torch
+from .._periodic import wrap_centered
 
 __all__ = ["SphericalAugment", "color_jitter", "flip_horizontal", "flip_vertical", "roll_yaw"]
 
@@ -71,14 +72,6 @@ def _roll(x: Any, shift: int) -> Any:
 
         return torch.roll(x, shifts=shift, dims=-1)
     return np.roll(x, shift, axis=-1)
-
-
-def _wrap_du(du: Any, W: int) -> Any:
-    if is_torch(du):
-        import torch
-
-        return torch.remainder(du + W / 2, W) - W / 2
-    return np.remainder(du + W / 2, W) - W / 2
 
 
 def _stack_flow(du: Any, dv: Any) -> Any:
@@ -143,7 +136,7 @@ def flip_horizontal(sample: Mapping[str, Any]) -> dict[str, Any]:
 
     def flow(v: Any) -> Any:
         f = _flip(v, -1)
-        return _stack_flow(_wrap_du(-f[..., 0, :, :], W), f[..., 1, :, :])
+        return _stack_flow(wrap_centered(-f[..., 0, :, :], float(W)), f[..., 1, :, :])
 
     return _map_entries(sample, lambda v: _flip(v, -1), flow)
 

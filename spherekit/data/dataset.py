@@ -15,8 +15,10 @@ from .scene import SCENE_KINDS
 __all__ = ["SyntheticPanoramaDataset", "sample_motion"]
 
 
-def _range(value: float | tuple[float, float], name: str) -> tuple[float, float]:
-    lo, hi = (0.0, value) if np.isscalar(value) else value
+def check_range(value: float | tuple[float, float], name: str) -> tuple[float, float]:
+    """`(lo, hi)` of a magnitude range given as `hi` (from 0) or `(lo, hi)`, with `0 <= lo <= hi` finite."""
+    pair: Any = (0.0, value) if np.isscalar(value) else value
+    lo, hi = pair
     lo, hi = float(lo), float(hi)
     if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo <= hi):
         raise ValueError(f"{name} must be a number >= 0 or a range (lo, hi) with 0 <= lo <= hi, got {value!r}")
@@ -98,8 +100,8 @@ class SyntheticPanoramaDataset(torch.utils.data.Dataset):
             raise ValueError(f"image_scale must be a positive number, got {image_scale!r}")
         self.length = None if length is None else int(length)
         self.size = (int(size[0]), int(size[1]))
-        self.rotation = _range(rotation, "rotation")
-        self.translation = _range(translation, "translation")
+        self.rotation = check_range(rotation, "rotation")
+        self.translation = check_range(translation, "translation")
         self.scene, self.objects_p, self.seed = scene, float(objects_p), int(seed)
         self.image_scale = float(image_scale)
         self.supersample, self.texture_size, self.transform = supersample, texture_size, transform

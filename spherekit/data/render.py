@@ -23,17 +23,17 @@ the endpoint as ``Rᵀ P'``: its ground truth is rendered, not converted.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from .._array import REAL, check_array, check_flag, check_number, check_size, to_numpy
+from .._cache import LRUCache
+from .._compiled import kernels
+from .._periodic import wrap_centered
 from ..coords import erp_rays, pixel_grid, ray_to_pixel
 from ..rotations import R_ORTHO, check_rotation
 from .scene import SCENE_KINDS, Scene, cast_rays, make_scene
-
-from .._cache import LRUCache
-from .._compiled import kernels
 
 __all__ = ["camera_flow", "render_pair", "render_view"]
 
@@ -140,7 +140,7 @@ def render_view(
     position: Any = None,
     view: Any = None,
     supersample: int = 2,
-    kernel: str = "auto",
+    kernel: Literal["auto", "numba", "numpy"] = "auto",
 ) -> np.ndarray:
     """Render the ERP image seen by a camera ``(rotation C, position o)``, in the view rotated by ``view``.
 
@@ -200,7 +200,7 @@ def camera_flow(
     rotation2: Any = None,
     position2: Any = None,
     view: Any = None,
-    kernel: str = "auto",
+    kernel: Literal["auto", "numba", "numpy"] = "auto",
 ) -> dict[str, np.ndarray]:
     """Exact flow from camera 1 to camera 2 at the pixel centres of the view rotated by ``view``.
 
@@ -242,7 +242,7 @@ def camera_flow(
     if kernel != "numpy" and _render_numba() is not None:
         flow = np.empty((2, H, W), np.float64)
         depth = np.empty((H, W), np.float64)
-        valid = np.empty((H, W), bool)
+        valid: np.ndarray = np.empty((H, W), bool)
         _render_numba().flow_kernel(H, W, np.ascontiguousarray((C1 @ R).T), o1, np.ascontiguousarray(C2 @ R), o2,
                                   scene.room_lo, scene.room_hi, scene.sphere_center, scene.sphere_radius,
                                   scene.box_lo, scene.box_hi, flow, depth, valid)
@@ -254,7 +254,7 @@ def camera_flow(
     x2, y2 = ray_to_pixel(e, H, W)
     x, y = pixel_grid(H, W)
     du = x2.reshape(H, W) - x
-    du = np.remainder(du + W / 2, W) - W / 2
+    du = wrap_centered(du, float(W))
     dv = y2.reshape(H, W) - y
     if scene.n_objects:
         to = P - o2
@@ -279,7 +279,7 @@ def render_pair(
     seed: int = 0,
     scene: str | Scene = "room",
     supersample: int = 2,
-    kernel: str = "auto",
+    kernel: Literal["auto", "numba", "numpy"] = "auto",
     texture_size: int = 256,
     orthogonal_images: bool = False,
 ) -> dict[str, np.ndarray]:

@@ -16,6 +16,7 @@ texture tile of the scene's :class:`~spherekit.data.textures.TextureAtlas`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -105,7 +106,10 @@ def make_scene(
     frac[2] = rng.uniform(0.3, 0.6)                    # camera at 30–60 % of the free height
     lo = c_lo - 1.0 - frac * slack
     hi = lo + size
-    centers, radii, blo, bhi = [], [], [], []
+    centers: list[Any] = []
+    radii: list[float] = []
+    blo: list[Any] = []
+    bhi: list[Any] = []
     if kind == "objects":
         n_obj = int(rng.integers(2, 7))
         tries = 0

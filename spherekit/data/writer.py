@@ -104,7 +104,7 @@ def write_dataset(
         ['000000.flo']
     """
     from ..io import write_flow
-    from .dataset import _range
+    from .dataset import check_range
 
     if split not in ("train", "test"):
         raise ValueError(f"split must be 'train' or 'test', got {split!r}")
@@ -117,7 +117,7 @@ def write_dataset(
             raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")
     if not (isinstance(scene_name, str) and scene_name and "/" not in scene_name and scene_name not in (".", "..")):
         raise ValueError(f"scene_name must be a plain folder name, got {scene_name!r}")
-    rot, trans = _range(rotation, "rotation"), _range(translation, "translation")
+    rot, trans = check_range(rotation, "rotation"), check_range(translation, "translation")
     H, W = size
     out = Path(root) / "Flow360" / split / scene_name
     if not overwrite:                                  # refuse before rendering anything

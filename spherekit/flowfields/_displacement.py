@@ -32,11 +32,12 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, is_torch
-from ._common import SERIAL_PIXELS, TWO_PI, axis
-
+from .._array import array_namespace, const_like, is_torch
 from .._cache import LRUCache
-from .._compiled import kernels
+from .._compiled import kernels, require_kernels
+from .._tables import column_table, row_table
+from ..typing import Mode
+from ._common import SERIAL_PIXELS, TWO_PI, axis
 
 _TABLES: "LRUCache[tuple[Any, ...]]" = LRUCache(8)
 
@@ -52,14 +53,9 @@ def fast_path(a: Any) -> bool:
 # ---------------------------------------------------------------------------------------- tables
 def _angles(H: int, W: int, like: Any) -> tuple[Any, Any, Any, Any]:
     """Cosine and sine of the pixel centres' latitudes ``(H,)`` and longitudes ``(W,)``, in ``like``'s dtype."""
-    lat = math.pi / 2 - (np.arange(H) + 0.5) * (math.pi / H)
-    lon = (np.arange(W) + 0.5) * (TWO_PI / W) - math.pi
-    vals = (np.cos(lat), np.sin(lat), np.cos(lon), np.sin(lon))
-    if is_torch(like):
-        import torch
-
-        return tuple(torch.as_tensor(v, dtype=like.dtype, device=like.device) for v in vals)  # type: ignore[return-value]
-    return tuple(v.astype(like.dtype) for v in vals)  # type: ignore[return-value]
+    _, cos_lat, sin_lat = row_table(H)
+    _, cos_lon, sin_lon = column_table(W)
+    return const_like(cos_lat, like), const_like(sin_lat, like), const_like(cos_lon, like), const_like(sin_lon, like)
 
 
 def _numpy_tables(H: int, W: int, dtype: str) -> tuple[Any, ...]:
@@ -71,7 +67,7 @@ def _build_tables(H: int, W: int, dtype: str) -> tuple[Any, ...]:
     dt = np.dtype(dtype)
     rows = np.arange(H, dtype=np.float64)
     tabs = _angles(H, W, np.empty(0, dt)) + ((-0.5 - rows).astype(dt), (H - 0.5 - rows).astype(dt))
-    consts = kernels("spherekit.flowfields._numba").constants(dt)
+    consts = require_kernels("spherekit.flowfields._numba").constants(dt)
     for t in tabs + tuple(consts.values()):
         t.setflags(write=False)
     return tabs + (consts,)
@@ -127,7 +123,7 @@ def _displacement_numpy(flow: np.ndarray, Rt: np.ndarray, out: np.ndarray | None
     R = np.ascontiguousarray(Rt, dtype=dt).reshape(-1, 3, 3)
     o = out.reshape(-1, H, 3 * W)
     cphi, sphi, cth, sth, _, _, consts = _numpy_tables(H, W, dt.str)
-    _numba = kernels("spherekit.flowfields._numba")
+    _numba = require_kernels("spherekit.flowfields._numba")
     for n in range(o.shape[0]):
         _numba.displacement(f[fidx[n]], cphi, sphi, cth, sth, R[ridx[n]], consts, o[n])
     return np.moveaxis(out, -1, -3)
@@ -167,7 +163,7 @@ def renormalized(d: Any, start: Any) -> Any:
     return d / m - start * ((2.0 * sd + dd) / xp.where(den < tiny, tiny, den))
 
 
-def start_rays(grid: Any, mode: str, like: Any, Rt: Any) -> Any:
+def start_rays(grid: Any, mode: Mode, like: Any, Rt: Any) -> Any:
     """``Rᵀ·`` the pixel rays interpolated by ``grid`` (``mode``): the ``s`` of :func:`renormalized`, ``(*B, 3, Ho, Wo)``.
 
     ``like`` gives the array type, device and dtype; ``Rt`` is ``(3, 3)`` or ``(*B, 3, 3)`` of that type.
@@ -224,7 +220,7 @@ def _to_flow_numpy(d: np.ndarray, start: np.ndarray | None, out: np.ndarray | No
     else:
         s = np.ascontiguousarray(start, dtype=dt).reshape(-1, 3, H, W)
         sidx = _batch_index(tuple(start.shape[:-3]), bshape)
-    _numba = kernels("spherekit.flowfields._numba")
+    _numba = require_kernels("spherekit.flowfields._numba")
     for n in range(o.shape[0]):
         _numba.displacement_to_flow(src[didx[n]], s[sidx[n]], start is not None, cphi, sphi, cth, sth, lo, hi, consts,
                                     o[n])

@@ -28,6 +28,7 @@ loops vectorise without it.
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 from numba import prange
@@ -206,8 +207,8 @@ def _build() -> dict[str, dict[str, object]]:
     for tag, (ns, nc, na) in _TERMS.items():
         ns_ = dict(globals(), NS=ns, NC=nc, NA=na)
         ns_["_sin_cos_"] = njit(inline="always", error_model="numpy")(
-            type(_sin_cos)(_sin_cos.__code__, ns_, f"_sin_cos_{tag}"))
-        ns_["_atan2_"] = njit(inline="always", error_model="numpy")(type(_atan2)(_atan2.__code__, ns_, f"_atan2_{tag}"))
+            types.FunctionType(_sin_cos.__code__, ns_, f"_sin_cos_{tag}"))
+        ns_["_atan2_"] = njit(inline="always", error_model="numpy")(types.FunctionType(_atan2.__code__, ns_, f"_atan2_{tag}"))
         opts = {"error_model": "numpy", "boundscheck": False, "fastmath": {"contract"}}
         kernels[tag] = {
             "displacement": twin_kernels(_displacement_body, ns_, tag + "_", **opts),

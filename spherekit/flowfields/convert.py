@@ -20,12 +20,14 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from .._array import array_namespace, check_size, is_torch
-from ..rotations import R_ORTHO, check_rotation
+from .._array import array_namespace, check_flow, check_size, is_torch
+from .._cache import LRUCache
+from .._periodic import wrap_centered
+from ..rotations import R_ORTHO, check_rotation, rotation_like
 from ..sampling import SamplingGrid
 from ..sampling._rules import check_mode
-from .._cache import LRUCache
-from ._common import axis, check_flow, wrap_centered
+from ..typing import Array, DType, Mode, RotationLike
+from ._common import axis
 from ._displacement import SERIAL_PIXELS, displacement, displacement_to_flow, fast_path, start_rays
 
 __all__ = ["convert_flow", "flow_to_orthogonal", "flow_to_primitive", "rotation_flow"]
@@ -38,10 +40,11 @@ _STARTS: "LRUCache[Any]" = LRUCache(8)
 #: the two displacement buffers of the last numpy conversion are kept when they are at most this large
 _SCRATCH_MAX_BYTES = 1 << 26
 _SCRATCH_LOCK = threading.Lock()
-_SCRATCH: dict[Any, tuple[np.ndarray, np.ndarray]] = {}
+#: (emptied by `spherekit.clear_caches`, like every cache)
+_SCRATCH: LRUCache[tuple[np.ndarray, np.ndarray]] = LRUCache(1)
 
 
-def _grid(R: Any, H: int, W: int, flow: Any, mode: str, Rt: Any) -> tuple[SamplingGrid, Any]:
+def _grid(R: Any, H: int, W: int, flow: Any, mode: Mode, Rt: Any) -> tuple[SamplingGrid, Any]:
     """The rotation grid in ``flow``'s float dtype and its start rays; cached unless ``R`` needs gradients."""
     if is_torch(R) and R.requires_grad:
         grid = SamplingGrid.from_rotation(R.to(flow.dtype), H, W, dtype=flow.dtype, like=R)
@@ -67,30 +70,12 @@ def _scratch(shape: tuple[int, ...], dtype: np.dtype) -> Iterator[tuple[np.ndarr
         yield np.empty(shape, dtype), np.empty(shape, dtype)
         return
     try:
-        key = (shape, dtype.str)
-        if key not in _SCRATCH:
-            _SCRATCH.clear()
-            _SCRATCH[key] = (np.empty(shape, dtype), np.empty(shape, dtype))
-        yield _SCRATCH[key]
+        yield _SCRATCH.get((shape, dtype.str), lambda: (np.empty(shape, dtype), np.empty(shape, dtype)))
     finally:
         _SCRATCH_LOCK.release()
 
 
-def _as_rotation_like(R: Any, flow: Any, name: str = "R") -> Any:
-    """``R`` validated and moved to ``flow``'s array type (tensors keep autograd when ``flow`` is a tensor)."""
-    R = check_rotation(R, name)
-    if is_torch(flow) and not is_torch(R):
-        import torch
-
-        R = torch.as_tensor(np.array(R, dtype=np.float64), device=flow.device)
-    elif is_torch(flow):
-        R = R.to(flow.device)
-    elif is_torch(R):
-        R = R.detach().cpu().numpy()
-    return R
-
-
-def convert_flow(flow: Any, R: Any, *, mode: str = "bilinear") -> Any:
+def convert_flow(flow: Array, R: RotationLike, *, mode: Mode = "bilinear") -> Any:
     """Express a flow of one ERP view in the view rotated by ``R`` (``rotate_erp(·, R)``).
 
     For every output pixel with ray ``d``: the frame-1 ray is ``R·d``; the *ray
@@ -125,7 +110,7 @@ def convert_flow(flow: Any, R: Any, *, mode: str = "bilinear") -> Any:
     """
     flow = check_flow(flow)
     check_mode(mode)
-    R = _as_rotation_like(R, flow)
+    R = rotation_like(R, flow)
     try:
         np.broadcast_shapes(tuple(flow.shape[:-3]), tuple(R.shape[:-2]))
     except ValueError:
@@ -151,7 +136,7 @@ def convert_flow(flow: Any, R: Any, *, mode: str = "bilinear") -> Any:
     return displacement_to_flow(grid(displacement(flow, Rt), mode), start)
 
 
-def flow_to_orthogonal(flow: Any, *, mode: str = "bilinear") -> Any:
+def flow_to_orthogonal(flow: Array, *, mode: Mode = "bilinear") -> Any:
     """A primitive-view flow expressed in the PriOr orthogonal view: ``convert_flow(flow, R_ORTHO)``.
 
     Examples:
@@ -162,7 +147,7 @@ def flow_to_orthogonal(flow: Any, *, mode: str = "bilinear") -> Any:
     return convert_flow(flow, R_ORTHO, mode=mode)
 
 
-def flow_to_primitive(flow: Any, *, mode: str = "bilinear") -> Any:
+def flow_to_primitive(flow: Array, *, mode: Mode = "bilinear") -> Any:
     """An orthogonal-view flow expressed in the primitive view: ``convert_flow(flow, R_ORTHO.T)``.
 
     Examples:
@@ -173,7 +158,7 @@ def flow_to_primitive(flow: Any, *, mode: str = "bilinear") -> Any:
     return convert_flow(flow, _R_PRIM, mode=mode)
 
 
-def rotation_flow(Q: Any, H: int, W: int, *, dtype: Any = None, like: Any = None) -> Any:
+def rotation_flow(Q: RotationLike, H: int, W: int, *, dtype: DType = None, like: Array = None) -> Any:
     """The exact flow of a camera rotation ``Q`` between frames (``I2 = rotate_erp(I1, Q)``).
 
     ``flow(d) = pix(Qᵀ·d) − pix(d)`` for every pixel ray ``d``, with ``du`` wrapped
@@ -197,9 +182,7 @@ def rotation_flow(Q: Any, H: int, W: int, *, dtype: Any = None, like: Any = None
         (-2.0, -2.0, 0.0)
     """
     H, W = check_size(H, W)
-    Q = check_rotation(Q, "Q")
-    if like is not None:
-        Q = _as_rotation_like(Q, like, "Q")
+    Q = rotation_like(Q, like, name="Q") if like is not None else check_rotation(Q, "Q")
     torch_out = is_torch(Q)
     dt = _resolve_dtype(dtype, torch_out)
     xp = array_namespace(Q)

@@ -14,18 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, check_flag, dtype_kind, image_layout, is_torch
+from .._array import array_namespace, check_flag, check_flow, dtype_kind, image_layout, is_torch
 from .._blocks import run_row_blocks
+from .._periodic import wrap_centered, wrap_column, wrap_into
 from ..sampling import SamplingGrid
-from ._common import (
-    TWO_PI,
-    axis,
-    check_flow,
-    same_type,
-    wrap_centered,
-    wrap_column,
-    wrap_into,
-)
+from ..typing import Array, ChannelAxis, Mode
+from ._common import TWO_PI, axis, same_type
 
 __all__ = ["endpoint_rays", "flow_endpoints", "warp_erp", "wrap_flow"]
 
@@ -41,7 +35,7 @@ def _fold_poles(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
     return x, y
 
 
-def flow_endpoints(flow: Any) -> Any:
+def flow_endpoints(flow: Array) -> Any:
     """Canonical endpoint pixel coordinates ``p + flow(p)``.
 
     Args:
@@ -72,7 +66,7 @@ def flow_endpoints(flow: Any) -> Any:
     return xp.stack([wrap_column(x, W), y], axis=-3)
 
 
-def endpoint_rays(flow: Any) -> Any:
+def endpoint_rays(flow: Array) -> Any:
     """Unit rays of the endpoints ``p + flow(p)``, channel first: ``(..., 3, H, W)``.
 
     Channel ``k`` holds component ``k`` of ``(cos φ cos θ, cos φ sin θ, sin φ)``
@@ -132,7 +126,7 @@ def _endpoint_rays_numpy(flow: np.ndarray) -> np.ndarray:
     return out
 
 
-def wrap_flow(flow: Any, *, across_poles: bool = False) -> Any:
+def wrap_flow(flow: Array, *, across_poles: bool = False) -> Any:
     """Wrap the horizontal flow component into ``[-W/2, W/2)`` (the same matches, canonical form).
 
     Args:
@@ -161,7 +155,7 @@ def wrap_flow(flow: Any, *, across_poles: bool = False) -> Any:
     return xp.stack([wrap_centered(du, float(W)), dv], axis=-3)
 
 
-def warp_erp(image2: Any, flow: Any, *, mode: str = "bilinear", channel_axis: int | None = -3) -> Any:
+def warp_erp(image2: Array, flow: Array, *, mode: Mode = "bilinear", channel_axis: ChannelAxis = -3) -> Any:
     """Backward-warp frame 2 towards frame 1: `out(p) = image2(p + flow(p))`.
 
     Seamless (columns wrap) and pole-aware (endpoints beyond a pole read the

@@ -20,10 +20,11 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
-
-from .._array import array_namespace, as_float, check_choice, check_image, is_torch
-from ._common import TWO_PI, check_flow, wrap_centered
+from .._array import array_namespace, as_float, check_choice, check_flow, check_image, const_like
+from .._periodic import wrap_centered
+from .._tables import column_table, row_table
+from ..typing import Array
+from ._common import TWO_PI
 
 __all__ = ["angular_velocity_to_flow", "flow_to_angular_velocity"]
 
@@ -34,17 +35,13 @@ _SMALL2 = 1e-10
 
 def _axes(H: int, W: int, like: Any) -> tuple[Any, Any, Any, Any, Any]:
     """``φ, cos φ, sin φ`` as ``(H, 1)`` and ``cos θ, sin θ`` as ``(W,)`` of the pixel centres, like ``like``."""
-    lat = math.pi / 2 - (np.arange(H) + 0.5) * (math.pi / H)
-    lon = (np.arange(W) + 0.5) * (TWO_PI / W) - math.pi
-    vals = [lat[:, None], np.cos(lat)[:, None], np.sin(lat)[:, None], np.cos(lon), np.sin(lon)]
-    if is_torch(like):
-        import torch
-
-        return tuple(torch.as_tensor(v, dtype=like.dtype, device=like.device) for v in vals)  # type: ignore[return-value]
-    return tuple(v.astype(like.dtype) for v in vals)  # type: ignore[return-value]
+    lat, cos_lat, sin_lat = row_table(H)
+    _, cos_lon, sin_lon = column_table(W)
+    return (const_like(lat[:, None], like), const_like(cos_lat[:, None], like), const_like(sin_lat[:, None], like),
+            const_like(cos_lon, like), const_like(sin_lon, like))
 
 
-def flow_to_angular_velocity(flow: Any, *, representation: str = "tangent") -> Any:
+def flow_to_angular_velocity(flow: Array, *, representation: str = "tangent") -> Any:
     """Per-pixel angular displacement ``v = log_d(a)`` of a flow, in radians (see module docs).
 
     Args:

@@ -12,6 +12,8 @@ from spherekit.io.kitti import read_kitti_flow, write_kitti_flow
 from spherekit.io.npy import read_npy, read_npz, write_npy, write_npz
 from spherekit.io.pfm import read_pfm, write_pfm
 
+from ..typing import Array
+
 __all__ = ["read_flow", "write_flow", "FLOW_EXTENSIONS"]
 
 
@@ -64,7 +66,7 @@ def read_flow(path: PathLike) -> np.ndarray:
     return _READERS[_extension(path)](path)
 
 
-def write_flow(path: PathLike, flow: Any) -> None:
+def write_flow(path: PathLike, flow: Array) -> None:
     """Write a flow file, choosing the format from the extension.
 
     Formats as in :func:`read_flow`. For ``.png`` (KITTI) non-finite pixels

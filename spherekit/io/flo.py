@@ -7,11 +7,11 @@ and ``v`` interleaved per pixel.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from spherekit.io._common import FlowFileError, PathLike, as_flow_array, check_path, file_size, read_exact
+
+from ..typing import Array
 
 __all__ = ["read_flo", "write_flo", "FLO_MAGIC"]
 
@@ -65,7 +65,7 @@ def read_flo(path: PathLike) -> np.ndarray:
     return np.ascontiguousarray(flow.transpose(2, 0, 1), dtype=np.float32)
 
 
-def write_flo(path: PathLike, flow: Any) -> None:
+def write_flo(path: PathLike, flow: Array) -> None:
     """Write a flow as a Middlebury ``.flo`` file.
 
     Args:

@@ -39,6 +39,8 @@ from spherekit._array import check_channel_axis, image_layout, to_numpy
 from spherekit.io._common import FlowFileError, PathLike, check_path, file_extension
 from spherekit.io.png import read_png, write_png
 
+from ..typing import Array, ChannelAxis, DType
+
 __all__ = ["IMAGE_EXTENSIONS", "ImageFileError", "read_image", "write_image", "png_header"]
 
 #: File extensions `read_image` and `write_image` understand (case-insensitive).
@@ -108,7 +110,7 @@ def _float_dtype(dtype: Any) -> np.dtype | None:
     return dt
 
 
-def read_image(path: PathLike, *, channel_axis: int | None = -3, dtype: Any = None) -> np.ndarray:
+def read_image(path: PathLike, *, channel_axis: ChannelAxis = -3, dtype: DType = None) -> np.ndarray:
     """Read a PNG (8 or 16 bit) or JPEG file as a numpy image.
 
     Args:
@@ -158,7 +160,7 @@ def read_image(path: PathLike, *, channel_axis: int | None = -3, dtype: Any = No
     if dt is not None:
         scale = 65535.0 if hwc.dtype == np.uint16 else 255.0
         work = np.float64 if dt == np.float64 else np.float32
-        hwc = (hwc.astype(work) / work(scale)).astype(dt, copy=False)
+        hwc = (hwc.astype(work) / scale).astype(dt, copy=False)  # a Python float keeps the float32 work dtype
     if ca == -1:
         return np.ascontiguousarray(hwc)
     if ca is None:
@@ -200,7 +202,7 @@ def _read_with_pillow(path: PathLike, Image: Any) -> np.ndarray:
     return arr[:, :, None] if arr.ndim == 2 else arr
 
 
-def write_image(path: PathLike, image: Any, *, channel_axis: int | None = -3, bits: int | None = None) -> None:
+def write_image(path: PathLike, image: Array, *, channel_axis: ChannelAxis = -3, bits: int | None = None) -> None:
     """Write an image as a PNG (8 or 16 bit, lossless) or JPEG (8 bit, quality 95), from the extension.
 
     Args:

@@ -7,13 +7,15 @@ where the flow is valid and ``0`` where it is not.
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 
 from spherekit._array import check_choice
 from spherekit.io._common import FlowFileError, PathLike, as_flow_array, as_mask_array, check_path
 from spherekit.io.png import read_png, write_png
+
+from ..typing import Array
 
 __all__ = ["read_kitti_flow", "write_kitti_flow", "KITTI_SCALE", "KITTI_OFFSET"]
 
@@ -55,7 +57,7 @@ def read_kitti_flow(path: PathLike) -> tuple[np.ndarray, np.ndarray]:
     return flow, valid
 
 
-def write_kitti_flow(path: PathLike, flow: Any, valid: Any = None,
+def write_kitti_flow(path: PathLike, flow: Array, valid: Array = None,
                      out_of_range: Literal["raise", "clip", "invalid"] = "raise") -> None:
     """Write a flow as a KITTI 16-bit PNG.
 

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import zipfile
 import zlib
-from typing import Any, BinaryIO
+from typing import IO, Any
 
 import numpy as np
 from numpy.lib import format as npformat
 
 from spherekit.io._common import FlowFileError, PathLike, as_flow_array, check_path, file_size
+
+from ..typing import Array
 
 __all__ = ["read_npy", "write_npy", "read_npz", "write_npz", "NPZ_FLOW_KEY"]
 
@@ -24,7 +26,7 @@ NPZ_FLOW_KEY = "flow"
 _MAX_DEFLATE_RATIO = 1032
 
 
-def _read_array(f: BinaryIO, available: int, path: Any, where: str) -> np.ndarray:
+def _read_array(f: IO[bytes], available: int, path: Any, where: str) -> np.ndarray:
     """Parse one ``.npy`` stream holding at most ``available`` bytes (header included)."""
     try:
         version = npformat.read_magic(f)
@@ -85,7 +87,7 @@ def read_npy(path: PathLike) -> np.ndarray:
     return arr
 
 
-def write_npy(path: PathLike, flow: Any) -> None:
+def write_npy(path: PathLike, flow: Array) -> None:
     """Write a flow (numpy or torch, ``(2, H, W)``) as a float32 ``.npy`` file.
 
     The path is used as given (numpy's automatic ``.npy`` suffix is not added).
@@ -155,7 +157,7 @@ def read_npz(path: PathLike, key: str | None = None) -> np.ndarray:
     return arr
 
 
-def write_npz(path: PathLike, flow: Any, key: str = NPZ_FLOW_KEY) -> None:
+def write_npz(path: PathLike, flow: Array, key: str = NPZ_FLOW_KEY) -> None:
     """Write a flow (numpy or torch, ``(2, H, W)``) as float32 array ``key`` of a compressed ``.npz``.
 
     Examples:
@@ -168,4 +170,4 @@ def write_npz(path: PathLike, flow: Any, key: str = NPZ_FLOW_KEY) -> None:
     check_path(path)
     arr = as_flow_array(flow)
     with open(path, "wb") as f:
-        np.savez_compressed(f, **{key: arr})
+        np.savez_compressed(f, **{key: arr})  # type: ignore[arg-type]  # numpy stubs type **kwds as the allow_pickle flag

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import math
 import re
-from typing import Any
 
 import numpy as np
 
 from spherekit.io._common import FlowFileError, PathLike, as_flow_array, check_path, file_size, read_exact
+
+from ..typing import Array
 
 __all__ = ["read_pfm", "write_pfm"]
 
@@ -79,7 +80,7 @@ def read_pfm(path: PathLike) -> np.ndarray:
     return np.ascontiguousarray(pix.transpose(2, 0, 1), dtype=np.float32)
 
 
-def write_pfm(path: PathLike, flow: Any) -> None:
+def write_pfm(path: PathLike, flow: Array) -> None:
     """Write a flow as a 3-channel little-endian ``PF`` file (third channel zero).
 
     Args:

@@ -18,6 +18,8 @@ import numpy as np
 from spherekit._array import check_array, check_number, to_numpy
 from spherekit.io._common import FlowFileError, PathLike, check_path
 
+from ..typing import Array
+
 __all__ = ["read_png", "write_png"]
 
 _SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -76,7 +78,7 @@ def read_png(path: PathLike) -> np.ndarray:
     return np.ascontiguousarray(img.reshape(height, width, channels).transpose(2, 0, 1))
 
 
-def write_png(path: PathLike, image: Any, compress_level: int = 6) -> None:
+def write_png(path: PathLike, image: Array, compress_level: int = 6) -> None:
     """Write an image as a PNG, losslessly, with 8 or 16 bits per sample.
 
     Args:

@@ -26,7 +26,8 @@ import numpy as np
 
 from .._array import array_namespace, check_array, is_torch
 from .._cache import LRUCache
-from .pointwise import _outliers, _pair, epe, mpf_rad, sepe
+from ..typing import Array
+from .pointwise import check_flow_pair, epe, mpf_rad, outlier_mask, sepe
 from .protocols import METRICS, Protocol, get_protocol, unit_scale
 
 __all__ = ["FlowMetricAccumulator", "FlowMetrics"]
@@ -164,7 +165,7 @@ class FlowMetricAccumulator:
         """Number of images accumulated so far."""
         return sum(int(r.shape[0]) for r in self._rows)
 
-    def update(self, pred: Any, gt: Any, valid: Any = None) -> None:
+    def update(self, pred: Array, gt: Array, valid: Array = None) -> None:
         """Add a batch of images.
 
         Args:
@@ -174,7 +175,7 @@ class FlowMetricAccumulator:
                 numeric with ``>= 0.5`` valid), broadcastable to the images.
                 Pixels with a non-finite ground truth are always invalid.
         """
-        _, pred, gt = _pair(pred, gt)
+        _, pred, gt = check_flow_pair(pred, gt)
         H, W = int(pred.shape[-2]), int(pred.shape[-1])
         if self._size is None:
             self._size = (H, W)
@@ -199,7 +200,7 @@ class FlowMetricAccumulator:
             kw = {"device": pred.device} if is_torch(pred) else {}
             self._rows.append(xp.zeros((0, len(self.protocol.regions), len(METRICS) + 2), dtype=xp.float64, **kw))
 
-    def batch_rows(self, pred: Any, gt: Any, valid: Any = None) -> Any:
+    def batch_rows(self, pred: Array, gt: Array, valid: Array = None) -> Any:
         """Per-image sums ``(n, R, K + 2)`` (float64, inputs' device) of a batch, without accumulating them.
 
         Column ``k < K`` holds ``Σ w·metric_k``, column ``K`` ``Σ w`` and column
@@ -325,7 +326,8 @@ def _region_sums(xp: Any, pred: Any, gt: Any, s: Any, ok: Any, wrap: bool, st: _
     n_w = R * (2 if ok is not None and st.rows is not None else 1)
     kind = "numpy" if not is_torch(gt) else "cpu" if gt.device.type == "cpu" else "device"
     step = max(1, _BLOCK_PIXELS[kind] // W)  # fixed per size and device: an image's sums never depend on its batch
-    total = overflow = None
+    total: Any = None
+    overflow: Any = None
     for r0 in range(0, H, step):
         r1 = min(H, r0 + step)
         h = r1 - r0
@@ -337,7 +339,7 @@ def _region_sums(xp: Any, pred: Any, gt: Any, s: Any, ok: Any, wrap: bool, st: _
         maps[2] = e < 1.0
         maps[3] = e < 3.0
         maps[4] = e < 5.0
-        maps[5] = _outliers(xp, e, gb)
+        maps[5] = outlier_mask(xp, e, gb)
         m = st.masks[:, r0:r1]
         if ok is not None:
             maps[K] = 1.0

@@ -22,13 +22,26 @@ Inside the image the three agree; they differ only for endpoints beyond a pole.
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any
 
 import numpy as np
 
-from .._array import (REAL, array_namespace, as_float, check_array, check_choice, check_flag, check_number, float_dtype,
-                      is_torch)
+from .._array import (
+    REAL,
+    array_namespace,
+    as_float,
+    check_array,
+    check_choice,
+    check_flag,
+    check_flow,
+    check_number,
+    float_dtype,
+    is_torch,
+)
 from .._blocks import run_row_blocks
+from .._periodic import wrap_centered
+from ..typing import Array, Endpoint
 
 __all__ = [
     "ENDPOINTS",
@@ -45,17 +58,10 @@ __all__ = [
 ENDPOINTS = ("sphere", "official", "torus")
 
 
-def _check_flow(flow: Any, name: str) -> None:
-    check_array(flow, name, min_ndim=3, kinds="f")
-    if flow.shape[-3] != 2:
-        raise ValueError(f"{name} must have shape (..., 2, H, W) (channel 0 = du, 1 = dv), got shape {tuple(flow.shape)}")
-    if flow.shape[-1] < 1 or flow.shape[-2] < 1:
-        raise ValueError(f"{name} must have non-empty H and W, got shape {tuple(flow.shape)}")
-
-
-def _pair(pred: Any, gt: Any) -> tuple[Any, Any, Any]:
-    _check_flow(pred, "pred")
-    _check_flow(gt, "gt")
+def check_flow_pair(pred: Array, gt: Array) -> tuple[Any, Any, Any]:
+    """`(xp, pred, gt)`: two checked flows of one array type, shape and device, in their common float dtype."""
+    pred = check_flow(pred, "pred")
+    gt = check_flow(gt, "gt")
     if is_torch(pred) != is_torch(gt):
         raise TypeError(f"pred and gt must be the same array type, got {type(pred).__name__} and {type(gt).__name__}")
     if tuple(pred.shape) != tuple(gt.shape):
@@ -67,27 +73,23 @@ def _pair(pred: Any, gt: Any) -> tuple[Any, Any, Any]:
     return xp, as_float(pred, dt), as_float(gt, dt)
 
 
-def _check_endpoint(endpoint: str) -> None:
+def _check_endpoint(endpoint: Endpoint) -> None:
     check_choice(endpoint, "endpoint", ENDPOINTS)
 
 
-def wrap_flow_u(flow: Any) -> Any:
-    """Flow with the horizontal component wrapped into ``[−W/2, W/2)`` (same motion on the sphere).
+def wrap_flow_u(flow: Array) -> Any:
+    """Deprecated alias of `spherekit.wrap_flow` (warns with `DeprecationWarning`).
 
-    Examples:
-        >>> import numpy as np
-        >>> f = np.zeros((2, 1, 8)); f[0] = [4, -4, 5, -5, 12, 0, 3.5, -4.5]
-        >>> wrap_flow_u(f)[0, 0].tolist()
-        [-4.0, -4.0, -3.0, 3.0, -4.0, 0.0, 3.5, 3.5]
+    Flow with the horizontal component wrapped into `[-W/2, W/2)` (the same motion on the sphere).
     """
-    _check_flow(flow, "flow")
-    xp = array_namespace(flow)
-    W = flow.shape[-1]
-    u = xp.remainder(flow[..., 0, :, :] + W / 2, float(W)) - W / 2
-    return xp.stack([u, flow[..., 1, :, :]], axis=-3)
+    warnings.warn("spherekit.metrics.wrap_flow_u is deprecated; use spherekit.wrap_flow (same result)",
+                  DeprecationWarning, stacklevel=2)
+    from ..flowfields import wrap_flow
+
+    return wrap_flow(flow)
 
 
-def epe(pred: Any, gt: Any, *, wrap: bool = False) -> Any:
+def epe(pred: Array, gt: Array, *, wrap: bool = False) -> Any:
     """End-point error: Euclidean norm of the pixel flow difference, ``(..., H, W)``, pixels.
 
     Args:
@@ -103,7 +105,7 @@ def epe(pred: Any, gt: Any, *, wrap: bool = False) -> Any:
         >>> epe(p, g)[0].tolist()
         [5.0, 5.0, 5.0, 5.0]
     """
-    xp, pred, gt = _pair(pred, gt)
+    xp, pred, gt = check_flow_pair(pred, gt)
     return _epe(xp, pred, gt, check_flag(wrap, "wrap"))
 
 
@@ -112,8 +114,7 @@ def _epe(xp: Any, pred: Any, gt: Any, wrap: bool) -> Any:
     du = pred[..., 0, :, :] - gt[..., 0, :, :]
     dv = pred[..., 1, :, :] - gt[..., 1, :, :]
     if wrap:
-        W = pred.shape[-1]
-        du = xp.remainder(du + W / 2, float(W)) - W / 2
+        du = wrap_centered(du, float(pred.shape[-1]))
     if is_torch(du):
         s = du * du + dv * dv
         if s.requires_grad:
@@ -124,7 +125,7 @@ def _epe(xp: Any, pred: Any, gt: Any, wrap: bool) -> Any:
         return np.sqrt(du * du + dv * dv)
 
 
-def angle_between(a: Any, b: Any) -> Any:
+def angle_between(a: Array, b: Array) -> Any:
     """Angle (radians) between vectors ``(..., 3)``: ``atan2(|a × b|, a · b)``, accurate at 0 and π.
 
     Examples:
@@ -150,7 +151,7 @@ def _rows(xp: Any, flow: Any) -> Any:
     return xp.reshape(xp.arange(H, dtype=flow.dtype, **kw), (H, 1))
 
 
-def _endpoint_rows(xp: Any, y: Any, v: Any, H: int, endpoint: str) -> tuple[Any, Any, Any]:
+def _endpoint_rows(xp: Any, y: Any, v: Any, H: int, endpoint: Endpoint) -> tuple[Any, Any, Any]:
     """``(t, flip, shift)`` of endpoints: ``t = y_end + ½ ∈ [0, H]`` after folding, flip = crossed a pole.
 
     ``shift`` is what was added to ``v`` by the endpoint rule other than folding
@@ -169,7 +170,7 @@ def _endpoint_rows(xp: Any, y: Any, v: Any, H: int, endpoint: str) -> tuple[Any,
     return xp.where(flip, 2.0 * H - t2, t2), flip, xp.zeros_like(t)
 
 
-def sepe(pred: Any, gt: Any, *, endpoint: str = "sphere") -> Any:
+def sepe(pred: Array, gt: Array, *, endpoint: Endpoint = "sphere") -> Any:
     """Spherical end-point error: geodesic angle (radians) between predicted and true endpoint rays.
 
     Mathematically ``atan2(|a × b|, a · b)`` for the two endpoint rays, but
@@ -196,7 +197,7 @@ def sepe(pred: Any, gt: Any, *, endpoint: str = "sphere") -> Any:
         >>> bool(np.allclose(sepe(p, g), np.pi / 4)), float(sepe(g, g).max())
         (True, 0.0)
     """
-    xp, pred, gt = _pair(pred, gt)
+    xp, pred, gt = check_flow_pair(pred, gt)
     _check_endpoint(endpoint)
     H, W = pred.shape[-2], pred.shape[-1]
     y = _rows(xp, pred)
@@ -219,7 +220,7 @@ def sepe(pred: Any, gt: Any, *, endpoint: str = "sphere") -> Any:
     return out
 
 
-def _sepe_rows(xp: Any, pred: Any, gt: Any, y: Any, H: int, W: int, endpoint: str) -> Any:
+def _sepe_rows(xp: Any, pred: Any, gt: Any, y: Any, H: int, W: int, endpoint: Endpoint) -> Any:
     """:func:`sepe` for the rows ``y`` (``(h, 1)`` row indices) of ``pred``/``gt`` ``(..., 2, h, W)``."""
     up, vp = pred[..., 0, :, :], pred[..., 1, :, :]
     ug, vg = gt[..., 0, :, :], gt[..., 1, :, :]
@@ -310,7 +311,7 @@ def _hypot(xp: Any, a: Any, b: Any) -> Any:
     return xp.sqrt(a * a + b * b)
 
 
-def sepe_endpoints(flow: Any, *, endpoint: str = "sphere") -> Any:
+def sepe_endpoints(flow: Array, *, endpoint: Endpoint = "sphere") -> Any:
     """Unit rays ``(..., H, W, 3)`` (channel last) of the flow endpoints that :func:`sepe` compares.
 
     With ``endpoint="sphere"`` these are the rays of
@@ -324,7 +325,7 @@ def sepe_endpoints(flow: Any, *, endpoint: str = "sphere") -> Any:
         >>> bool(np.allclose(r[0, :, 2], np.cos(np.pi / 4))), bool(np.allclose(o[0, :, 2], 1.0))
         (True, True)
     """
-    _check_flow(flow, "flow")
+    flow = check_flow(flow)
     _check_endpoint(endpoint)
     xp = array_namespace(flow)
     flow = as_float(flow)
@@ -340,7 +341,7 @@ def sepe_endpoints(flow: Any, *, endpoint: str = "sphere") -> Any:
     return xp.stack([c * xp.cos(lon), c * xp.sin(lon), xp.sin(lat)], axis=-1)
 
 
-def mpf_rad(pred: Any, gt: Any) -> Any:
+def mpf_rad(pred: Array, gt: Array) -> Any:
     """MPF-Net's per-pixel "RAD" (equatorial pixels), *with* its vertical-scale quirk.
 
     The official MPF-Net evaluation (``calculate_great_circle_distance`` in
@@ -360,7 +361,7 @@ def mpf_rad(pred: Any, gt: Any) -> Any:
         >>> round(float(mpf_rad(p, g)[1, 0]), 6)
         2.0
     """
-    xp, pred, gt = _pair(pred, gt)
+    xp, pred, gt = check_flow_pair(pred, gt)
     W = pred.shape[-1]
     scale = xp.reshape(xp.asarray([1.0, 2.0], dtype=pred.dtype, **({"device": pred.device} if is_torch(pred) else {})),
                        (2, 1, 1))
@@ -373,7 +374,7 @@ def px_within(epe_map: Any, threshold: float) -> Any:
     return epe_map < check_number(threshold, "threshold", finite=False)
 
 
-def fl_outliers(pred: Any, gt: Any, *, abs_px: float = 3.0, rel: float = 0.05, wrap: bool = False) -> Any:
+def fl_outliers(pred: Array, gt: Array, *, abs_px: float = 3.0, rel: float = 0.05, wrap: bool = False) -> Any:
     """KITTI Fl outliers: ``EPE > abs_px`` **and** ``EPE > rel · |gt|``, boolean ``(..., H, W)``.
 
     Fl-all is the fraction (KITTI prints a percentage) of valid pixels that are outliers.
@@ -385,13 +386,13 @@ def fl_outliers(pred: Any, gt: Any, *, abs_px: float = 3.0, rel: float = 0.05, w
         >>> fl_outliers(p, g)[0].tolist()
         [True, False, True]
     """
-    xp, pred, gt = _pair(pred, gt)
+    xp, pred, gt = check_flow_pair(pred, gt)
     abs_px = check_number(abs_px, "abs_px", minimum=0.0)
     rel = check_number(rel, "rel", minimum=0.0)
-    return _outliers(xp, _epe(xp, pred, gt, check_flag(wrap, "wrap")), gt, abs_px, rel)
+    return outlier_mask(xp, _epe(xp, pred, gt, check_flag(wrap, "wrap")), gt, abs_px, rel)
 
 
-def _outliers(xp: Any, e: Any, gt: Any, abs_px: float = 3.0, rel: float = 0.05) -> Any:
+def outlier_mask(xp: Any, e: Any, gt: Array, abs_px: float = 3.0, rel: float = 0.05) -> Any:
     """The Fl-outlier test of :func:`fl_outliers` from an already computed EPE map ``e`` (NaN: an outlier)."""
     with np.errstate(over="ignore"):  # (numpy) a huge flow's magnitude is inf
         mag = xp.sqrt(gt[..., 0, :, :] ** 2 + gt[..., 1, :, :] ** 2)

@@ -34,6 +34,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from ..typing import Endpoint
 from .pointwise import ENDPOINTS
 
 __all__ = ["AGGREGATIONS", "METRICS", "PROTOCOLS", "UNITS", "Protocol", "get_protocol", "unit_scale"]
@@ -87,7 +88,7 @@ class Protocol:
     unit: str = "rad"
     aggregation: Any = "pixels"
     area_weighted: bool = False
-    endpoint: str = "sphere"
+    endpoint: Endpoint = "sphere"
     sepe_kind: str = "geodesic"
     epe_wrap: bool = False
     ignore_zero_gt: bool = False

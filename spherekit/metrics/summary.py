@@ -5,16 +5,17 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from ..typing import Array
 from .accumulator import FlowMetricAccumulator, FlowMetrics
 
 __all__ = ["flow_metrics"]
 
 
 def flow_metrics(
-    pred: Any,
-    gt: Any,
+    pred: Array,
+    gt: Array,
     *,
-    valid: Any = None,
+    valid: Array = None,
     protocol: Any = None,
     unit: str | None = None,
     aggregation: Any = None,

@@ -57,6 +57,8 @@ if HAS_TORCHMETRICS:
         :meth:`compute_result` returns the full :class:`~spherekit.metrics.FlowMetrics`.
         """
 
+        rows: list[torch.Tensor]
+        size: torch.Tensor
         full_state_update = False
         higher_is_better = False
         is_differentiable = False

@@ -5,12 +5,20 @@ implement the :class:`Projection` interface; :func:`resample` converts images
 between any two of them, :func:`resample_flow` converts flows.
 """
 
-from .antialias import antialias_factor, resample_antialiased
 from ._plan import PLAN_CACHE
-from .any_to_any import projection_grid, resample
+from .antialias import antialias_factor, resample, resample_antialiased
+from .any_to_any import projection_grid
 from .base import Projection
 from .convenience import cubemap_to_erp, erp_to_cubemap, erp_to_perspective, perspective_to_erp
-from .cubemap import CUBE_FACES, CUBE_LAYOUTS, FACE_ROTATIONS, PY360_LAYOUTS, Cubemap, faces_from_layout, faces_to_layout
+from .cubemap import (
+    CUBE_FACES,
+    CUBE_LAYOUTS,
+    FACE_ROTATIONS,
+    PY360_LAYOUTS,
+    Cubemap,
+    faces_from_layout,
+    faces_to_layout,
+)
 from .erp import ERP
 from .flow import (
     cubemap_flow_to_erp,

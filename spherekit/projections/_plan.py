@@ -10,12 +10,13 @@ grid's per-device copies.
 
 from __future__ import annotations
 
-from typing import Any, Hashable, NamedTuple
+from typing import Any, Hashable, NamedTuple, cast
 
 import numpy as np
 
 from .._array import array_namespace, is_torch
 from .._cache import LRUCache
+from ..typing import Mode
 from ._build import separable_positions
 from .base import Projection
 
@@ -75,12 +76,12 @@ class ResamplePlan:
             self._device[key] = t if a.dtype == bool else t.to(like.dtype)
         return self._device[key]
 
-    def sample(self, image: Any, mode: str) -> Any:
+    def sample(self, image: Any, mode: Mode) -> Any:
         """`k = 1`: the image sampled at the output pixels, zero where they image no ray."""
         out = self.grid(image, mode)
         return out if self.all_valid else zero_where(out, self.invalid_like(out))
 
-    def sample_supersampled(self, fimg: Any, mode: str) -> Any:
+    def sample_supersampled(self, fimg: Any, mode: Mode) -> Any:
         """`k > 1`: the mean of the valid `k × k` sub-samples of every output pixel (a float image `fimg`)."""
         k, (Ho, Wo) = self.k, self.size
         lead = tuple(np.broadcast_shapes(tuple(fimg.shape[:-3]), self.batch)) + (int(fimg.shape[-3]),)
@@ -89,7 +90,7 @@ class ResamplePlan:
         else:
             out = np.zeros(lead + (Ho, Wo), fimg.dtype)
         tiled = self.bands and hasattr(self.src, "atlas_from_tiles")
-        source = self.src.atlas(fimg) if tiled else fimg
+        source = cast(Any, self.src).atlas(fimg) if tiled else fimg  # a TiledProjection (it has atlas_from_tiles)
         for band in self.bands or ():
             s = band.grid(source, mode)
             if band.invalid is not None:
@@ -159,7 +160,7 @@ def _park_invalid(src: Projection, x: np.ndarray, y: np.ndarray, valid: np.ndarr
         np.copyto(y, np.asarray(py, y.dtype), where=~valid)
 
 
-def _bands(src: Projection, dst: Projection, R: np.ndarray | None, dtype: Any, mode: str,
+def _bands(src: Projection, dst: Projection, R: np.ndarray | None, dtype: Any, mode: Mode,
            k: int) -> tuple[list[Band], tuple[int, ...]]:
     x, y, ok = positions_and_valid(src, dst, R, dtype, sub=k)
     _park_invalid(src, x, y, ok)
@@ -188,7 +189,7 @@ def _bands(src: Projection, dst: Projection, R: np.ndarray | None, dtype: Any, m
     return bands, batch
 
 
-def resample_plan(src: Projection, dst: Projection, R: np.ndarray | None, dtype: Any, mode: str | None,
+def resample_plan(src: Projection, dst: Projection, R: np.ndarray | None, dtype: Any, mode: Mode | None,
                   k: int) -> ResamplePlan:
     """The cached plan of `resample_antialiased(·, src, dst, R, mode=mode, antialias=k)` for numpy positions.
 
@@ -212,6 +213,6 @@ def resample_plan(src: Projection, dst: Projection, R: np.ndarray | None, dtype:
         bands, batch = _bands(src, dst, R, dtype, mode, k)
         valid = positions_and_valid(src, dst, R, dtype)[2]
         valid.setflags(write=False)
-        return ResamplePlan(src, None, k, valid, bands, tuple(dst.size), batch)
+        return ResamplePlan(src, None, k, valid, bands, dst.size, batch)
 
     return PLAN_CACHE.get(key, build)

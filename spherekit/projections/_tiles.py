@@ -22,13 +22,27 @@ from typing import Any
 
 import numpy as np
 
+from .._array import (
+    ImageLayout,
+    array_namespace,
+    as_float,
+    check_array,
+    check_image,
+    check_positions,
+    check_size,
+    const_like,
+    image_layout,
+    is_floating,
+    is_torch,
+    round_to_dtype,
+    work_dtype,
+)
 from .._cache import LRUCache
-from .._array import (ImageLayout, array_namespace, as_float, check_array, check_image, check_positions, check_size,
-                      image_layout, is_torch, round_to_dtype)
-from ..sampling import SamplingGrid
+from ..sampling import GridSampler, SamplingGrid
 from ..sampling._rules import MAX_POSITION
+from ..typing import Kernel, Mode
 from .base import Projection, RayRegion, pixel_coords
-from .perspective import BEHIND, Perspective, const_like, edge_tol, pinhole_region
+from .perspective import BEHIND, Perspective, edge_tol, pinhole_region
 
 __all__ = ["TiledProjection", "TiledSamplingGrid"]
 
@@ -433,8 +447,8 @@ class TiledProjection(Projection):
         for t in range(N):
             atlas[..., t * P + p:t * P + p + S, p:p + S] = tiles[t]
         ring, src, idx, w = self.pad_map()
-        floating = _is_float(first)
-        work = first if floating else as_float(first[..., :1, :1], _work_dtype(first))
+        floating = is_floating(first)
+        work = first if floating else as_float(first[..., :1, :1], work_dtype(first))
         ww = const_like(w, work)
         vals: Any = None
         for t in range(N):   # the padding's four neighbours, read from the tile that holds them
@@ -476,19 +490,11 @@ def _invalid_positions(x: Any, y: Any) -> Any:
     return bad
 
 
-def _is_float(a: Any) -> bool:
-    return bool(a.dtype.is_floating_point) if is_torch(a) else a.dtype.kind == "f"
 
 
-def _work_dtype(a: Any) -> Any:
-    if is_torch(a):
-        import torch
-
-        return torch.float32
-    return np.float32
 
 
-class TiledSamplingGrid(SamplingGrid):
+class TiledSamplingGrid(GridSampler):
     """A `SamplingGrid` for tiled layouts, seamless across tile edges.
 
     Reads the tiles through the projection's padded `TiledProjection.atlas` at
@@ -497,6 +503,9 @@ class TiledSamplingGrid(SamplingGrid):
     `(*batch', C, Ho, Wo)` with the image's array type, device and dtype (integers
     rounded), zeros at positions in blank cells or outside the layout. Modes and kernels
     as for `SamplingGrid`; `x` and `y` are the layout positions.
+
+    It implements the `GridSampler` interface by composition: a planar `SamplingGrid` over the
+    atlas (`atlas_grid`) does the sampling, so `out=` and its checks are `SamplingGrid`'s.
     """
 
     def __init__(self, projection: TiledProjection, x: Any, y: Any) -> None:  # noqa: D107 - documented above
@@ -526,7 +535,7 @@ class TiledSamplingGrid(SamplingGrid):
         self.projection = projection
         self.src_size = projection.size
         self.boundary = "tiles"
-        self._copies = {}
+        self._copies: dict[str, tuple[Any, Any]] = {}
         P = projection.S + 2 * PAD
         self._atlas_grid = SamplingGrid(X, Y, (projection.num_tiles * P, P), boundary="planar")
 
@@ -552,12 +561,12 @@ class TiledSamplingGrid(SamplingGrid):
         return self._copies["layout"]
 
     @property
-    def x(self) -> Any:  # type: ignore[override]
+    def x(self) -> Any:
         """Layout column positions ``(*gbatch, Ho, Wo)`` (far away where the grid reads nothing)."""
         return self._layout()[0]
 
     @property
-    def y(self) -> Any:  # type: ignore[override]
+    def y(self) -> Any:
         """Layout row positions ``(*gbatch, Ho, Wo)``."""
         return self._layout()[1]
 
@@ -574,12 +583,12 @@ class TiledSamplingGrid(SamplingGrid):
         """Memory held by the atlas positions, in bytes."""
         return self._atlas_grid.nbytes
 
-    def prepare(self, mode: str = "bilinear") -> "TiledSamplingGrid":
+    def prepare(self, mode: Mode = "bilinear") -> "TiledSamplingGrid":
         """Precompute the compiled kernel's plan for `mode` (see `SamplingGrid.prepare`)."""
         self._atlas_grid.prepare(mode)
         return self
 
-    def apply(self, image: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None,
+    def apply(self, image: Any, mode: Mode = "bilinear", *, kernel: Kernel = "auto", out: Any = None,
               layout: ImageLayout | None = None) -> Any:
         """`SamplingGrid.apply`: a channels-first layout image, read through its padded atlas."""
         check_image(image)
@@ -588,7 +597,7 @@ class TiledSamplingGrid(SamplingGrid):
                              f"got shape {tuple(image.shape)}")
         return self._atlas_grid.apply(self.projection.atlas(image), mode, kernel=kernel, out=out, layout=layout)
 
-    def sample_tiles(self, tiles: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None,
+    def sample_tiles(self, tiles: Any, mode: Mode = "bilinear", *, kernel: Kernel = "auto", out: Any = None,
                      channel_axis: int | None = -3) -> Any:
         """Like calling the grid on the layout image, from the tiles themselves (no layout image is assembled).
 

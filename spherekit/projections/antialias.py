@@ -16,14 +16,16 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, as_float, image_layout, is_torch, round_to_dtype
+from .._array import array_namespace, as_float, image_layout, is_floating, is_torch, round_to_dtype, work_dtype
 from .._cache import LRUCache
-from .any_to_any import check_projection, numpy_float, numpy_rotation, projection_grid
+from ..rotations import rotation_like
+from ..typing import Array, ChannelAxis, Mode, RotationLike
 from ._build import supports_separable
 from ._plan import mean_of_subsamples, resample_plan, rotation_key, zero_where
+from .any_to_any import check_projection, numpy_float, numpy_rotation, projection_grid
 from .base import Projection, RayRegion
 
-__all__ = ["antialias_factor", "resample_antialiased", "Supersampled"]
+__all__ = ["antialias_factor", "resample", "resample_antialiased", "Supersampled"]
 
 _FACTORS: "LRUCache[int]" = LRUCache(256)
 
@@ -32,15 +34,11 @@ def _rotation_for_factor(R: Any) -> np.ndarray | None:
     """`R` as float64 numpy (detached; the first of a batch)."""
     if R is None:
         return None
-    from ..rotations import check_rotation
-
-    R = check_rotation(R)
-    R = R.detach().cpu().numpy() if is_torch(R) else np.asarray(R)
-    R = np.asarray(R, dtype=np.float64)
+    R = rotation_like(R, dtype=np.float64)
     return R.reshape(-1, 3, 3)[0] if R.ndim > 2 else R
 
 
-def antialias_factor(src: Projection, dst: Projection, R: Any = None, *, max_factor: int = 8,
+def antialias_factor(src: Projection, dst: Projection, R: RotationLike = None, *, max_factor: int = 8,
                      samples: int = 64) -> int:
     """The supersampling factor `k` for `dst` pixels reading `src` (`1` = no anti-aliasing needed).
 
@@ -96,9 +94,9 @@ def _measure_factor(src: Projection, dst: Projection, Rn: np.ndarray | None, max
     return int(min(max_factor, max(1, math.floor(float(np.percentile(span, 90)) + 0.5))))
 
 
-def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = None, *, mode: str = "bilinear",
+def resample_antialiased(image: Array, src: Projection, dst: Projection, R: RotationLike = None, *, mode: Mode = "bilinear",
                          antialias: Any = "auto", max_factor: int = 8, return_valid: bool = False,
-                         channel_axis: int | None = -3) -> Any:
+                         channel_axis: ChannelAxis = -3) -> Any:
     """`spherekit.resample` with `k × k` supersampling of every destination pixel.
 
     Cost: `k = 1` samples once per output pixel; `k > 1` samples `k²` times per output
@@ -150,8 +148,7 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
         k = int(antialias)
     else:
         raise ValueError(f"antialias must be 'auto', True, False, None or an int >= 1, got {antialias!r}")
-    torch_img = is_torch(image)
-    floating = bool(image.dtype.is_floating_point) if torch_img else image.dtype.kind == "f"
+    floating = is_floating(image)
     wide = (str(image.dtype) in ("float64", "torch.float64"))
     Rn = numpy_rotation(R)
     if Rn is None and R is not None or not supports_separable(dst):
@@ -161,7 +158,7 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
     if k == 1:
         out = plan.sample(image, mode)
     else:
-        fimg = image if floating else as_float(image, _work_dtype(image))
+        fimg = image if floating else as_float(image, work_dtype(image))
         out = plan.sample_supersampled(fimg, mode)
         if not plan.all_valid:
             out = zero_where(out, plan.invalid_like(out))
@@ -170,7 +167,7 @@ def resample_antialiased(image: Any, src: Projection, dst: Projection, R: Any = 
     return (layout.outward(out), plan.valid_like(out)) if return_valid else layout.outward(out)
 
 
-def _reference(image: Any, src: Projection, dst: Projection, R: Any, mode: str, k: int,
+def _reference(image: Any, src: Projection, dst: Projection, R: Any, mode: Mode, k: int,
                floating: bool) -> tuple[Any, Any]:
     """`resample_antialiased` through full ray fields (uncached; differentiable with respect to a torch `R`).
 
@@ -178,7 +175,7 @@ def _reference(image: Any, src: Projection, dst: Projection, R: Any, mode: str, 
     """
     torch_img = is_torch(image)
     like = image if torch_img else None
-    fimg = image if floating else as_float(image, _work_dtype(image))
+    fimg = image if floating else as_float(image, work_dtype(image))
     dtype = fimg.dtype if torch_img else numpy_float(fimg.dtype)
     grid, valid = projection_grid(src, Supersampled(dst, k) if k > 1 else dst, R, like=like, dtype=dtype)
     out = grid(fimg, mode)
@@ -197,12 +194,6 @@ def _reference(image: Any, src: Projection, dst: Projection, R: Any, mode: str, 
     return out, centre
 
 
-def _work_dtype(a: Any) -> Any:
-    if is_torch(a):
-        import torch
-
-        return torch.float32
-    return np.float32
 
 
 class Supersampled(Projection):
@@ -217,11 +208,11 @@ class Supersampled(Projection):
         H, W = self.dst.size
         return (H * self.k, W * self.k)
 
-    def pixel_to_ray(self, x: Any, y: Any) -> Any:
+    def pixel_to_ray(self, x: Array, y: Array) -> Any:
         k = float(self.k)
         return self.dst.pixel_to_ray((x + 0.5) / k - 0.5, (y + 0.5) / k - 0.5)
 
-    def ray_to_pixel(self, ray: Any) -> tuple[Any, Any, Any]:
+    def ray_to_pixel(self, ray: Array) -> tuple[Any, Any, Any]:
         x, y, v = self.dst.ray_to_pixel(ray)
         k = float(self.k)
         return (x + 0.5) * k - 0.5, (y + 0.5) * k - 0.5, v
@@ -234,3 +225,37 @@ class Supersampled(Projection):
 
     def __hash__(self) -> int:
         return hash(("Supersampled", self.dst, self.k))
+
+
+def resample(image: Array, src: Projection, dst: Projection, R: RotationLike = None, *,
+             mode: Mode = "bilinear", antialias: Any = None, channel_axis: ChannelAxis = -3) -> Any:
+    """Resample `image` from projection `src` to projection `dst` (output ray `d` reads `src` at `R·d`).
+
+    The grid is cached (see `projection_grid`), so repeated calls only sample.
+
+    Args:
+        image: `(*batch, C, H, W)` in `src`'s pixel layout (numpy or torch).
+        src: projections; `image.shape[-2:]` must equal `src.size`.
+        dst: projections; `image.shape[-2:]` must equal `src.size`.
+        R: optional rotation `(3, 3)` or `(B, 3, 3)`.
+        mode: `"nearest"`, `"bilinear"` or `"bicubic"`.
+        antialias: `None` (one sample per output pixel), `"auto"` (supersample each
+            output pixel `k × k` with `k` from the ratio of pixel footprints, for targets
+            much coarser than the source; costs about `k²` times the samples) or an int `k`;
+            see `spherekit.projections.resample_antialiased`.
+        channel_axis: the layout of `image` and of the result: `-3` (default), `-1` (channels last)
+            or `None` (one channel without an axis); docs/conventions.md, "Image layout".
+
+    Returns:
+        `(*batch, C, Ho, Wo)` (or the `channel_axis` layout) with zeros where `dst` pixels have no
+        valid source ray.
+
+    Examples:
+        >>> import numpy as np
+        >>> from spherekit.projections import ERP
+        >>> img = np.random.default_rng(0).random((3, 8, 16))
+        >>> bool(np.allclose(resample(img, ERP(8, 16), ERP(8, 16)), img, atol=1e-5))
+        True
+    """
+    return resample_antialiased(image, src, dst, R, mode=mode, antialias=1 if antialias is None else antialias,
+                                channel_axis=channel_axis)

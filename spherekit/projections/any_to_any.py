@@ -6,19 +6,20 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, as_float, is_torch
-from ..rotations import check_rotation
-from ..sampling import SamplingGrid
+from .._array import array_namespace, is_torch
+from ..rotations import check_rotation, rotation_like
+from ..sampling import GridSampler
+from ..typing import Array, DType, RotationLike
 from ._build import supports_separable
 from ._plan import resample_plan
 from .base import Projection
 
-__all__ = ["projection_grid", "reference_grid", "resample", "rotated_rays", "check_projection", "numpy_rotation",
+__all__ = ["projection_grid", "reference_grid", "rotated_rays", "check_projection", "numpy_rotation",
            "numpy_float", "positions_of"]
 
 
-def projection_grid(src: Projection, dst: Projection, R: Any = None, *, like: Any = None,
-                    dtype: Any = None) -> tuple[SamplingGrid, Any]:
+def projection_grid(src: Projection, dst: Projection, R: RotationLike = None, *, like: Array = None,
+                    dtype: DType = None) -> tuple[GridSampler, Any]:
     """The sampling grid from `src` images to `dst` pixels, and `dst`'s validity mask.
 
     Output pixel ray `d` of `dst` reads `src` at the ray `R · d` (`R = I` by
@@ -56,8 +57,8 @@ def projection_grid(src: Projection, dst: Projection, R: Any = None, *, like: An
     return src.grid_from_positions(t(x), t(y)), plan.valid_like(like)
 
 
-def reference_grid(src: Projection, dst: Projection, R: Any = None, *, like: Any = None,
-                   dtype: Any = None) -> tuple[SamplingGrid, Any]:
+def reference_grid(src: Projection, dst: Projection, R: RotationLike = None, *, like: Array = None,
+                   dtype: DType = None) -> tuple[GridSampler, Any]:
     """`projection_grid` from the full ray field `R · d` of `dst`, in any array namespace, uncached.
 
     The reference the fast numpy builds are tested against; differentiable in torch (also
@@ -78,30 +79,28 @@ def check_projection(p: Any, name: str) -> None:
         raise TypeError(f"{name} must be a spherekit Projection, got {type(p).__name__}")
 
 
-def numpy_rotation(R: Any) -> np.ndarray | None:
+def numpy_rotation(R: RotationLike) -> np.ndarray | None:
     """`R` validated as float64 numpy, or None when `R` is None or a torch tensor that requires grad."""
     if R is None:
         return None
-    R = check_rotation(R)
-    if is_torch(R):
-        if R.requires_grad:
-            return None
-        R = R.detach().cpu().numpy()
-    return np.ascontiguousarray(R, dtype=np.float64)
+    if is_torch(R) and R.requires_grad:
+        check_rotation(R)
+        return None
+    return np.ascontiguousarray(rotation_like(R, dtype=np.float64))
 
 
-def numpy_float(dtype: Any) -> Any:
+def numpy_float(dtype: DType) -> Any:
     """The numpy float dtype matching a numpy or torch float dtype (float64 stays, others are float32)."""
     return np.float64 if "float64" in str(dtype) else np.float32
 
 
-def positions_of(grid: SamplingGrid) -> tuple[Any, Any]:
+def positions_of(grid: GridSampler) -> tuple[Any, Any]:
     """The position arrays a grid samples at (a tiled grid's atlas positions)."""
     inner = getattr(grid, "atlas_grid", grid)
     return inner.x, inner.y
 
 
-def rotated_rays(dst: Projection, R: Any = None, *, like: Any = None, dtype: Any = None) -> tuple[Any, Any]:
+def rotated_rays(dst: Projection, R: RotationLike = None, *, like: Array = None, dtype: DType = None) -> tuple[Any, Any]:
     """The rays `R · d` that the pixels of `dst` read, `(*B, Ho, Wo, 3)`, and `dst`'s validity `(Ho, Wo)`.
 
     `R` (`(3, 3)` or `(B, 3, 3)`, validated) is moved to the rays' array type and dtype.
@@ -110,50 +109,7 @@ def rotated_rays(dst: Projection, R: Any = None, *, like: Any = None, dtype: Any
     xp = array_namespace(rays)
     dst_valid = dst.valid_mask(like=rays)
     if R is not None:
-        R = check_rotation(R)
-        if is_torch(rays) and not is_torch(R):
-            import torch
-
-            R = torch.as_tensor(np.array(R), device=rays.device)
-        elif not is_torch(rays) and is_torch(R):
-            R = R.detach().cpu().numpy()
-        R = xp.astype(as_float(R), rays.dtype)
+        R = rotation_like(R, rays, dtype=rays.dtype)
         Rt = xp.matrix_transpose(R)
         rays = rays @ (Rt if R.ndim == 2 else Rt[..., None, :, :])
     return rays, dst_valid
-
-
-def resample(image: Any, src: Projection, dst: Projection, R: Any = None, *,
-             mode: str = "bilinear", antialias: Any = None, channel_axis: int | None = -3) -> Any:
-    """Resample `image` from projection `src` to projection `dst` (output ray `d` reads `src` at `R·d`).
-
-    The grid is cached (see `projection_grid`), so repeated calls only sample.
-
-    Args:
-        image: `(*batch, C, H, W)` in `src`'s pixel layout (numpy or torch).
-        src: projections; `image.shape[-2:]` must equal `src.size`.
-        dst: projections; `image.shape[-2:]` must equal `src.size`.
-        R: optional rotation `(3, 3)` or `(B, 3, 3)`.
-        mode: `"nearest"`, `"bilinear"` or `"bicubic"`.
-        antialias: `None` (one sample per output pixel), `"auto"` (supersample each
-            output pixel `k × k` with `k` from the ratio of pixel footprints, for targets
-            much coarser than the source; costs about `k²` times the samples) or an int `k`;
-            see `spherekit.projections.resample_antialiased`.
-        channel_axis: the layout of `image` and of the result: `-3` (default), `-1` (channels last)
-            or `None` (one channel without an axis); docs/conventions.md, "Image layout".
-
-    Returns:
-        `(*batch, C, Ho, Wo)` (or the `channel_axis` layout) with zeros where `dst` pixels have no
-        valid source ray.
-
-    Examples:
-        >>> import numpy as np
-        >>> from spherekit.projections import ERP
-        >>> img = np.random.default_rng(0).random((3, 8, 16))
-        >>> bool(np.allclose(resample(img, ERP(8, 16), ERP(8, 16)), img, atol=1e-5))
-        True
-    """
-    from .antialias import resample_antialiased
-
-    return resample_antialiased(image, src, dst, R, mode=mode, antialias=1 if antialias is None else antialias,
-                                channel_axis=channel_axis)

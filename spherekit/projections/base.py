@@ -11,11 +11,12 @@ falls in the input image and how to sample there.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
-from ..sampling import SamplingGrid
+from ..sampling import GridSampler, SamplingGrid
+from ..typing import Array, DType
 
 __all__ = ["Projection", "RayRegion", "pixel_coords"]
 
@@ -63,7 +64,7 @@ class Projection(ABC):
             (clamp within half a pixel, zero beyond).
     """
 
-    boundary: str = "planar"
+    boundary: Literal["sphere", "planar", "tiles"] = "planar"
 
     @property
     @abstractmethod
@@ -71,35 +72,37 @@ class Projection(ABC):
         """``(H, W)`` of the image this projection describes."""
 
     @abstractmethod
-    def pixel_to_ray(self, x: Any, y: Any) -> Any:
+    def pixel_to_ray(self, x: Array, y: Array) -> Any:
         """Continuous pixel coordinates (any shape) → unit rays ``(..., 3)`` in the caller's array type.
 
         Pixels that image no ray (blank layout cells) give the zero vector.
         """
 
     @abstractmethod
-    def ray_to_pixel(self, ray: Any) -> tuple[Any, Any, Any]:
+    def ray_to_pixel(self, ray: Array) -> tuple[Any, Any, Any]:
         """Rays ``(..., 3)`` → ``(x, y, valid)``; ``valid`` is False where the ray is not imaged.
 
         A zero vector stands for "no ray" (what :meth:`pixel_to_ray` returns for blank
         pixels, e.g. the empty cells of a dice cubemap) and is never valid.
         """
 
-    def pixel_rays(self, *, like: Any = None, dtype: Any = None) -> Any:
+    def pixel_rays(self, *, like: Array = None, dtype: DType = None) -> Any:
         """Rays of every pixel centre, ``(H, W, 3)``."""
         from ..coords import pixel_grid
 
         x, y = pixel_grid(*self.size, like=like, dtype=dtype)
         return self.pixel_to_ray(x, y)
 
-    def valid_mask(self, *, like: Any = None) -> Any:
+    def valid_mask(self, *, like: Array = None) -> Any:
         """``(H, W)`` bool: pixel centres that image a ray (all True unless the layout has blank areas)."""
         rays = self.pixel_rays(like=like)
         _, _, valid = self.ray_to_pixel(rays)
         return valid
 
-    def sampling_grid(self, x: Any, y: Any) -> SamplingGrid:
+    def sampling_grid(self, x: Array, y: Array) -> GridSampler:
         """A :class:`~spherekit.SamplingGrid` reading this projection's images at positions ``(x, y)``."""
+        if self.boundary == "tiles":
+            raise NotImplementedError(f"{type(self).__name__} must implement sampling_grid for its tiles")
         return SamplingGrid(x, y, self.size, boundary=self.boundary)
 
     # ------------------------------------------------------------------ fast numpy grid builds (optional)
@@ -116,7 +119,7 @@ class Projection(ABC):
         """
         return None
 
-    def positions_into(self, dst: "Projection", M: np.ndarray, dtype: Any,
+    def positions_into(self, dst: "Projection", M: np.ndarray, dtype: DType,
                        sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """A closed-form build of where `dst`'s (sub-)pixels read this projection, for special pairs.
 
@@ -125,7 +128,7 @@ class Projection(ABC):
         """
         return None
 
-    def positions_from(self, src: "Projection", M: np.ndarray, dtype: Any,
+    def positions_from(self, src: "Projection", M: np.ndarray, dtype: DType,
                        sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """`positions_into` seen from the destination: where this projection's pixels read `src`, or None."""
         return None
@@ -139,7 +142,7 @@ class Projection(ABC):
         x, y, valid = self.ray_to_pixel(np.stack([e0, e1, e2], axis=-1))
         return x, y, valid
 
-    def grid_from_positions(self, x: Any, y: Any) -> SamplingGrid:
+    def grid_from_positions(self, x: Array, y: Array) -> GridSampler:
         """The sampling grid of positions made by `grid_positions`."""
         return self.sampling_grid(x, y)
 
@@ -162,7 +165,7 @@ class Projection(ABC):
         return (type(self).__name__, tuple(items))
 
     def __eq__(self, other: object) -> bool:
-        return type(self) is type(other) and self._key() == other._key()  # type: ignore[attr-defined]
+        return type(self) is type(other) and self._key() == other._key()
 
     def __hash__(self) -> int:
         return hash(self._key())

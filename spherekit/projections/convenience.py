@@ -15,17 +15,26 @@ from __future__ import annotations
 from typing import Any, Sequence
 
 from .._array import check_size, image_layout
+from ..typing import Array, ChannelAxis, Mode, RotationLike
 from .antialias import resample_antialiased
-from .cubemap import (CUBE_LAYOUTS, Cubemap, arrange_faces, check_stack, faces_inward, faces_outward, layout_face_size,
-                      layout_faces)
+from .cubemap import (
+    CUBE_LAYOUTS,
+    Cubemap,
+    arrange_faces,
+    check_stack,
+    faces_inward,
+    faces_outward,
+    layout_face_size,
+    layout_faces,
+)
 from .erp import ERP
 from .perspective import Perspective
 
 __all__ = ["erp_to_cubemap", "cubemap_to_erp", "erp_to_perspective", "perspective_to_erp"]
 
 
-def erp_to_cubemap(image: Any, face_size: int, *, mode: str = "bilinear", antialias: Any = "auto",
-                   layout: str = "stack", channel_axis: int | None = -3) -> Any:
+def erp_to_cubemap(image: Array, face_size: int, *, mode: Mode = "bilinear", antialias: Any = "auto",
+                   layout: str = "stack", channel_axis: ChannelAxis = -3) -> Any:
     """ERP image `(..., C, H, W)` → cubemap faces `(..., 6, C, S, S)` in the order `F R B L U D`.
 
     Face `k` is the 90° view `FACE_ROTATIONS` `[k]`:
@@ -63,8 +72,8 @@ def erp_to_cubemap(image: Any, face_size: int, *, mode: str = "bilinear", antial
     return faces_outward(faces, layout, img_layout)
 
 
-def cubemap_to_erp(faces: Any, H: int, W: int, *, mode: str = "bilinear", antialias: Any = "auto",
-                   layout: str = "stack", channel_axis: int | None = -3) -> Any:
+def cubemap_to_erp(faces: Array, H: int, W: int, *, mode: Mode = "bilinear", antialias: Any = "auto",
+                   layout: str = "stack", channel_axis: ChannelAxis = -3) -> Any:
     """Cubemap faces `(..., 6, C, S, S)` (order `F R B L U D`) → ERP image `(..., C, H, W)`.
 
     Sampling near a face edge takes its neighbours from the adjacent face (no seams).
@@ -99,8 +108,8 @@ def cubemap_to_erp(faces: Any, H: int, W: int, *, mode: str = "bilinear", antial
                                                    antialias=antialias))
 
 
-def erp_to_perspective(image: Any, fov_deg: float | Sequence[float], size: int | Sequence[int], R: Any = None, *,
-                       mode: str = "bilinear", antialias: Any = "auto", channel_axis: int | None = -3) -> Any:
+def erp_to_perspective(image: Array, fov_deg: float | Sequence[float], size: int | Sequence[int], R: RotationLike = None, *,
+                       mode: Mode = "bilinear", antialias: Any = "auto", channel_axis: ChannelAxis = -3) -> Any:
     """ERP image `(..., C, H, W)` → the pinhole view `(..., C, h, w)` with rotation `R`.
 
     With `R = I` the view looks at the ERP centre (`+x`), right = `+y`, up = `+z`; it
@@ -132,9 +141,9 @@ def erp_to_perspective(image: Any, fov_deg: float | Sequence[float], size: int |
     return img_layout.outward(resample_antialiased(img, ERP(H, W), cam, mode=mode, antialias=antialias))
 
 
-def perspective_to_erp(image: Any, fov_deg: float | Sequence[float], H: int, W: int, R: Any = None, *,
-                       mode: str = "bilinear", antialias: Any = "auto", return_valid: bool = False,
-                       channel_axis: int | None = -3) -> Any:
+def perspective_to_erp(image: Array, fov_deg: float | Sequence[float], H: int, W: int, R: RotationLike = None, *,
+                       mode: Mode = "bilinear", antialias: Any = "auto", return_valid: bool = False,
+                       channel_axis: ChannelAxis = -3) -> Any:
     """A pinhole view `(..., C, h, w)` with rotation `R` → ERP image `(..., C, H, W)`, zero outside the view.
 
     Args:

@@ -43,6 +43,7 @@ import numpy as np
 
 from .._array import ImageLayout, array_namespace, check_image, image_layout
 from .._blocks import run_row_blocks
+from ..typing import Array, ChannelAxis, DType
 from ._tiles import PAD, TiledProjection
 from .base import pixel_coords
 from .erp import ERP
@@ -134,7 +135,7 @@ class Cubemap(TiledProjection):
         return X, Y, valid
 
     # ------------------------------------------------------------------ closed forms with an unrotated ERP
-    def positions_into(self, dst: Any, M: np.ndarray, dtype: Any,
+    def positions_into(self, dst: Any, M: np.ndarray, dtype: DType,
                        sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """Atlas positions read by the pixels of an unrotated ERP `dst` (cubemap → ERP), separably.
 
@@ -202,7 +203,7 @@ class Cubemap(TiledProjection):
         valid = np.ones((Ho, Wo), bool)
         return x, y, valid
 
-    def positions_from(self, src: Any, M: np.ndarray, dtype: Any,
+    def positions_from(self, src: Array, M: np.ndarray, dtype: DType,
                        sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """ERP positions read by this cubemap's faces from an unrotated ERP `src` (ERP → cubemap).
 
@@ -257,7 +258,7 @@ class Cubemap(TiledProjection):
         return f"Cubemap(face_size={self.S}, layout={self.layout!r})"
 
 
-def check_stack(faces: Any, name: str = "faces", layout: ImageLayout | None = None) -> None:
+def check_stack(faces: Array, name: str = "faces", layout: ImageLayout | None = None) -> None:
     """Check a channels-first stack of faces `(..., 6, C, S, S)`; `layout` words the shapes the caller's way."""
     check_image(faces, name)
     if faces.ndim < 4 or faces.shape[-4] != 6 or faces.shape[-1] != faces.shape[-2]:
@@ -295,7 +296,7 @@ def faces_outward(cube: Any, layout: str, img_layout: ImageLayout) -> Any:
     return img_layout.outward(cube)
 
 
-def faces_to_layout(faces: Any, layout: str, *, channel_axis: int | None = -3) -> Any:
+def faces_to_layout(faces: Array, layout: str, *, channel_axis: ChannelAxis = -3) -> Any:
     """Faces `(..., 6, C, S, S)` (order `F R B L U D`) → the cubemap in `layout`.
 
     Args:
@@ -340,7 +341,7 @@ def arrange_faces(faces: list[Any], layout: str) -> Any:
     raise ValueError(f"layout must be one of {CUBE_LAYOUTS}, got {layout!r}")
 
 
-def faces_from_layout(cube: Any, layout: str, *, channel_axis: int | None = -3) -> Any:
+def faces_from_layout(cube: Any, layout: str, *, channel_axis: ChannelAxis = -3) -> Any:
     """A cubemap in `layout` → faces `(..., 6, C, S, S)` in the order `F R B L U D`.
 
     Args:

@@ -10,6 +10,7 @@ import numpy as np
 from .._array import array_namespace, check_size
 from ..coords import erp_rays, pixel_grid, pixel_to_ray, ray_to_pixel
 from ..sampling import SamplingGrid
+from ..typing import Array, DType
 from .base import Projection, RayRegion, pixel_coords
 
 __all__ = ["ERP"]
@@ -33,18 +34,18 @@ class ERP(Projection):
     def size(self) -> tuple[int, int]:
         return (self.H, self.W)
 
-    def pixel_to_ray(self, x: Any, y: Any) -> Any:
+    def pixel_to_ray(self, x: Array, y: Array) -> Any:
         return pixel_to_ray(x, y, self.H, self.W)
 
-    def ray_to_pixel(self, ray: Any) -> tuple[Any, Any, Any]:
+    def ray_to_pixel(self, ray: Array) -> tuple[Any, Any, Any]:
         x, y = ray_to_pixel(ray, self.H, self.W)
         xp = array_namespace(x)
         return x, y, xp.ones_like(x, dtype=xp.bool)
 
-    def pixel_rays(self, *, like: Any = None, dtype: Any = None) -> Any:
+    def pixel_rays(self, *, like: Array = None, dtype: DType = None) -> Any:
         return erp_rays(self.H, self.W, like=like, dtype=dtype)
 
-    def valid_mask(self, *, like: Any = None) -> Any:
+    def valid_mask(self, *, like: Array = None) -> Any:
         """All True: every ERP pixel images a ray."""
         x, _ = pixel_grid(self.H, self.W, like=like)
         xp = array_namespace(x)
@@ -73,7 +74,7 @@ class ERP(Projection):
         y += self.H / 2 - 0.5
         return x, y, None
 
-    def grid_from_positions(self, x: Any, y: Any) -> SamplingGrid:
+    def grid_from_positions(self, x: Array, y: Array) -> SamplingGrid:
         return SamplingGrid(x, y, self.size, boundary="sphere", _canonical=True)
 
     def __repr__(self) -> str:

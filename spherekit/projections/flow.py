@@ -29,12 +29,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
-from .._array import array_namespace, as_float, check_array, check_size, is_torch
+from .._array import array_namespace, as_float, check_array, check_flow, check_size, is_torch
 from ..coords import pixel_grid
 from ..flowfields._displacement import displacement, displacement_to_flow, renormalized
-from ..rotations import check_rotation
+from ..rotations import rotation_like
+from ..typing import Array, RotationLike
 from ._tiles import TiledProjection
 from .base import Projection
 from .cubemap import Cubemap
@@ -43,12 +42,6 @@ from .perspective import Perspective
 
 __all__ = ["resample_flow", "erp_flow_to_perspective", "perspective_flow_to_erp", "erp_flow_to_tiles",
            "tiles_flow_to_erp", "erp_flow_to_cubemap", "cubemap_flow_to_erp"]
-
-
-def _check_flow(flow: Any, size: tuple[int, int], name: str = "flow") -> None:
-    check_array(flow, name, min_ndim=3)
-    if flow.shape[-3] != 2 or tuple(flow.shape[-2:]) != tuple(size):
-        raise ValueError(f"{name} must have shape (..., 2, {size[0]}, {size[1]}), got shape {tuple(flow.shape)}")
 
 
 def _check_valid(valid: Any, shape: tuple[int, ...], name: str = "valid") -> None:
@@ -72,17 +65,6 @@ def _ray_fields(flow: Any, proj: Projection) -> Any:
     return xp.concat([delta, start], axis=-3)
 
 
-def _rotation_like(R: Any, like: Any) -> Any:
-    R = check_rotation(R, batch=False)
-    if is_torch(like):
-        import torch
-
-        R = R if is_torch(R) else torch.as_tensor(np.asarray(R))
-        return R.to(device=like.device, dtype=like.dtype)
-    R = R.detach().cpu().numpy() if is_torch(R) else np.asarray(R)
-    return np.asarray(R, dtype=like.dtype)
-
-
 def _sample_and_project(fields: Any, src: Projection, dst: Projection, R: Any, src_valid: Any,
                         like: Any) -> tuple[Any, Any]:
     """Sample the fields (displacement, start ray) of ``src`` at ``dst``'s pixel rays; project into ``dst``."""
@@ -91,7 +73,7 @@ def _sample_and_project(fields: Any, src: Projection, dst: Projection, R: Any, s
     rays = dst.pixel_rays(like=like, dtype=dtype)  # (Ho, Wo, 3)
     world = rays
     if R is not None:
-        Rl = _rotation_like(R, rays)
+        Rl = rotation_like(R, rays, dtype=rays.dtype, batch=False)
         world = xp.sum(Rl * rays[..., None, :], axis=-1)
     sx, sy, v_start = src.ray_to_pixel(world)
     grid = src.sampling_grid(sx, sy)
@@ -125,7 +107,7 @@ def _prepare(flow: Any) -> tuple[Any, Any]:
     return flow, (flow if is_torch(flow) else None)
 
 
-def resample_flow(flow: Any, src: Projection, dst: Projection, R: Any = None, *, valid: Any = None) -> tuple[Any, Any]:
+def resample_flow(flow: Array, src: Projection, dst: Projection, R: RotationLike = None, *, valid: Array = None) -> tuple[Any, Any]:
     """A flow in ``src``'s pixels → the same motion in ``dst``'s pixels, with a validity mask.
 
     Args:
@@ -154,14 +136,14 @@ def resample_flow(flow: Any, src: Projection, dst: Projection, R: Any = None, *,
         if not isinstance(p, (ERP, Perspective)):
             raise TypeError(f"{n} must be an ERP or Perspective projection, got {type(p).__name__}"
                             + ("; use erp_flow_to_tiles / tiles_flow_to_erp" if isinstance(p, TiledProjection) else ""))
-    _check_flow(flow, src.size)
+    check_flow(flow, size=src.size)
     if valid is not None:
         _check_valid(valid, src.size)
     flow, like = _prepare(flow)
     return _sample_and_project(_ray_fields(flow, src), src, dst, R, valid, like)
 
 
-def erp_flow_to_perspective(flow: Any, camera: Perspective, *, valid: Any = None) -> tuple[Any, Any]:
+def erp_flow_to_perspective(flow: Array, camera: Perspective, *, valid: Array = None) -> tuple[Any, Any]:
     """ERP flow ``(..., 2, H, W)`` → flow ``(..., 2, h, w)`` in the pinhole view ``camera``, and its mask.
 
     Valid where the endpoint falls inside the view. Example: see :func:`resample_flow`.
@@ -172,7 +154,7 @@ def erp_flow_to_perspective(flow: Any, camera: Perspective, *, valid: Any = None
     return resample_flow(flow, ERP(*flow.shape[-2:]), camera, valid=valid)
 
 
-def perspective_flow_to_erp(flow: Any, camera: Perspective, H: int, W: int, *, valid: Any = None) -> tuple[Any, Any]:
+def perspective_flow_to_erp(flow: Array, camera: Perspective, H: int, W: int, *, valid: Array = None) -> tuple[Any, Any]:
     """Flow ``(..., 2, h, w)`` of the pinhole view ``camera`` → ERP flow ``(..., 2, H, W)`` and its mask.
 
     Valid at ERP pixels the view sees (and whose bilinear neighbours in the view are valid).
@@ -183,7 +165,7 @@ def perspective_flow_to_erp(flow: Any, camera: Perspective, H: int, W: int, *, v
     return resample_flow(flow, camera, ERP(H, W), valid=valid)
 
 
-def erp_flow_to_tiles(flow: Any, tiles: TiledProjection, *, valid: Any = None) -> tuple[Any, Any]:
+def erp_flow_to_tiles(flow: Array, tiles: TiledProjection, *, valid: Array = None) -> tuple[Any, Any]:
     """ERP flow ``(..., 2, H, W)`` → per-tile flows ``(..., N, 2, S, S)`` and masks ``(..., N, S, S)``.
 
     Tile ``t`` is its own pinhole camera (:meth:`TiledProjection.cameras`); its flow is valid
@@ -193,7 +175,7 @@ def erp_flow_to_tiles(flow: Any, tiles: TiledProjection, *, valid: Any = None) -
         raise TypeError(f"tiles must be a TiledProjection (Cubemap, TangentImages), got {type(tiles).__name__}")
     check_array(flow, "flow", min_ndim=3)
     src = ERP(*flow.shape[-2:])
-    _check_flow(flow, src.size)
+    check_flow(flow, size=src.size)
     if valid is not None:
         _check_valid(valid, src.size)
     flow, like = _prepare(flow)
@@ -203,7 +185,7 @@ def erp_flow_to_tiles(flow: Any, tiles: TiledProjection, *, valid: Any = None) -
     return xp.stack([r[0] for r in res], axis=-4), xp.stack([r[1] for r in res], axis=-3)
 
 
-def tiles_flow_to_erp(flows: Any, tiles: TiledProjection, H: int, W: int, *, valid: Any = None) -> tuple[Any, Any]:
+def tiles_flow_to_erp(flows: Array, tiles: TiledProjection, H: int, W: int, *, valid: Array = None) -> tuple[Any, Any]:
     """Per-tile flows ``(..., N, 2, S, S)`` → ERP flow ``(..., 2, H, W)`` and its mask ``(..., H, W)``.
 
     The endpoint ray fields of the tiles are sampled with the tiles' seamless sampler
@@ -228,7 +210,7 @@ def tiles_flow_to_erp(flows: Any, tiles: TiledProjection, H: int, W: int, *, val
     return _sample_and_project(layout, tiles, ERP(H, W), None, lvalid, like)
 
 
-def erp_flow_to_cubemap(flow: Any, face_size: int, *, valid: Any = None) -> tuple[Any, Any]:
+def erp_flow_to_cubemap(flow: Array, face_size: int, *, valid: Array = None) -> tuple[Any, Any]:
     """ERP flow ``(..., 2, H, W)`` → per-face flows ``(..., 6, 2, S, S)`` (order ``F R B L U D``) and masks.
 
     A face pixel is valid where the flow's endpoint stays on the same face.
@@ -242,7 +224,7 @@ def erp_flow_to_cubemap(flow: Any, face_size: int, *, valid: Any = None) -> tupl
     return erp_flow_to_tiles(flow, Cubemap(face_size), valid=valid)
 
 
-def cubemap_flow_to_erp(faces: Any, H: int, W: int, *, valid: Any = None) -> tuple[Any, Any]:
+def cubemap_flow_to_erp(faces: Array, H: int, W: int, *, valid: Array = None) -> tuple[Any, Any]:
     """Per-face flows ``(..., 6, 2, S, S)`` (order ``F R B L U D``) → ERP flow ``(..., 2, H, W)`` and mask."""
     check_array(faces, "faces", min_ndim=4)
     return tiles_flow_to_erp(faces, Cubemap(int(faces.shape[-1])), H, W, valid=valid)

@@ -26,8 +26,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .._array import array_namespace, as_float, check_array, check_size, is_torch
-from ..rotations import check_rotation, yaw_pitch_roll_to_matrix
+from .._array import array_namespace, as_float, check_array, check_size, const_like, is_torch
+from ..rotations import rotation_like, yaw_pitch_roll_to_matrix
+from ..typing import Array, DType, RotationLike
 from .base import Projection, RayRegion, pixel_coords
 
 __all__ = ["Perspective", "view_rotation", "CV_TO_CAMERA", "pinhole_region"]
@@ -41,22 +42,10 @@ CV_TO_CAMERA.setflags(write=False)
 BEHIND = -1.0e4  # position given to rays the camera cannot see (the planar sampler reads 0 there)
 
 
-def const_like(a: np.ndarray, like: Any) -> Any:
-    """A float64 numpy constant in ``like``'s namespace, device and dtype."""
-    if is_torch(like):
-        import torch
-
-        return torch.as_tensor(np.array(a), dtype=like.dtype, device=like.device)
-    return np.asarray(a, dtype=like.dtype)
-
-
 def _as_matrix(R: Any, name: str = "R") -> np.ndarray:
     if R is None:
         return np.eye(3)
-    R = check_rotation(R, name, batch=False)
-    if is_torch(R):
-        R = R.detach().cpu().numpy()
-    return np.array(R, dtype=np.float64)
+    return np.array(rotation_like(R, dtype=np.float64, name=name, batch=False))
 
 
 def view_rotation(yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0, *, degrees: bool = True) -> np.ndarray:
@@ -114,7 +103,7 @@ class Perspective(Projection):
     boundary = "planar"
 
     def __init__(self, size: int | Sequence[int], fov_deg: float | Sequence[float] | None = None, *,
-                 K: Any = None, R: Any = None) -> None:
+                 K: Any = None, R: RotationLike = None) -> None:
         if isinstance(size, (tuple, list)):
             if len(size) != 2:
                 raise TypeError(f"size must be an int or a pair (H, W), got {size!r}")
@@ -165,7 +154,7 @@ class Perspective(Projection):
         fx, fy = self.K[0, 0], self.K[1, 1]
         return (math.degrees(2 * math.atan(self.W / (2 * fx))), math.degrees(2 * math.atan(self.H / (2 * fy))))
 
-    def pixel_to_ray(self, x: Any, y: Any) -> Any:
+    def pixel_to_ray(self, x: Array, y: Array) -> Any:
         """Continuous pixel coordinates (any shape; beyond the image too) → unit world rays ``(..., 3)``."""
         check_array(x, "x")
         check_array(y, "y")
@@ -179,7 +168,7 @@ class Perspective(Projection):
         cam = cam / xp.sqrt(xp.sum(cam * cam, axis=-1, keepdims=True))
         return _apply(self.R, cam)
 
-    def ray_to_pixel(self, ray: Any) -> tuple[Any, Any, Any]:
+    def ray_to_pixel(self, ray: Array) -> tuple[Any, Any, Any]:
         """World rays `(..., 3)` → `(x, y, valid)`; rays behind the camera get far-away positions, invalid."""
         check_array(ray, "ray", last_dims=(3,))
         ray = as_float(ray)
@@ -211,7 +200,7 @@ class Perspective(Projection):
 
     blank_position = BEHIND
 
-    def valid_mask(self, *, like: Any = None) -> Any:
+    def valid_mask(self, *, like: Array = None) -> Any:
         """All True: every pixel of a pinhole image sees a ray."""
         from ..coords import pixel_grid
 
@@ -220,11 +209,11 @@ class Perspective(Projection):
         return xp.ones_like(x, dtype=xp.bool)
 
     # ------------------------------------------------------------------ variants and interop
-    def rotated(self, R: Any) -> "Perspective":
+    def rotated(self, R: RotationLike) -> "Perspective":
         """The same camera turned by ``R`` (world frame): its rotation becomes ``R @ self.R``."""
         return Perspective((self.H, self.W), K=self.K, R=_as_matrix(R) @ self.R)
 
-    def to_kornia(self, *, device: Any = None, dtype: Any = None) -> Any:
+    def to_kornia(self, *, device: Any = None, dtype: DType = None) -> Any:
         """This view as a ``kornia.geometry.camera.PinholeCamera`` (batch 1, zero translation).
 
         Convention: kornia's world frame is the OpenCV frame of the ``R = I`` spherekit view,
@@ -257,8 +246,8 @@ class Perspective(Projection):
         return cls((H, W), K=intr[:3, :3], R=R)
 
     def __eq__(self, other: object) -> bool:
-        return (type(self) is type(other) and self.size == other.size  # type: ignore[attr-defined]
-                and np.array_equal(self.K, other.K) and np.array_equal(self.R, other.R))  # type: ignore[attr-defined]
+        return (type(self) is type(other) and self.size == other.size
+                and np.array_equal(self.K, other.K) and np.array_equal(self.R, other.R))
 
     def __hash__(self) -> int:
         return hash((type(self).__name__, self.size, self.K.tobytes(), self.R.tobytes()))
@@ -275,7 +264,7 @@ def pinhole_region(M: np.ndarray, X: np.ndarray, Y: np.ndarray, shear: float, ro
     return RayRegion(rows, cols, None, q, u)
 
 
-def edge_tol(x: Any) -> float:
+def edge_tol(x: Array) -> float:
     """Rounding tolerance (pixels) for "on the image border": rays exactly on an edge stay valid."""
     return 1e-6 if x.dtype in (np.float64,) or str(x.dtype) == "torch.float64" else 1e-3
 

@@ -7,8 +7,8 @@ windows read through a rotation (the flow networks' cost lookups).
 """
 
 from ._rules import BOUNDARIES, MODES
-from .grid import KERNELS, SamplingGrid, has_numba, sample_erp
+from .grid import KERNELS, GridSampler, SamplingGrid, has_numba, sample_erp
 from .stack import ERPStack, canonical_positions, pad_erp, sample_erp_stack
 
-__all__ = ["SamplingGrid", "sample_erp", "has_numba", "KERNELS", "MODES", "BOUNDARIES", "ERPStack",
+__all__ = ["GridSampler", "SamplingGrid", "sample_erp", "has_numba", "KERNELS", "MODES", "BOUNDARIES", "ERPStack",
            "canonical_positions", "pad_erp", "sample_erp_stack"]

@@ -224,7 +224,7 @@ def plan(xs: np.ndarray, ys: np.ndarray, mode: int, H: int, W: int) -> tuple[np.
     ok = (r >= lo_r) & (r <= hi_r) & (q >= lo_q) & (q <= hi_q)
     fast = lo_r <= hi_r and lo_q <= hi_q
     safe = lo_r * W + lo_q if fast else 0
-    base = np.where(ok, r * W + q, safe).astype(index_dtype(H, W))
+    base: np.ndarray = np.where(ok, r * W + q, safe).astype(index_dtype(H, W))
     slow = np.flatnonzero(~ok)
     return base, fx, fy, slow, np.array(fast)
 

@@ -7,6 +7,8 @@ kernels are tested against.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ._rules import CUBIC_A
@@ -56,6 +58,9 @@ def sample(src: np.ndarray, xs: np.ndarray, ys: np.ndarray, mode: int, boundary:
         fx0, fy0 = np.floor(x), np.floor(y)
         tx, ty = x - fx0, y - fy0
         x0, y0 = fx0.astype(np.int64), fy0.astype(np.int64)
+        offs: tuple[int, ...]
+        wx: tuple[Any, ...]
+        wy: tuple[Any, ...]
         if mode == 1:
             offs = (0, 1)
             wx = (1.0 - tx, tx)

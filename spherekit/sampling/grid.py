@@ -25,16 +25,29 @@ propagate to every output that reads them.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
-from .._array import (REAL, ImageLayout, array_namespace, as_float, check_array, check_choice, check_image,
-                      check_positions, check_size, dtype_kind, image_layout, is_torch, native)
+from .._array import (
+    REAL,
+    ImageLayout,
+    array_namespace,
+    as_float,
+    check_array,
+    check_choice,
+    check_image,
+    check_positions,
+    check_size,
+    dtype_kind,
+    image_layout,
+    is_torch,
+    native,
+)
+from .._compiled import kernels, warn_numpy_fallback
+from ..typing import Array, Boundary, ChannelAxis, DType, Kernel, Mode, RotationLike
 from . import _numpy
 from ._rules import MAX_POSITION, check_boundary, check_mode
-
-from .._compiled import kernels, warn_numpy_fallback
 
 
 def _kernels():
@@ -42,7 +55,7 @@ def _kernels():
     return kernels("spherekit.sampling._numba")
 
 
-__all__ = ["SamplingGrid", "sample_erp", "has_numba", "KERNELS"]
+__all__ = ["GridSampler", "SamplingGrid", "sample_erp", "has_numba", "KERNELS"]
 
 KERNELS = ("auto", "numba", "numpy", "torch")
 
@@ -52,7 +65,78 @@ def has_numba() -> bool:
     return _kernels() is not None
 
 
-class SamplingGrid:
+class GridSampler:
+    """What every sampling grid offers: `SamplingGrid` and `spherekit.projections.TiledSamplingGrid`.
+
+    A grid reads images of size `src_size` at fixed source positions and returns images of
+    size `out_size`; calling it handles the image layout (`channel_axis`) and `out=`, and
+    `apply` samples a channels-first image. Subclasses implement `apply`, `out_size`,
+    `batch_shape`, `nbytes`, `prepare` and the position arrays `x`, `y`.
+    """
+
+    #: `(H, W)` of the images this grid reads
+    src_size: tuple[int, int]
+    #: how positions outside the source behave (`"sphere"`, `"planar"`, or `"tiles"` for tiled layouts)
+    boundary: str
+    #: source column positions `(*gbatch, Ho, Wo)`
+    x: Any
+    #: source row positions `(*gbatch, Ho, Wo)`
+    y: Any
+
+    @property
+    def out_size(self) -> tuple[int, int]:
+        """`(Ho, Wo)` of the images this grid produces."""
+        raise NotImplementedError
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """Leading batch dimensions of the grid (`()` for a single grid)."""
+        raise NotImplementedError
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the positions, in bytes."""
+        raise NotImplementedError
+
+    def prepare(self, mode: Mode = "bilinear") -> GridSampler:
+        """Precompute the compiled kernel's plan for `mode` now; returns the grid itself."""
+        raise NotImplementedError
+
+    def apply(self, image: Array, mode: Mode = "bilinear", *, kernel: Kernel = "auto", out: Any = None,
+              layout: ImageLayout | None = None) -> Any:
+        """`__call__` for a channels-first `image (*batch, C, H, W)` and `out`, without a layout conversion."""
+        raise NotImplementedError
+
+    def __call__(self, image: Array, mode: Mode = "bilinear", *, kernel: Kernel = "auto", out: Any = None,
+                 channel_axis: ChannelAxis = -3) -> Any:
+        """Sample `image (*batch, C, H, W)` → `(*batch', C, Ho, Wo)` (or the same in the layout `channel_axis` names).
+
+        Args:
+            image: numpy array or torch tensor, floating or integer.
+            mode: `"nearest"`, `"bilinear"` or `"bicubic"`.
+            kernel: `"auto"`, `"numba"`, `"numpy"` or `"torch"` (see module docs).
+            out: optional destination of the result's shape (in the `channel_axis` layout), dtype and
+                array type (and device); it is filled and returned. Reusing one buffer across calls saves
+                the allocation and first-touch page faults of a new output (up to ~10% of a large batched
+                rotation). Not with autograd.
+            channel_axis: `-3` (default) for `(..., C, H, W)` images, `-1` for channels-last
+                `(..., H, W, C)` (read in place, as fast), `None` for single-channel `(..., H, W)`;
+                results and `out` follow the same layout (docs/conventions.md, "Image layout").
+
+        Examples:
+            >>> import numpy as np, spherekit as sk
+            >>> grid = sk.SamplingGrid.from_rotation(sk.R_ORTHO, 16, 32)
+            >>> img = np.ones((3, 16, 32), dtype=np.float32); buf = np.empty_like(img)
+            >>> grid(img, out=buf) is buf, float(buf.min())
+            (True, 1.0)
+            >>> grid(np.ones((16, 32, 3)), channel_axis=-1).shape
+            (16, 32, 3)
+        """
+        img, layout = image_layout(image, channel_axis, size=self.src_size, size_of="for this grid")
+        return layout.restore(self.apply(img, mode, kernel=kernel, out=layout.out_view(out), layout=layout), out)
+
+
+class SamplingGrid(GridSampler):
     """Source positions for an output grid, reusable across images.
 
     Args:
@@ -89,7 +173,7 @@ class SamplingGrid:
     _invalid: bool | None = None
 
     def __init__(
-        self, x: Any, y: Any, src_size: tuple[int, int], *, boundary: str = "sphere", _canonical: bool = False
+        self, x: Array, y: Array, src_size: tuple[int, int], *, boundary: Boundary = "sphere", _canonical: bool = False
     ) -> None:
         check_positions(x, y, min_ndim=2)
         if not (isinstance(src_size, (tuple, list)) and len(src_size) == 2):
@@ -109,19 +193,19 @@ class SamplingGrid:
         if not is_torch(x):
             x, y = np.ascontiguousarray(x), np.ascontiguousarray(y)
         self.x, self.y = x, y
-        self._copies: dict[Any, tuple[Any, Any]] = {}
+        self._copies: dict[Any, Any] = {}
 
     # ------------------------------------------------------------------ constructors
     @classmethod
     def from_rotation(
         cls,
-        R: Any,
+        R: RotationLike,
         H: int,
         W: int,
         *,
         out_size: tuple[int, int] | None = None,
-        dtype: Any = None,
-        like: Any = None,
+        dtype: DType = None,
+        like: Array = None,
     ) -> "SamplingGrid":
         """The grid of the ERP view rotated by ``R``: output ray ``d`` reads the source at ``R·d``.
 
@@ -138,18 +222,12 @@ class SamplingGrid:
         output rays, no per-pixel matrices) in row blocks, so that peak extra memory
         stays a fraction of the grid's own size.
         """
-        from ..rotations import check_rotation
+        from ..rotations import check_rotation, rotation_like
         from ._build import rotated_positions
 
         H, W = check_size(H, W)
         Ho, Wo = (H, W) if out_size is None else check_size(*_pair(out_size, "out_size"), names=("out_size[0]", "out_size[1]"))
-        R = check_rotation(R)
-        if like is not None and is_torch(like) and not is_torch(R):
-            import torch
-
-            R = torch.as_tensor(np.array(R), device=like.device)
-        elif like is not None and not is_torch(like) and is_torch(R):
-            R = R.detach().cpu().numpy()
+        R = check_rotation(R) if like is None else rotation_like(R, like)
         xp = array_namespace(R)
         if dtype is None:
             dtype = R.dtype if is_torch(R) else np.float32
@@ -160,7 +238,7 @@ class SamplingGrid:
     @property
     def out_size(self) -> tuple[int, int]:
         """``(Ho, Wo)`` of the sampled output."""
-        return tuple(self.x.shape[-2:])  # type: ignore[return-value]
+        return int(self.x.shape[-2]), int(self.x.shape[-1])
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
@@ -178,7 +256,7 @@ class SamplingGrid:
                 f"boundary={self.boundary!r}, dtype={self.x.dtype})")
 
     # ------------------------------------------------------------------ sampling
-    def prepare(self, mode: str = "bilinear") -> "SamplingGrid":
+    def prepare(self, mode: Mode = "bilinear") -> "SamplingGrid":
         """Precompute the compiled kernel's plan for ``mode`` now (it is otherwise built on first use).
 
         Returns the grid itself, so ``grid = SamplingGrid.from_rotation(R, H, W).prepare()`` works.
@@ -196,35 +274,7 @@ class SamplingGrid:
             self._invalid = bool(xp.any(xp.isnan(self.x)))
         return self._invalid
 
-    def __call__(self, image: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None,
-                 channel_axis: int | None = -3) -> Any:
-        """Sample `image (*batch, C, H, W)` → `(*batch', C, Ho, Wo)` (or the same in the layout `channel_axis` names).
-
-        Args:
-            image: numpy array or torch tensor, floating or integer.
-            mode: `"nearest"`, `"bilinear"` or `"bicubic"`.
-            kernel: `"auto"`, `"numba"`, `"numpy"` or `"torch"` (see module docs).
-            out: optional destination of the result's shape (in the `channel_axis` layout), dtype and
-                array type (and device); it is filled and returned. Reusing one buffer across calls saves
-                the allocation and first-touch page faults of a new output (up to ~10% of a large batched
-                rotation). Not with autograd.
-            channel_axis: `-3` (default) for `(..., C, H, W)` images, `-1` for channels-last
-                `(..., H, W, C)` (read in place, as fast), `None` for single-channel `(..., H, W)`;
-                results and `out` follow the same layout (docs/conventions.md, "Image layout").
-
-        Examples:
-            >>> import numpy as np, spherekit as sk
-            >>> grid = sk.SamplingGrid.from_rotation(sk.R_ORTHO, 16, 32)
-            >>> img = np.ones((3, 16, 32), dtype=np.float32); buf = np.empty_like(img)
-            >>> grid(img, out=buf) is buf, float(buf.min())
-            (True, 1.0)
-            >>> grid(np.ones((16, 32, 3)), channel_axis=-1).shape
-            (16, 32, 3)
-        """
-        img, layout = image_layout(image, channel_axis, size=self.src_size, size_of="for this grid")
-        return layout.restore(self.apply(img, mode, kernel=kernel, out=layout.out_view(out), layout=layout), out)
-
-    def apply(self, image: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None,
+    def apply(self, image: Array, mode: Mode = "bilinear", *, kernel: Kernel = "auto", out: Any = None,
               layout: ImageLayout | None = None) -> Any:
         """`__call__` for a channels-first `image (*batch, C, H, W)` and `out`, without a layout conversion.
 
@@ -283,7 +333,7 @@ class SamplingGrid:
             if _needs_grad(image, self.x) or out.requires_grad:
                 raise ValueError("out= is not supported with autograd (image, positions or out require grad)")
 
-    def _pick_kernel(self, image: Any, kernel: str) -> str:
+    def _pick_kernel(self, image: Any, kernel: Kernel) -> Kernel:
         check_choice(kernel, "kernel", KERNELS)
         torch_img = is_torch(image)
         if kernel == "numba" and _kernels() is None:
@@ -360,6 +410,7 @@ class SamplingGrid:
         Ho, Wo = self.out_size
         res_dtype = work.dtype if work.dtype.kind == "f" else out_dtype
         dest_np = None if dest is None else (dest.numpy() if torch_img else dest)
+        out: Any
         if (dest_np is not None and dest_np.dtype == res_dtype and _stacked(dest_np[(0,) * len(bshape)], Ho, Wo)
                 is not None and not np.may_share_memory(dest_np, img)):
             out = dest_np  # written in place (channels-last views of a buffer too)
@@ -376,14 +427,16 @@ class SamplingGrid:
             work_b = work.reshape((1,) * (nb - (work.ndim - 3)) + work.shape)
             xs_b = xs.reshape((1,) * (nb - len(gb)) + xs.shape)
             ys_b = ys.reshape((1,) * (nb - len(gb)) + ys.shape)
+            wshape: tuple[int, ...] = tuple(work_b.shape[:nb])
+            gshape: tuple[int, ...] = tuple(xs_b.shape[:nb])
             for idx in np.ndindex(*bshape):
-                ii = tuple(i if s > 1 else 0 for i, s in zip(idx, work_b.shape[:nb]))
-                gi = tuple(i if s > 1 else 0 for i, s in zip(idx, xs_b.shape[:nb]))
+                ii = tuple(i if s > 1 else 0 for i, s in zip(idx, wshape))
+                gi = tuple(i if s > 1 else 0 for i, s in zip(idx, gshape))
                 gidx = gi[nb - len(gb):]
                 fn(_planes(work_b[ii], H, W), xs_b[gi], ys_b[gi], code, self._boundary, out[idx], gidx)
         if dest is not None:
             if out is not dest_np:
-                dest_np[...] = out  # float16 images, non-contiguous or overlapping destinations
+                cast(Any, dest_np)[...] = out  # float16 images, non-contiguous or overlapping destinations
             return dest
         if out.dtype != out_dtype:
             out = out.astype(out_dtype)
@@ -498,8 +551,8 @@ def _canonical_sphere(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
     return x, y
 
 
-def sample_erp(image: Any, x: Any, y: Any, mode: str = "bilinear", *, kernel: str = "auto",
-               channel_axis: int | None = -3) -> Any:
+def sample_erp(image: Array, x: Array, y: Array, mode: Mode = "bilinear", *, kernel: Kernel = "auto",
+               channel_axis: ChannelAxis = -3) -> Any:
     """Sample an ERP image at continuous pixel positions, seamless and pole-aware.
 
     Args:

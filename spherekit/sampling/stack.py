@@ -30,6 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._cache import LRUCache
+from ..typing import Array, RotationLike
 
 __all__ = ["ERPStack", "canonical_positions", "pad_erp", "sample_erp_stack"]
 
@@ -80,7 +81,7 @@ def _pad_map(H: int, W: int, pads: tuple[int, int, int, int], device: Any) -> tu
     return (row[:, None] * W + col).reshape(-1), sign
 
 
-def pad_erp(maps: Any, pad: int | tuple[int, int, int, int], *, vector: bool = False) -> Any:
+def pad_erp(maps: Array, pad: int | tuple[int, int, int, int], *, vector: bool = False) -> Any:
     """Pad ERP maps across the seam and the poles.
 
     Args:
@@ -142,7 +143,7 @@ def _pad_by_slices(maps: Any, pads: tuple[int, int, int, int], vector: bool) -> 
     return out
 
 
-def canonical_positions(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
+def canonical_positions(x: Array, y: Array, H: int, W: int) -> tuple[Any, Any]:
     """Fold positions beyond a pole across it and wrap the columns: `x ∈ [0, W]`, `y ∈ [-0.5, H - 0.5]`.
 
     The same point of the sphere (the same ray): a row beyond the north pole becomes
@@ -186,7 +187,7 @@ class ERPStack:
         tensor([[[3.5000, 3.5000]]])
     """
 
-    def __init__(self, maps: Any, *, pad: int = 1) -> None:
+    def __init__(self, maps: Array, *, pad: int = 1) -> None:
         _check_maps(maps, ndim=4)
         if not maps.is_floating_point():
             raise TypeError(f"maps must be a floating tensor, got dtype {maps.dtype}")
@@ -250,7 +251,7 @@ class ERPStack:
         return out.reshape(N, self.channels, *gx.shape[1:])
 
     # ------------------------------------------------------------------ sampling
-    def sample(self, x: Any, y: Any, *, plane: Any = None) -> Any:
+    def sample(self, x: Array, y: Array, *, plane: Any = None) -> Any:
         """Bilinear samples at continuous pixel positions (pixel centres at integers).
 
         Args:
@@ -309,7 +310,7 @@ class ERPStack:
         bottom = v[..., 2] + fx * (v[..., 3] - v[..., 2])
         return top + fy * (bottom - top)
 
-    def sample_windows(self, cx: Any, cy: Any, radius: int, *, R: Any = None) -> Any:
+    def sample_windows(self, cx: Any, cy: Any, radius: int, *, R: RotationLike = None) -> Any:
         """Bilinear samples of a `(2r+1) x (2r+1)` window of integer offsets around one centre per plane.
 
         Args:
@@ -429,7 +430,7 @@ def _build_window_constants(R: np.ndarray, stack: ERPStack, d: Any) -> _WindowCo
                             float(y0[1] - y0[0]) * sy, float(y0[0]) * sy + by)
 
 
-def sample_erp_stack(maps: Any, x: Any, y: Any, *, plane: Any = None) -> Any:
+def sample_erp_stack(maps: Array, x: Array, y: Array, *, plane: Any = None) -> Any:
     """Sample a stack of ERP maps `(N, C, H, W)` bilinearly, seamlessly, once (see `ERPStack.sample`).
 
     Examples:

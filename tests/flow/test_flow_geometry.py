@@ -22,10 +22,10 @@ from spherekit.flow import (
     OfficialPriorGeometry,
     OfficialRAFTGeometry,
     SphericalGeometry,
+    layers,
     resolve_geometry,
     resolve_view,
 )
-from spherekit.flow import layers
 from spherekit.flow.layers import ERPConv2d
 from spherekit.flow.model import coords_grid
 from spherekit.flow.official_geometry import official_rotation

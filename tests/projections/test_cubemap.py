@@ -2,15 +2,22 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 import spherekit as sk
 from spherekit import strategies as sks
-from spherekit.projections.cubemap import (CUBE_FACES, CUBE_LAYOUTS, FACE_ROTATIONS, Cubemap, faces_from_layout,
-                                           faces_to_layout)
 from spherekit.projections._tiles import PAD
+from spherekit.projections.cubemap import (
+    CUBE_FACES,
+    CUBE_LAYOUTS,
+    FACE_ROTATIONS,
+    Cubemap,
+    faces_from_layout,
+    faces_to_layout,
+)
 from spherekit.projections.perspective import Perspective
-from spherekit.sampling import SamplingGrid
+from spherekit.sampling import GridSampler, SamplingGrid
 
 from ..conftest import devices
 
@@ -225,12 +232,12 @@ def test_equality_and_errors():
 
 
 def test_batched_rotations_and_grid_interface():
-    """One rotation per sample (B, 3, 3), cubemap as source and as destination; the grid is a SamplingGrid."""
+    """One rotation per sample (B, 3, 3), cubemap as source and as destination; the grid is a GridSampler."""
     cube = Cubemap(6, "dice")
     Rs = sk.random_rotation(3, seed=7)
     img = np.random.default_rng(3).random((3, 2, 18, 24))
     grid, valid = sk.projection_grid(cube, sk.ERP(8, 16), Rs)
-    assert isinstance(grid, SamplingGrid) and grid.batch_shape == (3,) and grid.out_size == (8, 16)
+    assert isinstance(grid, GridSampler) and grid.batch_shape == (3,) and grid.out_size == (8, 16)
     assert valid.shape == (3, 8, 16) and bool(valid.all())
     out = sk.resample(img, cube, sk.ERP(8, 16), Rs)
     for b in range(3):
@@ -264,3 +271,51 @@ def test_cubemap_to_itself_is_identity(layout, mode):
     faces, turned_faces = cube.to_tiles(img), cube.to_tiles(turned)
     for k in range(4):
         np.testing.assert_allclose(turned_faces[..., k, :, :, :], faces[..., (k + 1) % 4, :, :, :], atol=2e-6)
+
+
+# ---------------------------------------------------------------- TiledSamplingGrid honours the GridSampler contract
+def _tiled_case():
+    cube = Cubemap(4, "dice")
+    grid = sk.projection_grid(cube, sk.ERP(8, 16), sk.random_rotation(seed=2))[0]
+    img = np.random.default_rng(5).random((2, 3) + cube.size)
+    return cube, grid, img
+
+
+@pytest.mark.parametrize("mode", ["nearest", "bilinear", "bicubic"])
+def test_tiled_grid_out_is_written_in_place_with_the_same_result(mode):
+    _, grid, img = _tiled_case()
+    want = grid(img, mode)
+    buf = np.full_like(want, np.nan)
+    assert grid(img, mode, out=buf) is buf
+    np.testing.assert_array_equal(buf, want)
+    last = np.full(want.shape[:-3] + want.shape[-2:] + want.shape[-3:-2], np.nan)
+    assert grid(np.moveaxis(img, -3, -1), mode, out=last, channel_axis=-1) is last
+    np.testing.assert_allclose(np.moveaxis(last, -1, -3), want, rtol=0, atol=1e-12)
+
+
+def test_tiled_grid_out_checks_match_sampling_grid():
+    cube, grid, img = _tiled_case()
+    plain = SamplingGrid(np.zeros((8, 16)), np.zeros((8, 16)), cube.size, boundary="planar")
+    shape = grid(img).shape
+    bad_shape = np.empty(shape[:-1] + (shape[-1] - 1,))
+    bad_dtype = np.empty(shape, np.float32)
+    frozen = np.empty(shape)
+    frozen.setflags(write=False)
+    for g in (grid, plain):
+        with pytest.raises(ValueError, match=r"out must have shape \(2, 3, 8, 16\), got \(2, 3, 8, 15\)"):
+            g(img, out=bad_shape)
+        with pytest.raises(TypeError, match="out must have the image's dtype float64, got float32"):
+            g(img, out=bad_dtype)
+        with pytest.raises(ValueError, match="out must be writable, got a read-only array"):
+            g(img, out=frozen)
+        with pytest.raises(TypeError, match="out must be a numpy array or a torch tensor, got list"):
+            g(img, out=[[0.0]])
+
+
+def test_tiled_grid_keeps_its_channel_axis_layouts():
+    _, grid, img = _tiled_case()
+    want = grid(img)
+    np.testing.assert_allclose(grid(np.moveaxis(img, -3, -1), channel_axis=-1), np.moveaxis(want, -3, -1), atol=1e-12)
+    np.testing.assert_allclose(grid(img[:, 0], channel_axis=None), want[:, 0], atol=1e-12)
+    assert isinstance(grid, GridSampler) and not isinstance(grid, SamplingGrid)
+    assert grid.src_size == (12, 16) and grid.boundary == "tiles"

@@ -9,12 +9,20 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import spherekit as sk
 from spherekit import strategies as sks
-from spherekit.projections import (ERP, Cubemap, Perspective, TangentImages, cubemap_to_erp, erp_to_cubemap,
-                                   resample_antialiased)
+from spherekit.projections import (
+    ERP,
+    Cubemap,
+    Perspective,
+    TangentImages,
+    cubemap_to_erp,
+    erp_to_cubemap,
+    resample_antialiased,
+)
 from spherekit.projections.any_to_any import reference_grid
 
 POLY = sks.SphericalPolynomial(

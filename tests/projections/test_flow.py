@@ -8,8 +8,15 @@ import spherekit as sk
 from spherekit import strategies as sks
 from spherekit.projections import ERP
 from spherekit.projections.cubemap import Cubemap
-from spherekit.projections.flow import (cubemap_flow_to_erp, erp_flow_to_cubemap, erp_flow_to_perspective,
-                                        erp_flow_to_tiles, perspective_flow_to_erp, resample_flow, tiles_flow_to_erp)
+from spherekit.projections.flow import (
+    cubemap_flow_to_erp,
+    erp_flow_to_cubemap,
+    erp_flow_to_perspective,
+    erp_flow_to_tiles,
+    perspective_flow_to_erp,
+    resample_flow,
+    tiles_flow_to_erp,
+)
 from spherekit.projections.perspective import Perspective, view_rotation
 from spherekit.projections.tangent import TangentImages
 

@@ -4,12 +4,18 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 import spherekit as sk
 from spherekit import strategies as sks
-from spherekit.projections.tangent import (TangentImages, coverage_fov_deg, fibonacci_centers, icosahedron_centers,
-                                           tangent_rotation)
+from spherekit.projections.tangent import (
+    TangentImages,
+    coverage_fov_deg,
+    fibonacci_centers,
+    icosahedron_centers,
+    tangent_rotation,
+)
 
 
 def test_icosahedron_centers():
