@@ -35,8 +35,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _timing import interleaved_ms, load_note, report_checks, table  # noqa: E402
 
 import spherekit as sk  # noqa: E402
-from spherekit.projections import (ERP, Perspective, antialias_factor, cubemap_to_erp, erp_to_cubemap,  # noqa: E402
-                                   erp_to_perspective, view_rotation)
+from spherekit.projections import (  # noqa: E402
+    ERP,
+    Perspective,
+    antialias_factor,
+    cubemap_to_erp,
+    erp_to_cubemap,
+    erp_to_perspective,
+    view_rotation,
+)
 
 
 def clear_py360convert() -> None:

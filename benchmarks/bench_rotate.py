@@ -9,7 +9,8 @@ kernel spherekit picks, numba when it imports) against ``cv2.remap`` of the same
 with channels-first images and with channels-last ones (``channel_axis=-1``, which must not be
 slower): spherekit and OpenCV interleaved (each repeat runs every method once;
 medians are compared), the torch peers interleaved among themselves right after
-(their OpenMP threads keep spinning after a call and would slow whatever runs next). Missing peers are skipped with a note. Prints a table of medians,
+(their OpenMP threads keep spinning after a call and would slow whatever runs next).
+Missing peers are skipped with a note. Prints a table of medians,
 the ratios against the targets and which hold (exit status 1 if one misses).
 ``--device cuda`` adds the same rotation on CUDA tensors (skipped when no GPU).
 """
@@ -228,9 +229,10 @@ def main(argv: list[str] | None = None) -> int:
                 singles = [sk.SamplingGrid.from_rotation(Rs[k], H, W).prepare() for k in range(B)]
                 img = rng.random((B, 3, H, W), dtype=np.float32)
                 buf, buf1 = np.empty_like(img), np.empty_like(img[0])
-                ms = interleaved_ms({"b": lambda: gb(img), "1": lambda: [g(im) for g, im in zip(singles, img)],
+                ms = interleaved_ms({"b": lambda: gb(img), "1": lambda: [g(im) for g, im in zip(singles, img, strict=False)],
                                      "b out": lambda: gb(img, out=buf),
-                                     "1 out": lambda: [g(im, out=buf1) for g, im in zip(singles, img)]}, rep, per=B)
+                                     "1 out": lambda: [g(im, out=buf1) for g, im in zip(singles, img, strict=True)]},
+                      rep, per=B)
                 rows.append((size, B, "float32", "spherekit, one R per sample (per image)", _fmt(ms["b"])))
                 rows.append((size, 1, "float32", "spherekit, the same rotations one at a time", _fmt(ms["1"])))
                 rows.append((size, B, "float32", "  same two with out= buffers (no page faults)",

@@ -240,7 +240,7 @@ def check_array(x: Any, name: str, *, min_ndim: int = 0, last_dims: tuple[int | 
         )
     if last_dims:
         tail = shape[len(shape) - len(last_dims):]
-        if any(d is not None and d != t for d, t in zip(last_dims, tail)):
+        if any(d is not None and d != t for d, t in zip(last_dims, tail, strict=False)):
             raise ValueError(f"{name} must have shape (..., {_fmt(last_dims)[1:-1]}), got shape {shape}")
     if finite and dtype_kind(x) == "f":
         xp = array_namespace(x)

@@ -20,7 +20,7 @@ __all__ = ["LRUCache", "clear_caches", "nbytes_of"]
 
 V = TypeVar("V")
 
-_REGISTRY: "weakref.WeakSet[LRUCache[Any]]" = weakref.WeakSet()
+_REGISTRY: weakref.WeakSet[LRUCache[Any]] = weakref.WeakSet()
 
 
 class LRUCache(Generic[V]):

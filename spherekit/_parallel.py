@@ -23,7 +23,8 @@ from __future__ import annotations
 import os
 import sys
 import types
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 __all__ = ["parallel_allowed", "twin_kernels"]
 

@@ -210,12 +210,14 @@ def matrix_to_quaternion(R: RotationLike, *, scalar_first: bool = True) -> Any:
     m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
     tr = m00 + m11 + m22
     # four candidate (unnormalised) quaternions, each exact up to scale; pick the best-conditioned
+    d21, d02, d10 = R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]
+    s01, s02, s12 = R[..., 0, 1] + R[..., 1, 0], R[..., 0, 2] + R[..., 2, 0], R[..., 1, 2] + R[..., 2, 1]
     cands = xp.stack(
         [
-            xp.stack([1 + tr, R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1),
-            xp.stack([R[..., 2, 1] - R[..., 1, 2], 1 + m00 - m11 - m22, R[..., 0, 1] + R[..., 1, 0], R[..., 0, 2] + R[..., 2, 0]], axis=-1),
-            xp.stack([R[..., 0, 2] - R[..., 2, 0], R[..., 0, 1] + R[..., 1, 0], 1 - m00 + m11 - m22, R[..., 1, 2] + R[..., 2, 1]], axis=-1),
-            xp.stack([R[..., 1, 0] - R[..., 0, 1], R[..., 0, 2] + R[..., 2, 0], R[..., 1, 2] + R[..., 2, 1], 1 - m00 - m11 + m22], axis=-1),
+            xp.stack([1 + tr, d21, d02, d10], axis=-1),
+            xp.stack([d21, 1 + m00 - m11 - m22, s01, s02], axis=-1),
+            xp.stack([d02, s01, 1 - m00 + m11 - m22, s12], axis=-1),
+            xp.stack([d10, s02, s12, 1 - m00 - m11 + m22], axis=-1),
         ],
         axis=-2,
     )  # (..., 4 candidates, 4)

@@ -12,7 +12,7 @@ Examples:
 
 from __future__ import annotations
 
-from typing import Any, Literal, TypeAlias, Union
+from typing import Any, Literal, TypeAlias
 
 __all__ = ["Array", "ArrayLike", "RotationLike", "DType", "Mode", "Boundary", "Kernel", "ChannelAxis",
            "CubeLayout", "Endpoint"]
@@ -33,7 +33,7 @@ Boundary: TypeAlias = Literal["sphere", "planar"]
 #: the sampling implementation (`"auto"` picks the fastest correct one)
 Kernel: TypeAlias = Literal["auto", "numba", "numpy", "torch"]
 #: image layout: `-3` channels first `(..., C, H, W)`, `-1` channels last, `None` one channel `(..., H, W)`
-ChannelAxis: TypeAlias = Union[Literal[-3, -1], None]
+ChannelAxis: TypeAlias = Literal[-3, -1] | None
 #: cubemap layouts (see `spherekit.projections.CUBE_LAYOUTS`)
 CubeLayout: TypeAlias = Literal["horizon", "dice", "stack", "list", "dict"]
 #: how SEPE places flow endpoints beyond a pole (see `spherekit.metrics.ENDPOINTS`)

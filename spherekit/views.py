@@ -23,7 +23,7 @@ __all__ = ["rotate_erp", "orthogonal_view", "primitive_view", "rotation_grid", "
 
 _R_PRIM = np.ascontiguousarray(R_ORTHO.T)
 #: grids of the orthogonal and primitive views, per size and dtype (with their kernel plans)
-_CACHE: "LRUCache[SamplingGrid]" = LRUCache(16, max_bytes=256 << 20)
+_CACHE: LRUCache[SamplingGrid] = LRUCache(16, max_bytes=256 << 20)
 
 
 def check_out_size(out_size: Any, name: str = "out_size") -> tuple[int, int] | None:

@@ -299,7 +299,7 @@ def _with_panels(images: np.ndarray, panels: list[np.ndarray]) -> np.ndarray:
     pw = max(p.shape[2] for p in panels)
     out = np.full((flat.shape[0], 3, max(H, ph), W + gap + pw), 255, np.uint8)
     out[:, :, :H, :W] = flat
-    for o, p in zip(out, panels):
+    for o, p in zip(out, panels, strict=False):
         o[:, :p.shape[1], W + gap:W + gap + p.shape[2]] = p
     return out.reshape(images.shape[:-3] + out.shape[1:])
 
@@ -539,7 +539,7 @@ def plot_error_vs_latitude(pred: Array, gt: Array, path: str | os.PathLike[str] 
     metrics: list[Literal["epe", "angular"]] = ["epe", "angular"] if metric == "both" else [metric]
     names = {"epe": "EPE (px)", "angular": "angular error (deg)"}
     axes = [ax, ax.twinx()] if metric == "both" else [ax]
-    for i, (m, a) in enumerate(zip(metrics, axes)):
+    for i, (m, a) in enumerate(zip(metrics, axes, strict=False)):
         values, edges = error_by_latitude(pred, gt, bins=bins, metric=m, valid=valid)
         centers = (edges[:-1] + edges[1:]) / 2
         a.plot(centers, values, marker="o", ms=3, color=f"C{i}", ls="-" if i == 0 else "--",

@@ -730,11 +730,11 @@ def test_concurrent_conversions_and_uncached_buffers(monkeypatch):
     rng = np.random.default_rng(6)
     flows = [rng.normal(0, 3.0, (2, 64, 128)).astype(np.float32) for _ in range(6)]
     Rs = sk.random_rotation(6, seed=4)
-    want = [convert_flow(f, R) for f, R in zip(flows, Rs)]
+    want = [convert_flow(f, R) for f, R in zip(flows, Rs, strict=False)]
     with ThreadPoolExecutor(3) as pool:
         for _ in range(3):
             got = list(pool.map(convert_flow, flows, Rs))
-            for g, w in zip(got, want):
+            for g, w in zip(got, want, strict=False):
                 np.testing.assert_array_equal(g, w)
     monkeypatch.setattr(conv, "_SCRATCH_MAX_BYTES", 0)          # too large to keep: fresh buffers every call
     np.testing.assert_array_equal(convert_flow(flows[0], Rs[0]), want[0])

@@ -63,7 +63,7 @@ def from_layout(a, ca):
 def assert_same(got, want):
     if isinstance(want, list):
         assert isinstance(got, list) and len(got) == len(want)
-        for g, w in zip(got, want):
+        for g, w in zip(got, want, strict=False):
             assert_same(g, w)
         return
     if isinstance(want, dict):

@@ -79,7 +79,7 @@ def test_low_precision_tensors_are_computed_in_float32(dtype_name, tmp_path):
         (lambda a: sk.erp_to_cubemap(a, 8), img),
         (lambda a: sk.erp_to_perspective(a, fov_deg=90, size=8), img),
     ]
-    for fn, x in cases:
+    for fn, _ in cases:
         out = fn(lo)
         assert out.dtype == dt
         ref = fn(lo.float())  # the same computation from the float32 values of the low-precision input
@@ -119,7 +119,7 @@ def test_complex_positions_and_angles_are_type_errors():
         (lambda: sk.rotate_erp(img + 0j, sk.R_ORTHO), "image must be a real"),
         (lambda: sk.quaternion_to_matrix(np.array([1, 0, 0, 0j])), "q must be a real"),
         (lambda: sk.pixel_to_ray(np.array([1j]), np.array([1.0]), H, W), "x must be a real"),
-        (lambda: sk.epe(np.zeros((2, 2, 2), complex), np.zeros((2, 2, 2))), "pred must be a floating array"),
+        (lambda: sk.epe(np.zeros((2, 2, 2), complex), np.zeros((2, 2, 2))), "pred must be a real floating or integer array"),
         (lambda: sk.rotate_erp(img.astype(object), sk.R_ORTHO), "got dtype object"),
         (lambda: sk.sample_erp(img, x.astype(str), y), "x must be a real floating or integer array, got dtype <U"),
         (lambda: sk.rotate_erp(img > 0.5, sk.R_ORTHO), "got dtype bool"),

@@ -701,7 +701,7 @@ def test_cached_regions_are_keyed_by_size_and_region_fields(monkeypatch):
             if not kw.get("area_weighted"):
                 assert abs(r[region]["epe"] - e[:, m].mean()) < 1e-12
         warm.append(r)
-    for v, r in zip(variants, warm):  # each one again from a cold cache: the same numbers
+    for v, r in zip(variants, warm, strict=False):  # each one again from a cold cache: the same numbers
         acc_mod._STATIC.clear()
         kw = dict(v)
         H, W = kw.pop("H"), kw.pop("W")

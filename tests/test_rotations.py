@@ -60,7 +60,8 @@ def test_quaternion_round_trip_and_scipy_order(R):
 def test_euler_matches_scipy(axes, frame):
     angles = np.array([0.3, -1.1, 2.0])
     seq = axes if frame == "extrinsic" else axes.upper()
-    np.testing.assert_allclose(sk.euler_to_matrix(angles, axes, frame=frame), Rotation.from_euler(seq, angles).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(sk.euler_to_matrix(angles, axes, frame=frame), Rotation.from_euler(seq, angles).as_matrix(),
+                               atol=1e-12)
     np.testing.assert_allclose(sk.euler_to_matrix(np.degrees(angles), axes, frame=frame, degrees=True),
                                Rotation.from_euler(seq, angles).as_matrix(), atol=1e-12)
 

@@ -166,7 +166,8 @@ def test_torch_gradients_wrt_image_and_positions(device):
     x.data = torch.floor(x.data) + 0.3
     y.data = torch.floor(y.data) + 0.6
     for mode in ("bilinear", "bicubic"):
-        assert torch.autograd.gradcheck(lambda a, b, c: sample_erp(a, b, c, mode), (img, x, y), eps=1e-6, atol=1e-5)
+        assert torch.autograd.gradcheck(lambda a, b, c, mode=mode: sample_erp(a, b, c, mode), (img, x, y), eps=1e-6,
+                                        atol=1e-5)
 
 
 @pytest.mark.parametrize("device", devices())

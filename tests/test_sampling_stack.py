@@ -10,12 +10,12 @@ from hypothesis import strategies as st
 import spherekit as sk
 from spherekit import strategies as sks
 from spherekit.coords import pixel_to_ray, ray_to_pixel
+from spherekit.sampling import ERPStack, canonical_positions, pad_erp, sample_erp_stack
 
 from .conftest import devices
 
 torch = pytest.importorskip("torch")
 
-from spherekit.sampling import ERPStack, canonical_positions, pad_erp, sample_erp_stack
 
 
 def _reference(maps: torch.Tensor, x: torch.Tensor, y: torch.Tensor) -> np.ndarray:

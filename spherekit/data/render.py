@@ -40,7 +40,7 @@ __all__ = ["camera_flow", "render_pair", "render_view"]
 _CHUNK = 1 << 16
 
 
-_RAYS: "LRUCache[np.ndarray]" = LRUCache(8)
+_RAYS: LRUCache[np.ndarray] = LRUCache(8)
 
 
 def _render_numba() -> Any:

@@ -39,7 +39,7 @@ from .._tables import column_table, row_table
 from ..typing import Mode
 from ._common import SERIAL_PIXELS, TWO_PI, axis
 
-_TABLES: "LRUCache[tuple[Any, ...]]" = LRUCache(8)
+_TABLES: LRUCache[tuple[Any, ...]] = LRUCache(8)
 
 __all__ = ["SERIAL_PIXELS", "displacement", "displacement_to_flow", "fast_path", "renormalized", "start_rays"]
 

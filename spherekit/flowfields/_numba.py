@@ -208,7 +208,8 @@ def _build() -> dict[str, dict[str, object]]:
         ns_ = dict(globals(), NS=ns, NC=nc, NA=na)
         ns_["_sin_cos_"] = njit(inline="always", error_model="numpy")(
             types.FunctionType(_sin_cos.__code__, ns_, f"_sin_cos_{tag}"))
-        ns_["_atan2_"] = njit(inline="always", error_model="numpy")(types.FunctionType(_atan2.__code__, ns_, f"_atan2_{tag}"))
+        ns_["_atan2_"] = njit(inline="always", error_model="numpy")(
+            types.FunctionType(_atan2.__code__, ns_, f"_atan2_{tag}"))
         opts = {"error_model": "numpy", "boundscheck": False, "fastmath": {"contract"}}
         kernels[tag] = {
             "displacement": twin_kernels(_displacement_body, ns_, tag + "_", **opts),

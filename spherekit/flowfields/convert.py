@@ -15,8 +15,9 @@ by ``R`` the same motion is the rotation ``Rᵀ Q R``.
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -34,9 +35,9 @@ __all__ = ["convert_flow", "flow_to_orthogonal", "flow_to_primitive", "rotation_
 
 _R_PRIM = np.ascontiguousarray(R_ORTHO.T)
 #: sampling grids kept for conversions (positions + numba plan: about 42 MB each at 1024×2048 float32)
-_GRIDS: "LRUCache[SamplingGrid]" = LRUCache(4)
+_GRIDS: LRUCache[SamplingGrid] = LRUCache(4)
 #: the interpolated start rays of those grids, per mode, array type and device (12 bytes per pixel in float32)
-_STARTS: "LRUCache[Any]" = LRUCache(8)
+_STARTS: LRUCache[Any] = LRUCache(8)
 #: the two displacement buffers of the last numpy conversion are kept when they are at most this large
 _SCRATCH_MAX_BYTES = 1 << 26
 _SCRATCH_LOCK = threading.Lock()

@@ -85,7 +85,8 @@ def endpoint_rays(flow: Array) -> Any:
         >>> import numpy as np
         >>> rays = endpoint_rays(np.zeros((2, 4, 8)))
         >>> np.round(rays[:, 1, 3], 6).tolist() == np.round(np.asarray(
-        ...     [np.cos(np.pi / 8) * np.cos(-np.pi / 8), np.cos(np.pi / 8) * np.sin(-np.pi / 8), np.sin(np.pi / 8)]), 6).tolist()
+        ...     [np.cos(np.pi / 8) * np.cos(-np.pi / 8), np.cos(np.pi / 8) * np.sin(-np.pi / 8),
+        ...      np.sin(np.pi / 8)]), 6).tolist()
         True
     """
     flow = check_flow(flow)

@@ -10,7 +10,8 @@ grid's per-device copies.
 
 from __future__ import annotations
 
-from typing import Any, Hashable, NamedTuple, cast
+from collections.abc import Hashable
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 
@@ -24,7 +25,7 @@ __all__ = ["PLAN_CACHE", "Band", "ResamplePlan", "resample_plan", "rotation_key"
            "positions_and_valid", "zero_where", "mean_of_subsamples"]
 
 #: The cache of resampling plans and projection grids (bounded in bytes; `spherekit.clear_caches()` empties it).
-PLAN_CACHE: "LRUCache[Any]" = LRUCache(max_bytes=512 << 20)
+PLAN_CACHE: LRUCache[Any] = LRUCache(max_bytes=512 << 20)
 
 
 class Band(NamedTuple):

@@ -48,7 +48,7 @@ __all__ = ["TiledProjection", "TiledSamplingGrid"]
 
 PAD = 2
 _CHUNK = 1 << 22  # entries of the rays × tiles dot matrix computed at once
-_PAD_MAPS: "LRUCache[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]" = LRUCache(8)  # shared by equal projections
+_PAD_MAPS: LRUCache[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = LRUCache(8)  # shared by equal projections
 
 
 def _take(table: Any, idx: Any) -> Any:
@@ -255,7 +255,7 @@ class TiledProjection(Projection):
             return torch.as_tensor(mask, device=like.device)
         return mask
 
-    def sampling_grid(self, x: Any, y: Any) -> "TiledSamplingGrid":
+    def sampling_grid(self, x: Any, y: Any) -> TiledSamplingGrid:
         """A seamless :class:`TiledSamplingGrid` reading this projection's images at layout positions ``(x, y)``."""
         return TiledSamplingGrid(self, x, y)
 
@@ -288,7 +288,7 @@ class TiledProjection(Projection):
         Y = xp.where(valid, ly + PAD + xp.astype(tile, ly.dtype) * P, far)
         return X, Y
 
-    def grid_from_positions(self, x: Any, y: Any) -> "TiledSamplingGrid":
+    def grid_from_positions(self, x: Any, y: Any) -> TiledSamplingGrid:
         """The grid of atlas positions made by `grid_positions`."""
         return TiledSamplingGrid.from_atlas(self, x, y)
 
@@ -524,7 +524,7 @@ class TiledSamplingGrid(GridSampler):
         self._setup(projection, X, Y)
 
     @classmethod
-    def from_atlas(cls, projection: TiledProjection, X: Any, Y: Any) -> "TiledSamplingGrid":
+    def from_atlas(cls, projection: TiledProjection, X: Any, Y: Any) -> TiledSamplingGrid:
         """The grid reading `projection`'s atlas at positions `(X, Y)` (see `TiledProjection.atlas`)."""
         check_positions(X, Y, min_ndim=2)
         grid = cls.__new__(cls)
@@ -583,7 +583,7 @@ class TiledSamplingGrid(GridSampler):
         """Memory held by the atlas positions, in bytes."""
         return self._atlas_grid.nbytes
 
-    def prepare(self, mode: Mode = "bilinear") -> "TiledSamplingGrid":
+    def prepare(self, mode: Mode = "bilinear") -> TiledSamplingGrid:
         """Precompute the compiled kernel's plan for `mode` (see `SamplingGrid.prepare`)."""
         self._atlas_grid.prepare(mode)
         return self

@@ -27,7 +27,7 @@ from .base import Projection, RayRegion
 
 __all__ = ["antialias_factor", "resample", "resample_antialiased", "Supersampled"]
 
-_FACTORS: "LRUCache[int]" = LRUCache(256)
+_FACTORS: LRUCache[int] = LRUCache(256)
 
 
 def _rotation_for_factor(R: Any) -> np.ndarray | None:

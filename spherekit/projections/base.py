@@ -119,7 +119,7 @@ class Projection(ABC):
         """
         return None
 
-    def positions_into(self, dst: "Projection", M: np.ndarray, dtype: DType,
+    def positions_into(self, dst: Projection, M: np.ndarray, dtype: DType,
                        sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """A closed-form build of where `dst`'s (sub-)pixels read this projection, for special pairs.
 
@@ -128,7 +128,7 @@ class Projection(ABC):
         """
         return None
 
-    def positions_from(self, src: "Projection", M: np.ndarray, dtype: DType,
+    def positions_from(self, src: Projection, M: np.ndarray, dtype: DType,
                        sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """`positions_into` seen from the destination: where this projection's pixels read `src`, or None."""
         return None

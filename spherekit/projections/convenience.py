@@ -12,7 +12,8 @@ layouts (`channel_axis`) are those of `spherekit.rotate_erp`.
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from .._array import check_size, image_layout
 from ..typing import Array, ChannelAxis, Mode, RotationLike

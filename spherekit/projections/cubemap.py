@@ -184,7 +184,7 @@ class Cubemap(TiledProjection):
             # rows of one kind are contiguous: |tan φ| falls from the north pole to the equator, then rises
             kinds = np.where(pole_all[r0:r1], 0, np.where(side_all[r0:r1], 1, 2))
             cuts = np.flatnonzero(np.diff(kinds)) + 1
-            for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [r1 - r0]])):
+            for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [r1 - r0]]), strict=False):
                 lo, hi = r0 + int(a), r0 + int(b)
                 bx, by = x[lo:hi], y[lo:hi]
                 kind = kinds[a]
@@ -333,7 +333,7 @@ def arrange_faces(faces: list[Any], layout: str) -> Any:
     if layout == "list":
         return list(faces)
     if layout == "dict":
-        return dict(zip(CUBE_FACES, faces))
+        return dict(zip(CUBE_FACES, faces, strict=False))
     if layout == "stack":
         return array_namespace(faces[0]).stack(faces, axis=-4)
     if layout in _CELLS:
@@ -386,7 +386,7 @@ def layout_faces(cube: Any, layout: str) -> list[Any]:
                 raise ValueError(f"cube must be a list of 6 faces for layout 'list', got {type(cube).__name__}"
                                  + (f" of length {len(cube)}" if isinstance(cube, (list, tuple)) else ""))
             items = list(cube)
-        for k, f in zip(CUBE_FACES, items):
+        for k, f in zip(CUBE_FACES, items, strict=False):
             check_image(f, f"cube[{k!r}]")
             if tuple(f.shape) != tuple(items[0].shape) or f.shape[-1] != f.shape[-2]:
                 raise ValueError(f"every face must be square with the same shape (..., C, S, S); face {k!r} has "

@@ -107,7 +107,8 @@ def _prepare(flow: Any) -> tuple[Any, Any]:
     return flow, (flow if is_torch(flow) else None)
 
 
-def resample_flow(flow: Array, src: Projection, dst: Projection, R: RotationLike = None, *, valid: Array = None) -> tuple[Any, Any]:
+def resample_flow(flow: Array, src: Projection, dst: Projection, R: RotationLike = None, *,
+                  valid: Array = None) -> tuple[Any, Any]:
     """A flow in ``src``'s pixels → the same motion in ``dst``'s pixels, with a validity mask.
 
     Args:

@@ -22,7 +22,8 @@ Convention (``docs/conventions.md``, "Other projections"):
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -209,7 +210,7 @@ class Perspective(Projection):
         return xp.ones_like(x, dtype=xp.bool)
 
     # ------------------------------------------------------------------ variants and interop
-    def rotated(self, R: RotationLike) -> "Perspective":
+    def rotated(self, R: RotationLike) -> Perspective:
         """The same camera turned by ``R`` (world frame): its rotation becomes ``R @ self.R``."""
         return Perspective((self.H, self.W), K=self.K, R=_as_matrix(R) @ self.R)
 
@@ -233,7 +234,7 @@ class Perspective(Projection):
         return PinholeCamera(t(intr), t(extr), t(float(self.H)), t(float(self.W)))
 
     @classmethod
-    def from_kornia(cls, camera: Any, index: int = 0) -> "Perspective":
+    def from_kornia(cls, camera: Any, index: int = 0) -> Perspective:
         """The spherekit view of camera ``index`` of a kornia ``PinholeCamera`` (see :meth:`to_kornia`).
 
         Only the orientation matters for a ray projection: the camera's translation is ignored.

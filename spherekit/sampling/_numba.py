@@ -177,7 +177,8 @@ def _kernel_body(src, base, fx, fy, xs, ys, slow, out, mode, boundary, H, W, is_
                         v2 = cx0 * src[c, r0] + cx1 * src[c, r0 + 1] + cx2 * src[c, r0 + 2] + cx3 * src[c, r0 + 3]
                         r0 += W
                         v3 = cx0 * src[c, r0] + cx1 * src[c, r0 + 1] + cx2 * src[c, r0 + 2] + cx3 * src[c, r0 + 3]
-                        v = _cubic(wy + 1.0, a) * v0 + _cubic(wy, a) * v1 + _cubic(1.0 - wy, a) * v2 + _cubic(2.0 - wy, a) * v3
+                        v = (_cubic(wy + 1.0, a) * v0 + _cubic(wy, a) * v1 + _cubic(1.0 - wy, a) * v2
+                             + _cubic(2.0 - wy, a) * v3)
                         if is_int:
                             out[c, p0 + j] = _round_int(v, lo, hi)
                         else:

@@ -70,9 +70,9 @@ def sample(src: np.ndarray, xs: np.ndarray, ys: np.ndarray, mode: int, boundary:
             wx = (_cubic(tx + 1.0), _cubic(tx), _cubic(1.0 - tx), _cubic(2.0 - tx))
             wy = (_cubic(ty + 1.0), _cubic(ty), _cubic(1.0 - ty), _cubic(2.0 - ty))
         val = np.zeros((N, x.size), dtype=np.result_type(ftype, np.float32))
-        for oy, wyk in zip(offs, wy):
+        for oy, wyk in zip(offs, wy, strict=False):
             row = np.zeros_like(val)
-            for ox, wxk in zip(offs, wx):
+            for ox, wxk in zip(offs, wx, strict=False):
                 idx = _flat_index(y0 + oy, x0 + ox, H, W, boundary)
                 row += wxk * flat[:, idx]
             val += wyk * row

@@ -206,7 +206,7 @@ class SamplingGrid(GridSampler):
         out_size: tuple[int, int] | None = None,
         dtype: DType = None,
         like: Array = None,
-    ) -> "SamplingGrid":
+    ) -> SamplingGrid:
         """The grid of the ERP view rotated by ``R``: output ray ``d`` reads the source at ``R·d``.
 
         Args:
@@ -226,7 +226,8 @@ class SamplingGrid(GridSampler):
         from ._build import rotated_positions
 
         H, W = check_size(H, W)
-        Ho, Wo = (H, W) if out_size is None else check_size(*_pair(out_size, "out_size"), names=("out_size[0]", "out_size[1]"))
+        Ho, Wo = (H, W) if out_size is None else check_size(*_pair(out_size, "out_size"),
+                                                             names=("out_size[0]", "out_size[1]"))
         R = check_rotation(R) if like is None else rotation_like(R, like)
         xp = array_namespace(R)
         if dtype is None:
@@ -256,7 +257,7 @@ class SamplingGrid(GridSampler):
                 f"boundary={self.boundary!r}, dtype={self.x.dtype})")
 
     # ------------------------------------------------------------------ sampling
-    def prepare(self, mode: Mode = "bilinear") -> "SamplingGrid":
+    def prepare(self, mode: Mode = "bilinear") -> SamplingGrid:
         """Precompute the compiled kernel's plan for ``mode`` now (it is otherwise built on first use).
 
         Returns the grid itself, so ``grid = SamplingGrid.from_rotation(R, H, W).prepare()`` works.
@@ -430,8 +431,8 @@ class SamplingGrid(GridSampler):
             wshape: tuple[int, ...] = tuple(work_b.shape[:nb])
             gshape: tuple[int, ...] = tuple(xs_b.shape[:nb])
             for idx in np.ndindex(*bshape):
-                ii = tuple(i if s > 1 else 0 for i, s in zip(idx, wshape))
-                gi = tuple(i if s > 1 else 0 for i, s in zip(idx, gshape))
+                ii = tuple(i if s > 1 else 0 for i, s in zip(idx, wshape, strict=False))
+                gi = tuple(i if s > 1 else 0 for i, s in zip(idx, gshape, strict=False))
                 gidx = gi[nb - len(gb):]
                 fn(_planes(work_b[ii], H, W), xs_b[gi], ys_b[gi], code, self._boundary, out[idx], gidx)
         if dest is not None:

@@ -160,5 +160,5 @@ def test_serial_and_parallel_kernels_agree():
         K.flow_kernel.builds[k](8, 16, np.eye(3), np.zeros(3), M2, np.array([0.1, 0, 0]), s.room_lo, s.room_hi,
                                 s.sphere_center, s.sphere_radius, s.box_lo, s.box_hi, flow, depth, valid)
         outs.append((img, flow, depth, valid))
-    for a, b in zip(*outs):
+    for a, b in zip(*outs, strict=False):
         np.testing.assert_array_equal(a, b)

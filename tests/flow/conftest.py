@@ -27,7 +27,7 @@ class OfficialReference:
         """Rows where `model.state_dict()` differs from the manifest (key, `AxB` shape, dtype, order)."""
         ours = [(k, "x".join(map(str, v.shape)), str(v.dtype).replace("torch.", ""))
                 for k, v in model.state_dict().items()]
-        bad = [f"{a} != {b}" for a, b in zip(ours, self.manifest) if a != b]
+        bad = [f"{a} != {b}" for a, b in zip(ours, self.manifest, strict=False) if a != b]
         if len(ours) != len(self.manifest):
             bad.append(f"{len(ours)} entries, manifest {len(self.manifest)}")
         return bad

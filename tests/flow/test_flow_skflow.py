@@ -50,7 +50,7 @@ def test_official_forward_parity(ref) -> None:
 def test_pc_block_layout() -> None:
     block = PCBlock(128, 2, kernels=(1, 15))
     assert [c.kernel_size for c in block.conv_list] == [(1, 1), (15, 15)]
-    assert all(c.groups == 128 and c.padding == (k // 2, k // 2) for c, k in zip(block.conv_list, (1, 15)))
+    assert all(c.groups == 128 and c.padding == (k // 2, k // 2) for c, k in zip(block.conv_list, (1, 15), strict=False))
     assert block.ffn1[0].out_channels == 192 and block.ffn2[2].out_channels == 2
     enc = SKMotionEncoder()
     assert enc.convc1.conv_list[0].in_channels == 324 and enc.convf1.kernel_size == (1, 1)

@@ -102,7 +102,7 @@ def run(case: Case) -> tuple[str, str]:
         return "crash", detail
     if isinstance(case.expect, tuple):
         return "silently wrong", f"returned {type(result).__name__} where {case.expect} is documented"
-    for b, a in zip(before, case.inputs):
+    for b, a in zip(before, case.inputs, strict=False):
         if b is not None and not np.array_equal(b, _np(a), equal_nan=True):
             return "silently wrong", "an input was modified in place"
     try:
@@ -702,7 +702,8 @@ def main(argv: list[str] | None = None) -> int:
     widths = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head))]
     total = ("total", *(sum(r[i] for r in rows) for i in range(1, len(head))))
     for r in [head, *rows, total]:
-        print("  ".join(str(v).ljust(w) if i == 0 else str(v).rjust(w) for i, (v, w) in enumerate(zip(r, widths))))
+        cells = enumerate(zip(r, widths, strict=True))
+        print("  ".join(str(v).ljust(w) if i == 0 else str(v).rjust(w) for i, (v, w) in cells))
     if problems:
         print("\n" + "\n".join(problems))
     return 1 if total[4] or total[5] else 0

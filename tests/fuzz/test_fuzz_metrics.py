@@ -76,7 +76,7 @@ def test_flow_metrics_and_accumulator(pair, valid_kind, protocol, unit, aggregat
     mask = np.isfinite(g).all(axis=-3) if valid is None else np.isfinite(g).all(axis=-3) & (as_numpy(valid) >= 0.5)
     assert r.counts["all"]["pixels"] <= mask.sum()
     bad_pred = (mask & ~np.isfinite(p).all(axis=-3)).any()
-    for region, values in r.values.items():
+    for values in r.values.values():
         assert set(values) == set(METRICS)
         for metric in ("px1", "px3", "px5", "fl_all"):
             assert math.isnan(values[metric]) or 0.0 <= values[metric] <= 1.0

@@ -64,7 +64,7 @@ def test_layout_names_match():
         ours = faces_to_layout(stack, ours_name)
         t = theirs[their_name]
         if ours_name == "list":
-            for a, b in zip(ours, t):
+            for a, b in zip(ours, t, strict=False):
                 np.testing.assert_array_equal(_hwc(a), b)
         elif ours_name == "dict":
             assert list(ours) == list(t) == list(CUBE_FACES)
