@@ -19,7 +19,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from spherekit._array import check_array, check_choice, check_flag, check_image, check_number, is_torch, to_numpy
+from spherekit._array import check_array, check_choice, check_flag, check_flow, check_image, check_number, is_torch, to_numpy
 from spherekit._font import LINE_HEIGHT, text_mask, text_width
 from spherekit.area import pixel_area, row_areas
 from spherekit.metrics import epe, sepe
@@ -139,7 +139,7 @@ def saturation_radius(flow: Array, *, percentile: float = SATURATION_PERCENTILE)
         >>> saturation_radius(flow), saturation_radius(flow, percentile=100)
         (2.0, 50.0)
     """
-    check_image(flow, "flow", channels=2)
+    check_flow(flow)
     if isinstance(percentile, bool) or not isinstance(percentile, (int, float, np.integer, np.floating)):
         raise TypeError(f"percentile must be a number in (0, 100], got {type(percentile).__name__}")
     if not 0 < percentile <= 100:
@@ -189,7 +189,7 @@ def flow_to_color(flow: Array, max_radius: float | None = None, *, legend: bool 
         >>> flow_to_color(flow)[:, 0, 0].tolist()
         [255, 0, 0]
     """
-    check_image(flow, "flow", channels=2)
+    check_flow(flow)
     if max_radius is not None:
         max_radius = check_number(max_radius, "max_radius", positive=True)
     legend = check_flag(legend, "legend")
@@ -346,8 +346,8 @@ def add_title(image: Array, title: str) -> Any:
 
 
 def _check_pair(pred: Any, gt: Any) -> tuple[np.ndarray, np.ndarray]:
-    check_image(pred, "pred", channels=2)
-    check_image(gt, "gt", channels=2)
+    check_flow(pred, "pred")
+    check_flow(gt, "gt")
     if tuple(pred.shape) != tuple(gt.shape):
         raise ValueError(f"pred and gt must have the same shape (..., 2, H, W), got {tuple(pred.shape)} "
                          f"and {tuple(gt.shape)}")

@@ -130,7 +130,7 @@ def test_flow_to_color_non_finite_and_errors() -> None:
     huge = np.full((2, 1, 2), 1e308)
     huge[:, 0, 1] = 1.0
     assert flow_to_color(huge)[:, 0, 0].tolist() == flow_to_color(np.ones((2, 1, 1)))[:, 0, 0].tolist()
-    with pytest.raises(ValueError, match=r"flow must have 2 channels.*got shape \(3, 4, 2\)"):
+    with pytest.raises(ValueError, match=r"flow must have shape \(\.\.\., 2, H, W\).*got shape \(3, 4, 2\)"):
         flow_to_color(np.zeros((3, 4, 2)))
     with pytest.raises(ValueError, match="max_radius"):
         flow_to_color(flow, max_radius=0.0)
@@ -239,7 +239,7 @@ def test_saturation_radius_edge_cases_and_errors() -> None:
     for bad in ("95", None, True):
         with pytest.raises(TypeError, match="percentile must be a number"):
             saturation_radius(pair, percentile=bad)  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="2 channels"):
+    with pytest.raises(ValueError, match=r"flow must have shape \(\.\.\., 2, H, W\)"):
         saturation_radius(np.zeros((3, 4, 4)))
 
 

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .._array import is_torch
+from .._array import check_flow, is_torch
 from .._periodic import wrap_centered
 
 __all__ = ["SphericalAugment", "color_jitter", "flip_horizontal", "flip_vertical", "roll_yaw"]
@@ -47,9 +47,7 @@ def _check(sample: Mapping[str, Any]) -> tuple[int, int]:
     if "flow" not in sample:
         raise ValueError(f"sample must have a 'flow' entry, got keys {sorted(sample)}")
     flow = sample["flow"]
-    if not (isinstance(flow, np.ndarray) or is_torch(flow)) or flow.ndim < 3 or flow.shape[-3] != 2:
-        raise ValueError(f"sample['flow'] must be an array of shape (..., 2, H, W), got "
-                         f"{getattr(flow, 'shape', type(flow).__name__)}")
+    check_flow(flow, "sample['flow']")
     H, W = flow.shape[-2:]
     for k, v in sample.items():
         kind = _kind(k)

@@ -146,6 +146,10 @@ def test_augment_errors():
         flip_horizontal({"image1": np.zeros((3, 4, 8))})
     with pytest.raises(ValueError, match=r"\(\.\.\., 2, H, W\)"):
         flip_horizontal({"flow": np.zeros((3, 4, 8))})
+    with pytest.raises(TypeError, match=r"sample\['flow'\] must be a numpy array or a torch tensor, got list"):
+        flip_horizontal({"flow": [[[0.0]]]})
+    with pytest.raises(TypeError, match=r"sample\['flow'\] must be a real floating or integer array, got dtype bool"):
+        flip_horizontal({"flow": np.zeros((2, 4, 8), bool)})
     with pytest.raises(ValueError, match="spatial size"):
         flip_horizontal({"image1": np.zeros((3, 4, 9)), "flow": np.zeros((2, 4, 8))})
     with pytest.raises(TypeError, match="shift"):
