@@ -15,7 +15,7 @@ from __future__ import annotations
 from typing import Any, Literal, TypeAlias
 
 __all__ = ["Array", "ArrayLike", "RotationLike", "DType", "Mode", "Boundary", "Kernel", "ChannelAxis",
-           "CubeLayout", "Endpoint"]
+           "CubeLayout", "CubeImageLayout", "Endpoint"]
 
 #: a numpy array or a torch tensor (the result has the input's array type, device and dtype)
 Array: TypeAlias = Any
@@ -34,7 +34,9 @@ Boundary: TypeAlias = Literal["sphere", "planar"]
 Kernel: TypeAlias = Literal["auto", "numba", "numpy", "torch"]
 #: image layout: `-3` channels first `(..., C, H, W)`, `-1` channels last, `None` one channel `(..., H, W)`
 ChannelAxis: TypeAlias = Literal[-3, -1] | None
-#: cubemap layouts (see `spherekit.projections.CUBE_LAYOUTS`)
-CubeLayout: TypeAlias = Literal["horizon", "dice", "stack", "list", "dict"]
+#: cubemap image layouts (see `spherekit.projections.CUBE_LAYOUTS`)
+CubeLayout: TypeAlias = Literal["stack", "list", "dict", "horizon", "dice"]
+#: the layouts a `Cubemap` projection reads: one image with the faces in a cross (`"dice"`) or a row
+CubeImageLayout: TypeAlias = Literal["horizon", "dice"]
 #: how SEPE places flow endpoints beyond a pole (see `spherekit.metrics.ENDPOINTS`)
 Endpoint: TypeAlias = Literal["sphere", "official", "torus"]

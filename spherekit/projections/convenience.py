@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from .._array import check_size, image_layout
-from ..typing import Array, ChannelAxis, Mode, RotationLike
+from ..typing import Array, ChannelAxis, CubeLayout, Mode, RotationLike
 from .antialias import resample_antialiased
 from .cubemap import (
     CUBE_LAYOUTS,
@@ -35,7 +35,7 @@ __all__ = ["erp_to_cubemap", "cubemap_to_erp", "erp_to_perspective", "perspectiv
 
 
 def erp_to_cubemap(image: Array, face_size: int, *, mode: Mode = "bilinear", antialias: Any = "auto",
-                   layout: str = "stack", channel_axis: ChannelAxis = -3) -> Any:
+                   layout: CubeLayout = "stack", channel_axis: ChannelAxis = -3) -> Any:
     """ERP image `(..., C, H, W)` → cubemap faces `(..., 6, C, S, S)` in the order `F R B L U D`.
 
     Face `k` is the 90° view `FACE_ROTATIONS` `[k]`:
@@ -74,7 +74,7 @@ def erp_to_cubemap(image: Array, face_size: int, *, mode: Mode = "bilinear", ant
 
 
 def cubemap_to_erp(faces: Array, H: int, W: int, *, mode: Mode = "bilinear", antialias: Any = "auto",
-                   layout: str = "stack", channel_axis: ChannelAxis = -3) -> Any:
+                   layout: CubeLayout = "stack", channel_axis: ChannelAxis = -3) -> Any:
     """Cubemap faces `(..., 6, C, S, S)` (order `F R B L U D`) → ERP image `(..., C, H, W)`.
 
     Sampling near a face edge takes its neighbours from the adjacent face (no seams).

@@ -37,13 +37,13 @@ sampling it is seamless (see :class:`~spherekit.projections.TiledSamplingGrid`).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from .._array import ImageLayout, array_namespace, check_image, image_layout
 from .._blocks import run_row_blocks
-from ..typing import Array, ChannelAxis, DType
+from ..typing import Array, ChannelAxis, CubeImageLayout, CubeLayout, DType
 from ._tiles import PAD, TiledProjection
 from .base import pixel_coords
 from .erp import ERP
@@ -96,7 +96,7 @@ class Cubemap(TiledProjection):
         (17.5, 1.5, True)
     """
 
-    def __init__(self, face_size: int, layout: str = "horizon") -> None:
+    def __init__(self, face_size: int, layout: CubeImageLayout = "horizon") -> None:
         if layout not in _CELLS:
             raise ValueError(f"layout must be 'horizon' or 'dice' for a Cubemap projection, got {layout!r}")
         self.layout = layout
@@ -296,7 +296,7 @@ def faces_outward(cube: Any, layout: str, img_layout: ImageLayout) -> Any:
     return img_layout.outward(cube)
 
 
-def faces_to_layout(faces: Array, layout: str, *, channel_axis: ChannelAxis = -3) -> Any:
+def faces_to_layout(faces: Array, layout: CubeLayout, *, channel_axis: ChannelAxis = -3) -> Any:
     """Faces `(..., 6, C, S, S)` (order `F R B L U D`) → the cubemap in `layout`.
 
     Args:
@@ -337,11 +337,11 @@ def arrange_faces(faces: list[Any], layout: str) -> Any:
     if layout == "stack":
         return array_namespace(faces[0]).stack(faces, axis=-4)
     if layout in _CELLS:
-        return Cubemap(int(faces[0].shape[-1]), layout).from_tiles(faces)
+        return Cubemap(int(faces[0].shape[-1]), cast(CubeImageLayout, layout)).from_tiles(faces)
     raise ValueError(f"layout must be one of {CUBE_LAYOUTS}, got {layout!r}")
 
 
-def faces_from_layout(cube: Any, layout: str, *, channel_axis: ChannelAxis = -3) -> Any:
+def faces_from_layout(cube: Array, layout: CubeLayout, *, channel_axis: ChannelAxis = -3) -> Any:
     """A cubemap in `layout` → faces `(..., 6, C, S, S)` in the order `F R B L U D`.
 
     Args:
@@ -393,7 +393,7 @@ def layout_faces(cube: Any, layout: str) -> list[Any]:
                                  f"shape {tuple(f.shape)}, face 'F' {tuple(items[0].shape)}")
         return items
     if layout in _CELLS:
-        return Cubemap(layout_face_size(cube, layout), layout).tile_views(cube)
+        return Cubemap(layout_face_size(cube, layout), cast(CubeImageLayout, layout)).tile_views(cube)
     raise ValueError(f"layout must be one of {CUBE_LAYOUTS}, got {layout!r}")
 
 
