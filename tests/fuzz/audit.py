@@ -201,10 +201,6 @@ def _flow_functions() -> dict[str, Callable[[Any], Any]]:
     }
 
 
-def _float_only(name: str) -> bool:
-    return name in ("epe", "sepe", "fl_outliers", "mpf_rad")
-
-
 def dtype_cases() -> Iterator[Case]:
     img, flow = _img(), _flow()
     for name, fn in _image_functions().items():
@@ -247,8 +243,9 @@ def dtype_cases() -> Iterator[Case]:
         big = _big_endian(flow)
         yield Case("dtypes", f"{name}(big-endian flow)", lambda fn=fn, big=big: fn(big), same_as(ref, atol=1e-6),
                    (big,))
-        if _float_only(name):
-            yield Case("dtypes", f"{name}(int16 flow)", lambda fn=fn: fn(flow.astype(np.int16)), ERR)
+        ints = np.round(flow).astype(np.int16)  # the one flow rule: integer flows are exact pixel values
+        yield Case("dtypes", f"{name}(int16 flow)", lambda fn=fn, ints=ints: fn(ints),
+                   same_as(lambda fn=fn, ints=ints: fn(ints.astype(np.float64)), atol=1e-6), (ints,))
         if torch is not None:
             t = torch.from_numpy(flow).to(torch.bfloat16)
             yield Case("dtypes", f"{name}(torch bfloat16 flow)", lambda fn=fn, t=t: fn(t),

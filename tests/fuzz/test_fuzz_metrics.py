@@ -37,7 +37,7 @@ def _pointwise_expectations(pred, gt, res, e) -> None:
 def test_pointwise_metrics(pair, wrap, endpoint):
     pred, gt = pair
     e, err = call(sk.epe, pred, gt, wrap=wrap)
-    if kind(pred) != "f" or kind(gt) != "f" or shape(pred) != shape(gt) or not same_library(pred, gt):
+    if kind(pred) not in "iuf" or kind(gt) not in "iuf" or shape(pred) != shape(gt) or not same_library(pred, gt):
         assert err is not None
     if err is not None:
         return
