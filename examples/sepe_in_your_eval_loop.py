@@ -14,7 +14,7 @@ are comparable with the paper you name.
 from __future__ import annotations
 
 import argparse
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 
