@@ -19,11 +19,13 @@ from typing import Any, Literal
 
 import numpy as np
 
-from spherekit._array import check_array, check_choice, check_flag, check_image, check_number, is_torch, to_numpy
+from spherekit._array import check_array, check_choice, check_flag, check_flow, check_image, check_number, is_torch, to_numpy
 from spherekit._font import LINE_HEIGHT, text_mask, text_width
 from spherekit.area import pixel_area, row_areas
 from spherekit.metrics import epe, sepe
 from spherekit.regions import band_means, latitude_bands
+
+from .typing import Array
 
 __all__ = [
     "ERROR_MAP_COLORS",
@@ -111,7 +113,7 @@ def _radius(f: np.ndarray, percentile: float) -> float:
     return r if r > 0 else 1.0
 
 
-def saturation_radius(flow: Any, *, percentile: float = SATURATION_PERCENTILE) -> float:
+def saturation_radius(flow: Array, *, percentile: float = SATURATION_PERCENTILE) -> float:
     """The default saturation radius of `flow_to_color`: a solid-angle-weighted percentile of the flow magnitude.
 
     The radius `r` is the smallest finite magnitude `|flow|` such that the
@@ -139,7 +141,7 @@ def saturation_radius(flow: Any, *, percentile: float = SATURATION_PERCENTILE) -
         >>> saturation_radius(flow), saturation_radius(flow, percentile=100)
         (2.0, 50.0)
     """
-    check_image(flow, "flow", channels=2)
+    check_flow(flow)
     if isinstance(percentile, bool) or not isinstance(percentile, (int, float, np.integer, np.floating)):
         raise TypeError(f"percentile must be a number in (0, 100], got {type(percentile).__name__}")
     if not 0 < percentile <= 100:
@@ -147,7 +149,7 @@ def saturation_radius(flow: Any, *, percentile: float = SATURATION_PERCENTILE) -
     return _radius(np.asarray(to_numpy(flow), dtype=np.float64), float(percentile))
 
 
-def flow_to_color(flow: Any, max_radius: float | None = None, *, legend: bool = False) -> Any:
+def flow_to_color(flow: Array, max_radius: float | None = None, *, legend: bool = False) -> Any:
     """Colour a flow field with the Middlebury colour wheel.
 
     Hue is the flow direction (+u = red, +v (down) = yellow, −u = cyan,
@@ -189,7 +191,7 @@ def flow_to_color(flow: Any, max_radius: float | None = None, *, legend: bool = 
         >>> flow_to_color(flow)[:, 0, 0].tolist()
         [255, 0, 0]
     """
-    check_image(flow, "flow", channels=2)
+    check_flow(flow)
     if max_radius is not None:
         max_radius = check_number(max_radius, "max_radius", positive=True)
     legend = check_flag(legend, "legend")
@@ -292,19 +294,19 @@ def _flow_panel(radius: float, s: int) -> np.ndarray:
 
 def _with_panels(images: np.ndarray, panels: list[np.ndarray]) -> np.ndarray:
     """Each `(3, H, W)` image of `images` `(..., 3, H, W)` with its panel on the right, on white, stacked back."""
-    flat = images.reshape((-1,) + images.shape[-3:])
+    flat: np.ndarray = images.reshape((-1,) + images.shape[-3:])
     H, W = flat.shape[-2:]
     gap = 3 * _label_scale(H)
     ph = max(p.shape[1] for p in panels)
     pw = max(p.shape[2] for p in panels)
     out = np.full((flat.shape[0], 3, max(H, ph), W + gap + pw), 255, np.uint8)
     out[:, :, :H, :W] = flat
-    for o, p in zip(out, panels):
+    for o, p in zip(out, panels, strict=False):
         o[:, :p.shape[1], W + gap:W + gap + p.shape[2]] = p
     return out.reshape(images.shape[:-3] + out.shape[1:])
 
 
-def add_title(image: Any, title: str) -> Any:
+def add_title(image: Array, title: str) -> Any:
     """The image with a line of text above it, on white (for pictures a person reads without a caption).
 
     The text is drawn in black with the built-in 5×7 font (printable ASCII
@@ -346,8 +348,8 @@ def add_title(image: Any, title: str) -> Any:
 
 
 def _check_pair(pred: Any, gt: Any) -> tuple[np.ndarray, np.ndarray]:
-    check_image(pred, "pred", channels=2)
-    check_image(gt, "gt", channels=2)
+    check_flow(pred, "pred")
+    check_flow(gt, "gt")
     if tuple(pred.shape) != tuple(gt.shape):
         raise ValueError(f"pred and gt must have the same shape (..., 2, H, W), got {tuple(pred.shape)} "
                          f"and {tuple(gt.shape)}")
@@ -371,7 +373,7 @@ def _valid_mask(valid: Any, shape: tuple[int, ...]) -> np.ndarray:
         raise ValueError(f"valid of shape {m.shape} does not broadcast to the flow's (..., H, W) = {shape}") from None
 
 
-def error_map(pred: Any, gt: Any, *, valid: Any = None, scale_px: float = ERROR_SCALE_PX,
+def error_map(pred: Array, gt: Array, *, valid: Array = None, scale_px: float = ERROR_SCALE_PX,
               metric: Literal["epe", "sepe"] = "epe", legend: bool = False) -> Any:
     """Colour image of the per-pixel flow error on a fixed scale.
 
@@ -408,7 +410,7 @@ def error_map(pred: Any, gt: Any, *, valid: Any = None, scale_px: float = ERROR_
         [[165, 0, 38], [49, 54, 149]]
     """
     scale_px = check_number(scale_px, "scale_px", positive=True)
-    metric = check_choice(metric, "metric", ("epe", "sepe"))
+    check_choice(metric, "metric", ("epe", "sepe"))
     legend = check_flag(legend, "legend")
     p, g = _check_pair(pred, gt)
     H, W = p.shape[-2:]
@@ -451,8 +453,8 @@ def _error_panel(name: str, unit: str, unit_value: float, s: int) -> np.ndarray:
     return panel
 
 
-def error_by_latitude(pred: Any, gt: Any, *, bins: int = 18, metric: Literal["epe", "angular"] = "epe",
-                      valid: Any = None) -> tuple[np.ndarray, np.ndarray]:
+def error_by_latitude(pred: Array, gt: Array, *, bins: int = 18, metric: Literal["epe", "angular"] = "epe",
+                      valid: Array = None) -> tuple[np.ndarray, np.ndarray]:
     """Mean error in equal-width latitude bands.
 
     Each pixel row belongs to the band holding its center latitude
@@ -495,9 +497,9 @@ def error_by_latitude(pred: Any, gt: Any, *, bins: int = 18, metric: Literal["ep
     return band_means(np.where(ok, err, 0.0).reshape(-1, height, width), masks, weights=weights), edges
 
 
-def plot_error_vs_latitude(pred: Any, gt: Any, path: str | os.PathLike[str] | None = None, ax: Any = None,
+def plot_error_vs_latitude(pred: Array, gt: Array, path: str | os.PathLike[str] | None = None, ax: Any = None,
                            bins: int = 18, metric: Literal["epe", "angular", "both"] = "both",
-                           valid: Any = None, label: str | None = None) -> Any:
+                           valid: Array = None, label: str | None = None) -> Any:
     """Plot the mean error per latitude band (see [`error_by_latitude`][spherekit.viz.error_by_latitude]).
 
     Latitude (degrees, south to north) is on the x axis. With
@@ -539,7 +541,7 @@ def plot_error_vs_latitude(pred: Any, gt: Any, path: str | os.PathLike[str] | No
     metrics: list[Literal["epe", "angular"]] = ["epe", "angular"] if metric == "both" else [metric]
     names = {"epe": "EPE (px)", "angular": "angular error (deg)"}
     axes = [ax, ax.twinx()] if metric == "both" else [ax]
-    for i, (m, a) in enumerate(zip(metrics, axes)):
+    for i, (m, a) in enumerate(zip(metrics, axes, strict=False)):
         values, edges = error_by_latitude(pred, gt, bins=bins, metric=m, valid=valid)
         centers = (edges[:-1] + edges[1:]) / 2
         a.plot(centers, values, marker="o", ms=3, color=f"C{i}", ls="-" if i == 0 else "--",
@@ -557,7 +559,7 @@ def plot_error_vs_latitude(pred: Any, gt: Any, path: str | os.PathLike[str] | No
     return ax
 
 
-def save_png(path: str | os.PathLike[str], image: Any) -> None:
+def save_png(path: str | os.PathLike[str], image: Array) -> None:
     """Save a uint8 channel-first image as an 8-bit PNG with pillow.
 
     Args:

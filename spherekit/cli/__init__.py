@@ -49,8 +49,8 @@ from ._common import (
 __all__ = [
     "main", "build_parser", "EXTERNAL_COMMANDS", "available_external_commands",
     # the helpers the commands of other spherekit modules use
-    "CLIError", "EXTRAS", "install_hint", "check_memory", "check_output_folder", "check_outputs", "create_parents", "float_option",
-    "int_option", "progress_bar", "require_file", "run_command",
+    "CLIError", "EXTRAS", "install_hint", "check_memory", "check_output_folder", "check_outputs", "create_parents",
+    "float_option", "int_option", "progress_bar", "require_file", "run_command",
 ]
 
 _BUILTIN = (demo, rotate, convert_flow, eval_cmd, viz)

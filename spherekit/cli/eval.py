@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -121,7 +122,8 @@ def _fmt(v: float) -> str:
 
 
 def metric_units(protocol: Any) -> dict[str, str]:
-    """Unit of each metric under a [`spherekit.metrics.Protocol`][spherekit.metrics.protocols.Protocol] (for table headers and CSV columns)."""
+    """Unit of each metric under a [`spherekit.metrics.Protocol`][spherekit.metrics.protocols.Protocol] (for table
+    headers and CSV columns)."""
     return {"epe": "px", "sepe": protocol.unit, "px1": "fraction", "px3": "fraction", "px5": "fraction",
             "fl_all": "fraction"}
 

@@ -1,7 +1,8 @@
 """`spherekit rotate`: rotated views of ERP images, flows and whole folders.
 
 Images are resampled (`J(d) = I(R·d)`, seamless, uint8 kept and rounded);
-flows are *converted* to the rotated view with [`spherekit.flowfields.convert_flow`][spherekit.flowfields.convert.convert_flow]
+flows are *converted* to the rotated view with
+[`spherekit.flowfields.convert_flow`][spherekit.flowfields.convert.convert_flow]
 (the endpoints are rotated, not the pixel values resampled).
 """
 
@@ -27,8 +28,8 @@ from ._common import (
     is_kitti_flow,
     iter_files,
     progress,
-    reject_nested_folders,
     read_image,
+    reject_nested_folders,
     rotation_from_args,
     write_image,
 )

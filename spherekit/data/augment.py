@@ -24,7 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from .._array import is_torch
+from .._array import check_flow, is_torch
+from .._periodic import wrap_centered
 
 __all__ = ["SphericalAugment", "color_jitter", "flip_horizontal", "flip_vertical", "roll_yaw"]
 
@@ -46,9 +47,7 @@ def _check(sample: Mapping[str, Any]) -> tuple[int, int]:
     if "flow" not in sample:
         raise ValueError(f"sample must have a 'flow' entry, got keys {sorted(sample)}")
     flow = sample["flow"]
-    if not (isinstance(flow, np.ndarray) or is_torch(flow)) or flow.ndim < 3 or flow.shape[-3] != 2:
-        raise ValueError(f"sample['flow'] must be an array of shape (..., 2, H, W), got "
-                         f"{getattr(flow, 'shape', type(flow).__name__)}")
+    check_flow(flow, "sample['flow']")
     H, W = flow.shape[-2:]
     for k, v in sample.items():
         kind = _kind(k)
@@ -71,14 +70,6 @@ def _roll(x: Any, shift: int) -> Any:
 
         return torch.roll(x, shifts=shift, dims=-1)
     return np.roll(x, shift, axis=-1)
-
-
-def _wrap_du(du: Any, W: int) -> Any:
-    if is_torch(du):
-        import torch
-
-        return torch.remainder(du + W / 2, W) - W / 2
-    return np.remainder(du + W / 2, W) - W / 2
 
 
 def _stack_flow(du: Any, dv: Any) -> Any:
@@ -143,7 +134,7 @@ def flip_horizontal(sample: Mapping[str, Any]) -> dict[str, Any]:
 
     def flow(v: Any) -> Any:
         f = _flip(v, -1)
-        return _stack_flow(_wrap_du(-f[..., 0, :, :], W), f[..., 1, :, :])
+        return _stack_flow(wrap_centered(-f[..., 0, :, :], float(W)), f[..., 1, :, :])
 
     return _map_entries(sample, lambda v: _flip(v, -1), flow)
 

@@ -36,8 +36,10 @@ class FlowScapeDataset(PairDataset):
         image_ext: frame file extension (`".jpg"` in the published data).
         image_scale: images are returned in `[0, image_scale]` (255 for PriOr-RAFT).
         orthogonal: also return `flow_orthogonal` / `valid_orthogonal`
-            ([`spherekit.flowfields.flow_to_orthogonal`][spherekit.flowfields.convert.flow_to_orthogonal] of the ground truth).
-        transform: optional callable applied to each sample dict (e.g. [`SphericalAugment`][spherekit.data.augment.SphericalAugment]).
+            ([`spherekit.flowfields.flow_to_orthogonal`][spherekit.flowfields.convert.flow_to_orthogonal] of the
+            ground truth).
+        transform: optional callable applied to each sample dict (e.g.
+            [`SphericalAugment`][spherekit.data.augment.SphericalAugment]).
 
     Each sample: `image1`, `image2` `(3, H, W)`, `flow` `(2, H, W)` (`du` wrapped
     into `[−W/2, W/2)`), `valid` `(H, W)` float 0/1 (finite and `|flow| < 1000`),

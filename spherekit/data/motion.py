@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..rotations import axis_angle_to_matrix
@@ -16,7 +18,8 @@ def motion_range(value: float | tuple[float, float], name: str) -> tuple[float, 
         >>> motion_range(5.0, "rotation")
         (0.0, 5.0)
     """
-    lo, hi = (0.0, value) if np.isscalar(value) else value
+    pair: Any = (0.0, value) if np.isscalar(value) else value
+    lo, hi = pair
     lo, hi = float(lo), float(hi)
     if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo <= hi):
         raise ValueError(f"{name} must be a number >= 0 or a range (lo, hi) with 0 <= lo <= hi, got {value!r}")

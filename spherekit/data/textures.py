@@ -175,7 +175,8 @@ class TextureAtlas:
 
 
 def make_atlas(tiles: list[np.ndarray], texel: np.ndarray) -> TextureAtlas:
-    """Build the mip pyramids of `tiles` (each `(T, T, 3)`, same `T`) into a [`TextureAtlas`][spherekit.data.textures.TextureAtlas]."""
+    """Build the mip pyramids of `tiles` (each `(T, T, 3)`, same `T`) into a
+    [`TextureAtlas`][spherekit.data.textures.TextureAtlas]."""
     if not tiles:
         raise ValueError("tiles must not be empty")
     T = tiles[0].shape[0]

@@ -23,6 +23,7 @@ Public API:
 import sys
 import types
 
+from .adapters import FlowModelAdapter, TorchvisionRAFTAdapter, as_planar_model, torchvision_raft
 from .checkpoint import LoadReport, load_checkpoint
 from .dccl import DCCL, DCCLPyramids
 from .dual_view import DualViewFlowModel
@@ -34,6 +35,7 @@ from .loss import orthogonal_ground_truth, prior_sequence_loss, sequence_loss
 from .model import FlowModel, FlowOutput
 from .oddc import ODDC, ODDCMotionEncoder
 from .official_geometry import OfficialPriorGeometry, OfficialRAFTGeometry
+from .planar import CubemapRAFT, PlanarOnSphereModel, TanImgRAFT, planar_on_sphere, render_views
 from .prior_gma import PriorGlobalMotionModel, PriorGMA
 from .prior_raft import PriorRAFT, PriorRAFTOutput
 from .prior_skflow import PriorSKFlow, SKODDCMotionEncoder
@@ -41,12 +43,11 @@ from .raft import RAFT
 from .registry import ModelSpec, get_model, list_models, model_spec, register_model
 from .skflow import SKFlow
 from .spherical import SphericalGeometry
-from .adapters import FlowModelAdapter, TorchvisionRAFTAdapter, as_planar_model, torchvision_raft
-from .planar import CubemapRAFT, PlanarOnSphereModel, TanImgRAFT, planar_on_sphere, render_views
 
 __all__ = [
     "get_model", "list_models", "register_model", "model_spec", "ModelSpec",
-    "PriorRAFT", "PriorRAFTOutput", "PriorGMA", "PriorSKFlow", "PriorGlobalMotionModel", "RAFT", "GMA", "SKFlow", "GlobalMotionModel", "FlowModel", "FlowOutput", "IterativeFlowModel", "DualViewFlowModel",
+    "PriorRAFT", "PriorRAFTOutput", "PriorGMA", "PriorSKFlow", "PriorGlobalMotionModel", "RAFT", "GMA", "SKFlow",
+    "GlobalMotionModel", "FlowModel", "FlowOutput", "IterativeFlowModel", "DualViewFlowModel",
     "Geometry", "SphericalGeometry", "OfficialRAFTGeometry", "OfficialPriorGeometry", "View", "GEOMETRIES", "VIEWS",
     "resolve_geometry", "resolve_view", "DCCL", "DCCLPyramids", "ODDC", "ODDCMotionEncoder", "SKODDCMotionEncoder",
     "load_checkpoint", "LoadReport", "sequence_loss", "prior_sequence_loss", "orthogonal_ground_truth",

@@ -156,7 +156,8 @@ def prior_sequence_loss(
     geometry: str | Geometry = "spherical",
     view: Any = "x90",
 ) -> tuple[torch.Tensor, dict[str, float]]:
-    """PriOr-RAFT's loss: [`sequence_loss`][spherekit.flow.loss.sequence_loss] of both branches, summed (metrics prefixed `A-` / `B-`).
+    """PriOr-RAFT's loss: [`sequence_loss`][spherekit.flow.loss.sequence_loss] of both branches, summed (metrics
+    prefixed `A-` / `B-`).
 
     The orthogonal ground truth and mask are derived with
     [`orthogonal_ground_truth`][spherekit.flow.loss.orthogonal_ground_truth] (`geometry`, `view`) unless given.

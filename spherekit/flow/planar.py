@@ -219,7 +219,7 @@ class PlanarOnSphereModel(FlowModel):
         return g
 
     @property
-    def mixed_precision(self) -> bool:  # type: ignore[override]
+    def mixed_precision(self) -> bool:
         """CUDA autocast in the planar network (set on both)."""
         return bool(self.__dict__.get("_mixed_precision", False))
 

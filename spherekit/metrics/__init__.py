@@ -1,11 +1,15 @@
 """Flow errors on the sphere: per-pixel maps, named summary protocols, a streaming accumulator.
 
-* [`pointwise`][spherekit.metrics.pointwise] — [`epe`][spherekit.metrics.pointwise.epe], [`sepe`][spherekit.metrics.pointwise.sepe] (geodesic
-  angle of the endpoint rays), [`mpf_rad`][spherekit.metrics.pointwise.mpf_rad], [`fl_outliers`][spherekit.metrics.pointwise.fl_outliers], [`px_within`][spherekit.metrics.pointwise.px_within].
+* [`pointwise`][spherekit.metrics.pointwise] — [`epe`][spherekit.metrics.pointwise.epe],
+  [`sepe`][spherekit.metrics.pointwise.sepe] (geodesic
+  angle of the endpoint rays), [`mpf_rad`][spherekit.metrics.pointwise.mpf_rad],
+  [`fl_outliers`][spherekit.metrics.pointwise.fl_outliers], [`px_within`][spherekit.metrics.pointwise.px_within].
 * [`protocols`][spherekit.metrics.protocols] — [`Protocol`][spherekit.metrics.protocols.Protocol] and the published
   presets `PROTOCOLS` (`"prior"`, `"mpf"`, `"tanimg"`, …).
-* [`summary`][spherekit.metrics.summary] — [`flow_metrics`][spherekit.metrics.summary.flow_metrics], one call, every choice explicit.
-* [`accumulator`][spherekit.metrics.accumulator] — [`FlowMetricAccumulator`][spherekit.metrics.accumulator.FlowMetricAccumulator]
+* [`summary`][spherekit.metrics.summary] — [`flow_metrics`][spherekit.metrics.summary.flow_metrics], one call, every
+  choice explicit.
+* [`accumulator`][spherekit.metrics.accumulator] —
+  [`FlowMetricAccumulator`][spherekit.metrics.accumulator.FlowMetricAccumulator]
   (`update` / `compute` / `reset`), numpy and torch.
 * `spherekit.metrics.torchmetrics` — a `torchmetrics.Metric` wrapper,
   importable only when torchmetrics is installed.

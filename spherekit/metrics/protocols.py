@@ -34,6 +34,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from ..typing import Endpoint
 from .pointwise import ENDPOINTS
 
 __all__ = ["AGGREGATIONS", "METRICS", "PROTOCOLS", "UNITS", "Protocol", "get_protocol", "unit_scale"]
@@ -78,7 +79,8 @@ class Protocol:
         ignore_zero_gt: also treat pixels whose ground truth is exactly zero or
             larger than 1e7 px as invalid (the TanImg code's `available_pixel`).
         regions: region names (subset of `all`, `equator`, `poles`, `center`).
-        rounding: region boundary rule, `"center"` or `"official"` ([`spherekit.regions.region_masks`][spherekit.regions.region_masks]).
+        rounding: region boundary rule, `"center"` or `"official"`
+            ([`spherekit.regions.region_masks`][spherekit.regions.region_masks]).
         polar_lat_deg: latitude of the equator/poles boundary (degrees).
         reference: where the protocol comes from.
     """
@@ -87,7 +89,7 @@ class Protocol:
     unit: str = "rad"
     aggregation: Any = "pixels"
     area_weighted: bool = False
-    endpoint: str = "sphere"
+    endpoint: Endpoint = "sphere"
     sepe_kind: str = "geodesic"
     epe_wrap: bool = False
     ignore_zero_gt: bool = False
@@ -165,7 +167,8 @@ PROTOCOLS: dict[str, Protocol] = {
 
 
 def get_protocol(protocol: Any) -> Protocol:
-    """A [`Protocol`][spherekit.metrics.protocols.Protocol] from a name in `PROTOCOLS`, a Protocol, or `None` (`"default"`)."""
+    """A [`Protocol`][spherekit.metrics.protocols.Protocol] from a name in `PROTOCOLS`, a Protocol, or `None`
+    (`"default"`)."""
     if protocol is None:
         return PROTOCOLS["default"]
     if isinstance(protocol, Protocol):

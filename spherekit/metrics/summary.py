@@ -5,16 +5,17 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from ..typing import Array
 from .accumulator import FlowMetricAccumulator, FlowMetrics
 
 __all__ = ["flow_metrics"]
 
 
 def flow_metrics(
-    pred: Any,
-    gt: Any,
+    pred: Array,
+    gt: Array,
     *,
-    valid: Any = None,
+    valid: Array = None,
     protocol: Any = None,
     unit: str | None = None,
     aggregation: Any = None,
@@ -31,7 +32,8 @@ def flow_metrics(
     `"default"`: SEPE in radians, pooled over all valid pixels, no area
     weighting, exact endpoints, regions all/equator/poles); any argument
     given replaces the protocol's choice. The result records the resolved
-    protocol. Equal to one [`FlowMetricAccumulator.update`][spherekit.metrics.accumulator.FlowMetricAccumulator.update] followed by
+    protocol. Equal to one
+    [`FlowMetricAccumulator.update`][spherekit.metrics.accumulator.FlowMetricAccumulator.update] followed by
     [`compute`][spherekit.metrics.accumulator.FlowMetricAccumulator.compute], bit for bit.
 
     Args:

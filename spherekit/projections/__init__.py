@@ -1,16 +1,26 @@
 """Projections on the same core: every image format maps pixels to rays and back.
 
-[`ERP`][spherekit.projections.erp.ERP], [`Perspective`][spherekit.projections.perspective.Perspective], [`Cubemap`][spherekit.projections.cubemap.Cubemap] and [`TangentImages`][spherekit.projections.tangent.TangentImages]
-implement the [`Projection`][spherekit.projections.base.Projection] interface; [`resample`][spherekit.projections.any_to_any.resample] converts images
+[`ERP`][spherekit.projections.erp.ERP], [`Perspective`][spherekit.projections.perspective.Perspective],
+[`Cubemap`][spherekit.projections.cubemap.Cubemap] and [`TangentImages`][spherekit.projections.tangent.TangentImages]
+implement the [`Projection`][spherekit.projections.base.Projection] interface;
+[`resample`][spherekit.projections.any_to_any.resample] converts images
 between any two of them, [`resample_flow`][spherekit.projections.flow.resample_flow] converts flows.
 """
 
-from .antialias import antialias_factor, resample_antialiased
 from ._plan import PLAN_CACHE
-from .any_to_any import projection_grid, resample
+from .antialias import antialias_factor, resample, resample_antialiased
+from .any_to_any import projection_grid
 from .base import Projection
 from .convenience import cubemap_to_erp, erp_to_cubemap, erp_to_perspective, perspective_to_erp
-from .cubemap import CUBE_FACES, CUBE_LAYOUTS, FACE_ROTATIONS, PY360_LAYOUTS, Cubemap, faces_from_layout, faces_to_layout
+from .cubemap import (
+    CUBE_FACES,
+    CUBE_LAYOUTS,
+    FACE_ROTATIONS,
+    PY360_LAYOUTS,
+    Cubemap,
+    faces_from_layout,
+    faces_to_layout,
+)
 from .erp import ERP
 from .flow import (
     cubemap_flow_to_erp,

@@ -22,19 +22,33 @@ from typing import Any
 
 import numpy as np
 
+from .._array import (
+    ImageLayout,
+    array_namespace,
+    as_float,
+    check_array,
+    check_image,
+    check_positions,
+    check_size,
+    const_like,
+    image_layout,
+    is_floating,
+    is_torch,
+    round_to_dtype,
+    work_dtype,
+)
 from .._cache import LRUCache
-from .._array import (ImageLayout, array_namespace, as_float, check_array, check_image, check_positions, check_size,
-                      image_layout, is_torch, round_to_dtype)
-from ..sampling import SamplingGrid
+from ..sampling import GridSampler, SamplingGrid
 from ..sampling._rules import MAX_POSITION
+from ..typing import Kernel, Mode
 from .base import Projection, RayRegion, pixel_coords
-from .perspective import BEHIND, Perspective, const_like, edge_tol, pinhole_region
+from .perspective import BEHIND, Perspective, edge_tol, pinhole_region
 
 __all__ = ["TiledProjection", "TiledSamplingGrid"]
 
 PAD = 2
 _CHUNK = 1 << 22  # entries of the rays × tiles dot matrix computed at once
-_PAD_MAPS: "LRUCache[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]" = LRUCache(8)  # shared by equal projections
+_PAD_MAPS: LRUCache[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = LRUCache(8)  # shared by equal projections
 
 
 def _take(table: Any, idx: Any) -> Any:
@@ -54,7 +68,8 @@ def _int_const(a: np.ndarray, like: Any) -> Any:
 
 
 class TiledProjection(Projection):
-    """`N` square pinhole tiles in a grid of cells (base of [`Cubemap`][spherekit.projections.cubemap.Cubemap] and [`TangentImages`][spherekit.projections.tangent.TangentImages]).
+    """`N` square pinhole tiles in a grid of cells (base of [`Cubemap`][spherekit.projections.cubemap.Cubemap] and
+    [`TangentImages`][spherekit.projections.tangent.TangentImages]).
 
     Args:
         tile_size: `S`, the side of every tile in pixels.
@@ -63,7 +78,8 @@ class TiledProjection(Projection):
         cells: `N` pairs `(row, col)`: where each tile sits, in units of `S`.
         grid_shape: `(rows, cols)` of the cell grid; cells without a tile are blank.
 
-    Blank cells image no ray: [`pixel_to_ray`][spherekit.projections._tiles.TiledProjection.pixel_to_ray] gives the zero vector there,
+    Blank cells image no ray: [`pixel_to_ray`][spherekit.projections._tiles.TiledProjection.pixel_to_ray] gives the
+    zero vector there,
     [`valid_mask`][spherekit.projections._tiles.TiledProjection.valid_mask] is False and samplers read 0.
     """
 
@@ -241,8 +257,9 @@ class TiledProjection(Projection):
             return torch.as_tensor(mask, device=like.device)
         return mask
 
-    def sampling_grid(self, x: Any, y: Any) -> "TiledSamplingGrid":
-        """A seamless [`TiledSamplingGrid`][spherekit.projections._tiles.TiledSamplingGrid] reading this projection's images at layout positions `(x, y)`."""
+    def sampling_grid(self, x: Any, y: Any) -> TiledSamplingGrid:
+        """A seamless [`TiledSamplingGrid`][spherekit.projections._tiles.TiledSamplingGrid] reading this projection's
+        images at layout positions `(x, y)`."""
         return TiledSamplingGrid(self, x, y)
 
     # ------------------------------------------------------------------ fast numpy grid builds
@@ -274,7 +291,7 @@ class TiledProjection(Projection):
         Y = xp.where(valid, ly + PAD + xp.astype(tile, ly.dtype) * P, far)
         return X, Y
 
-    def grid_from_positions(self, x: Any, y: Any) -> "TiledSamplingGrid":
+    def grid_from_positions(self, x: Any, y: Any) -> TiledSamplingGrid:
         """The grid of atlas positions made by `grid_positions`."""
         return TiledSamplingGrid.from_atlas(self, x, y)
 
@@ -282,7 +299,8 @@ class TiledProjection(Projection):
 
     @property
     def inner_position(self) -> tuple[float, float]:
-        """The centre of the first tile in the atlas (the coordinates of [`grid_positions`][spherekit.projections._tiles.TiledProjection.grid_positions])."""
+        """The centre of the first tile in the atlas (the coordinates of
+        [`grid_positions`][spherekit.projections._tiles.TiledProjection.grid_positions])."""
         c = PAD + (self.S - 1) / 2.0
         return (c, c)
 
@@ -433,8 +451,8 @@ class TiledProjection(Projection):
         for t in range(N):
             atlas[..., t * P + p:t * P + p + S, p:p + S] = tiles[t]
         ring, src, idx, w = self.pad_map()
-        floating = _is_float(first)
-        work = first if floating else as_float(first[..., :1, :1], _work_dtype(first))
+        floating = is_floating(first)
+        work = first if floating else as_float(first[..., :1, :1], work_dtype(first))
         ww = const_like(w, work)
         vals: Any = None
         for t in range(N):   # the padding's four neighbours, read from the tile that holds them
@@ -476,19 +494,11 @@ def _invalid_positions(x: Any, y: Any) -> Any:
     return bad
 
 
-def _is_float(a: Any) -> bool:
-    return bool(a.dtype.is_floating_point) if is_torch(a) else a.dtype.kind == "f"
 
 
-def _work_dtype(a: Any) -> Any:
-    if is_torch(a):
-        import torch
-
-        return torch.float32
-    return np.float32
 
 
-class TiledSamplingGrid(SamplingGrid):
+class TiledSamplingGrid(GridSampler):
     """A `SamplingGrid` for tiled layouts, seamless across tile edges.
 
     Reads the tiles through the projection's padded `TiledProjection.atlas` at
@@ -497,6 +507,9 @@ class TiledSamplingGrid(SamplingGrid):
     `(*batch', C, Ho, Wo)` with the image's array type, device and dtype (integers
     rounded), zeros at positions in blank cells or outside the layout. Modes and kernels
     as for `SamplingGrid`; `x` and `y` are the layout positions.
+
+    It implements the `GridSampler` interface by composition: a planar `SamplingGrid` over the
+    atlas (`atlas_grid`) does the sampling, so `out=` and its checks are `SamplingGrid`'s.
     """
 
     def __init__(self, projection: TiledProjection, x: Any, y: Any) -> None:  # noqa: D107 - documented above
@@ -515,7 +528,7 @@ class TiledSamplingGrid(SamplingGrid):
         self._setup(projection, X, Y)
 
     @classmethod
-    def from_atlas(cls, projection: TiledProjection, X: Any, Y: Any) -> "TiledSamplingGrid":
+    def from_atlas(cls, projection: TiledProjection, X: Any, Y: Any) -> TiledSamplingGrid:
         """The grid reading `projection`'s atlas at positions `(X, Y)` (see `TiledProjection.atlas`)."""
         check_positions(X, Y, min_ndim=2)
         grid = cls.__new__(cls)
@@ -526,7 +539,7 @@ class TiledSamplingGrid(SamplingGrid):
         self.projection = projection
         self.src_size = projection.size
         self.boundary = "tiles"
-        self._copies = {}
+        self._copies: dict[str, tuple[Any, Any]] = {}
         P = projection.S + 2 * PAD
         self._atlas_grid = SamplingGrid(X, Y, (projection.num_tiles * P, P), boundary="planar")
 
@@ -552,12 +565,12 @@ class TiledSamplingGrid(SamplingGrid):
         return self._copies["layout"]
 
     @property
-    def x(self) -> Any:  # type: ignore[override]
+    def x(self) -> Any:
         """Layout column positions `(*gbatch, Ho, Wo)` (far away where the grid reads nothing)."""
         return self._layout()[0]
 
     @property
-    def y(self) -> Any:  # type: ignore[override]
+    def y(self) -> Any:
         """Layout row positions `(*gbatch, Ho, Wo)`."""
         return self._layout()[1]
 
@@ -574,12 +587,12 @@ class TiledSamplingGrid(SamplingGrid):
         """Memory held by the atlas positions, in bytes."""
         return self._atlas_grid.nbytes
 
-    def prepare(self, mode: str = "bilinear") -> "TiledSamplingGrid":
+    def prepare(self, mode: Mode = "bilinear") -> TiledSamplingGrid:
         """Precompute the compiled kernel's plan for `mode` (see `SamplingGrid.prepare`)."""
         self._atlas_grid.prepare(mode)
         return self
 
-    def apply(self, image: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None,
+    def apply(self, image: Any, mode: Mode = "bilinear", *, kernel: Kernel = "auto", out: Any = None,
               layout: ImageLayout | None = None) -> Any:
         """`SamplingGrid.apply`: a channels-first layout image, read through its padded atlas."""
         check_image(image)
@@ -588,7 +601,7 @@ class TiledSamplingGrid(SamplingGrid):
                              f"got shape {tuple(image.shape)}")
         return self._atlas_grid.apply(self.projection.atlas(image), mode, kernel=kernel, out=out, layout=layout)
 
-    def sample_tiles(self, tiles: Any, mode: str = "bilinear", *, kernel: str = "auto", out: Any = None,
+    def sample_tiles(self, tiles: Any, mode: Mode = "bilinear", *, kernel: Kernel = "auto", out: Any = None,
                      channel_axis: int | None = -3) -> Any:
         """Like calling the grid on the layout image, from the tiles themselves (no layout image is assembled).
 

@@ -39,12 +39,13 @@ sampling it is seamless (see [`TiledSamplingGrid`][spherekit.projections._tiles.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from .._array import ImageLayout, array_namespace, check_image, image_layout
 from .._blocks import run_row_blocks
+from ..typing import Array, ChannelAxis, CubeImageLayout, CubeLayout, DType
 from ._tiles import PAD, TiledProjection
 from .base import pixel_coords
 from .erp import ERP
@@ -98,7 +99,7 @@ class Cubemap(TiledProjection):
         (17.5, 1.5, True)
     """
 
-    def __init__(self, face_size: int, layout: str = "horizon") -> None:
+    def __init__(self, face_size: int, layout: CubeImageLayout = "horizon") -> None:
         if layout not in _CELLS:
             raise ValueError(f"layout must be 'horizon' or 'dice' for a Cubemap projection, got {layout!r}")
         self.layout = layout
@@ -137,7 +138,7 @@ class Cubemap(TiledProjection):
         return X, Y, valid
 
     # ------------------------------------------------------------------ closed forms with an unrotated ERP
-    def positions_into(self, dst: Any, M: np.ndarray, dtype: Any,
+    def positions_into(self, dst: Any, M: np.ndarray, dtype: DType,
                        sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """Atlas positions read by the pixels of an unrotated ERP `dst` (cubemap → ERP), separably.
 
@@ -186,7 +187,7 @@ class Cubemap(TiledProjection):
             # rows of one kind are contiguous: |tan φ| falls from the north pole to the equator, then rises
             kinds = np.where(pole_all[r0:r1], 0, np.where(side_all[r0:r1], 1, 2))
             cuts = np.flatnonzero(np.diff(kinds)) + 1
-            for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [r1 - r0]])):
+            for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [r1 - r0]]), strict=False):
                 lo, hi = r0 + int(a), r0 + int(b)
                 bx, by = x[lo:hi], y[lo:hi]
                 kind = kinds[a]
@@ -205,7 +206,7 @@ class Cubemap(TiledProjection):
         valid = np.ones((Ho, Wo), bool)
         return x, y, valid
 
-    def positions_from(self, src: Any, M: np.ndarray, dtype: Any,
+    def positions_from(self, src: Array, M: np.ndarray, dtype: DType,
                        sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """ERP positions read by this cubemap's faces from an unrotated ERP `src` (ERP → cubemap).
 
@@ -260,7 +261,7 @@ class Cubemap(TiledProjection):
         return f"Cubemap(face_size={self.S}, layout={self.layout!r})"
 
 
-def check_stack(faces: Any, name: str = "faces", layout: ImageLayout | None = None) -> None:
+def check_stack(faces: Array, name: str = "faces", layout: ImageLayout | None = None) -> None:
     """Check a channels-first stack of faces `(..., 6, C, S, S)`; `layout` words the shapes the caller's way."""
     check_image(faces, name)
     if faces.ndim < 4 or faces.shape[-4] != 6 or faces.shape[-1] != faces.shape[-2]:
@@ -298,7 +299,7 @@ def faces_outward(cube: Any, layout: str, img_layout: ImageLayout) -> Any:
     return img_layout.outward(cube)
 
 
-def faces_to_layout(faces: Any, layout: str, *, channel_axis: int | None = -3) -> Any:
+def faces_to_layout(faces: Array, layout: CubeLayout, *, channel_axis: ChannelAxis = -3) -> Any:
     """Faces `(..., 6, C, S, S)` (order `F R B L U D`) → the cubemap in `layout`.
 
     Args:
@@ -335,15 +336,15 @@ def arrange_faces(faces: list[Any], layout: str) -> Any:
     if layout == "list":
         return list(faces)
     if layout == "dict":
-        return dict(zip(CUBE_FACES, faces))
+        return dict(zip(CUBE_FACES, faces, strict=False))
     if layout == "stack":
         return array_namespace(faces[0]).stack(faces, axis=-4)
     if layout in _CELLS:
-        return Cubemap(int(faces[0].shape[-1]), layout).from_tiles(faces)
+        return Cubemap(int(faces[0].shape[-1]), cast(CubeImageLayout, layout)).from_tiles(faces)
     raise ValueError(f"layout must be one of {CUBE_LAYOUTS}, got {layout!r}")
 
 
-def faces_from_layout(cube: Any, layout: str, *, channel_axis: int | None = -3) -> Any:
+def faces_from_layout(cube: Array, layout: CubeLayout, *, channel_axis: ChannelAxis = -3) -> Any:
     """A cubemap in `layout` → faces `(..., 6, C, S, S)` in the order `F R B L U D`.
 
     Args:
@@ -388,14 +389,14 @@ def layout_faces(cube: Any, layout: str) -> list[Any]:
                 raise ValueError(f"cube must be a list of 6 faces for layout 'list', got {type(cube).__name__}"
                                  + (f" of length {len(cube)}" if isinstance(cube, (list, tuple)) else ""))
             items = list(cube)
-        for k, f in zip(CUBE_FACES, items):
+        for k, f in zip(CUBE_FACES, items, strict=False):
             check_image(f, f"cube[{k!r}]")
             if tuple(f.shape) != tuple(items[0].shape) or f.shape[-1] != f.shape[-2]:
                 raise ValueError(f"every face must be square with the same shape (..., C, S, S); face {k!r} has "
                                  f"shape {tuple(f.shape)}, face 'F' {tuple(items[0].shape)}")
         return items
     if layout in _CELLS:
-        return Cubemap(layout_face_size(cube, layout), layout).tile_views(cube)
+        return Cubemap(layout_face_size(cube, layout), cast(CubeImageLayout, layout)).tile_views(cube)
     raise ValueError(f"layout must be one of {CUBE_LAYOUTS}, got {layout!r}")
 
 

@@ -147,7 +147,8 @@ class TangentImages(TiledProjection):
         centers: `"icosahedron"` (default), `"fibonacci"` (then `n` points) or an `(N, 3)` array.
         level: icosahedron subdivision level (`20 · 4**level` tiles).
         n: number of Fibonacci points.
-        fov_deg: each tile's field of view; default [`coverage_fov_deg`][spherekit.projections.tangent.coverage_fov_deg] of the centres.
+        fov_deg: each tile's field of view; default
+            [`coverage_fov_deg`][spherekit.projections.tangent.coverage_fov_deg] of the centres.
 
     Examples:
         >>> tan = TangentImages(8)

@@ -177,7 +177,8 @@ def _kernel_body(src, base, fx, fy, xs, ys, slow, out, mode, boundary, H, W, is_
                         v2 = cx0 * src[c, r0] + cx1 * src[c, r0 + 1] + cx2 * src[c, r0 + 2] + cx3 * src[c, r0 + 3]
                         r0 += W
                         v3 = cx0 * src[c, r0] + cx1 * src[c, r0 + 1] + cx2 * src[c, r0 + 2] + cx3 * src[c, r0 + 3]
-                        v = _cubic(wy + 1.0, a) * v0 + _cubic(wy, a) * v1 + _cubic(1.0 - wy, a) * v2 + _cubic(2.0 - wy, a) * v3
+                        v = (_cubic(wy + 1.0, a) * v0 + _cubic(wy, a) * v1 + _cubic(1.0 - wy, a) * v2
+                             + _cubic(2.0 - wy, a) * v3)
                         if is_int:
                             out[c, p0 + j] = _round_int(v, lo, hi)
                         else:
@@ -224,7 +225,7 @@ def plan(xs: np.ndarray, ys: np.ndarray, mode: int, H: int, W: int) -> tuple[np.
     ok = (r >= lo_r) & (r <= hi_r) & (q >= lo_q) & (q <= hi_q)
     fast = lo_r <= hi_r and lo_q <= hi_q
     safe = lo_r * W + lo_q if fast else 0
-    base = np.where(ok, r * W + q, safe).astype(index_dtype(H, W))
+    base: np.ndarray = np.where(ok, r * W + q, safe).astype(index_dtype(H, W))
     slow = np.flatnonzero(~ok)
     return base, fx, fy, slow, np.array(fast)
 

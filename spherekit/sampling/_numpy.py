@@ -7,6 +7,8 @@ kernels are tested against.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ._rules import CUBIC_A
@@ -56,6 +58,9 @@ def sample(src: np.ndarray, xs: np.ndarray, ys: np.ndarray, mode: int, boundary:
         fx0, fy0 = np.floor(x), np.floor(y)
         tx, ty = x - fx0, y - fy0
         x0, y0 = fx0.astype(np.int64), fy0.astype(np.int64)
+        offs: tuple[int, ...]
+        wx: tuple[Any, ...]
+        wy: tuple[Any, ...]
         if mode == 1:
             offs = (0, 1)
             wx = (1.0 - tx, tx)
@@ -65,9 +70,9 @@ def sample(src: np.ndarray, xs: np.ndarray, ys: np.ndarray, mode: int, boundary:
             wx = (_cubic(tx + 1.0), _cubic(tx), _cubic(1.0 - tx), _cubic(2.0 - tx))
             wy = (_cubic(ty + 1.0), _cubic(ty), _cubic(1.0 - ty), _cubic(2.0 - ty))
         val = np.zeros((N, x.size), dtype=np.result_type(ftype, np.float32))
-        for oy, wyk in zip(offs, wy):
+        for oy, wyk in zip(offs, wy, strict=False):
             row = np.zeros_like(val)
-            for ox, wxk in zip(offs, wx):
+            for ox, wxk in zip(offs, wx, strict=False):
                 idx = _flat_index(y0 + oy, x0 + ox, H, W, boundary)
                 row += wxk * flat[:, idx]
             val += wyk * row

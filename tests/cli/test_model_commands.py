@@ -247,9 +247,8 @@ def test_no_progress_bars_off_a_terminal(frames, argv):
 def test_make_dataset_shows_progress_on_a_terminal(tmp_path):
     pytest.importorskip("tqdm")
     pty = pytest.importorskip("pty")
-    import threading
-
     import termios
+    import threading
 
     leader, follower = pty.openpty()
     termios.tcsetwinsize(follower, (24, 80))  # a new terminal is 0 columns wide: no room for a bar

@@ -19,7 +19,6 @@ from spherekit.flow.official_geometry import (
     official_samplegrid,
     plane_grid,
 )
-
 from tests.conftest import fixture_path
 
 

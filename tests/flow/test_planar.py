@@ -269,7 +269,7 @@ def test_torchvision_raft_runs_when_installed(tmp_path) -> None:
     torch.save(adapter.module.state_dict(), tmp_path / "small.pth")
     again = torchvision_raft("small", weights=tmp_path / "small.pth")
     assert all(torch.equal(p, q) for p, q in zip(again.module.state_dict().values(),
-                                                  adapter.module.state_dict().values()))
+                                                  adapter.module.state_dict().values(), strict=True))
 
 
 # ---------------------------------------------------------------------------------------- registered models

@@ -12,7 +12,7 @@ import spherekit as sk
 from spherekit import strategies as sks
 from spherekit.flow.planar_merge import MERGE_PLANS, merge_plan, merge_view_flows, view_tiles
 from spherekit.flowfields import rotation_flow
-from spherekit.projections import FACE_ROTATIONS, ERP, Cubemap, Perspective, TangentImages, tiles_flow_to_erp, view_rotation
+from spherekit.projections import ERP, FACE_ROTATIONS, Cubemap, Perspective, TangentImages, tiles_flow_to_erp, view_rotation
 from tests.flow.planar_oracle import endpoint_angle, second_differences, view_rotation_flows
 
 H, W = 32, 64
@@ -84,7 +84,8 @@ def disagreement(projection, flows, H, W):
     """The largest angle between the endpoint rays two views give one ERP pixel (rad)."""
     from spherekit.projections import perspective_flow_to_erp
 
-    per_view = [perspective_flow_to_erp(f, cam, H, W) for f, cam in zip(flows, view_tiles(projection).cameras())]
+    cams = view_tiles(projection).cameras()
+    per_view = [perspective_flow_to_erp(f, cam, H, W) for f, cam in zip(flows, cams, strict=True)]
     worst = 0.0
     for i, (fi, vi) in enumerate(per_view):
         for fj, vj in per_view[i + 1:]:
@@ -197,7 +198,7 @@ def test_view_tiles_from_perspective_views() -> None:
     views = [Perspective(16, 80, R=view_rotation(yaw, 10)) for yaw in (0, 90, 180)]
     tiles = view_tiles(views)
     assert tiles.num_tiles == 3 and tiles.size == (16, 48)
-    for cam, view in zip(tiles.cameras(), views):
+    for cam, view in zip(tiles.cameras(), views, strict=True):
         assert cam == view
     assert view_tiles(views[0]).num_tiles == 1
     cube = Cubemap(8)

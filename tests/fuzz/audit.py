@@ -102,7 +102,7 @@ def run(case: Case) -> tuple[str, str]:
         return "crash", detail
     if isinstance(case.expect, tuple):
         return "silently wrong", f"returned {type(result).__name__} where {case.expect} is documented"
-    for b, a in zip(before, case.inputs):
+    for b, a in zip(before, case.inputs, strict=False):
         if b is not None and not np.array_equal(b, _np(a), equal_nan=True):
             return "silently wrong", "an input was modified in place"
     try:
@@ -201,10 +201,6 @@ def _flow_functions() -> dict[str, Callable[[Any], Any]]:
     }
 
 
-def _float_only(name: str) -> bool:
-    return name in ("epe", "sepe", "fl_outliers", "mpf_rad")
-
-
 def dtype_cases() -> Iterator[Case]:
     img, flow = _img(), _flow()
     for name, fn in _image_functions().items():
@@ -247,8 +243,9 @@ def dtype_cases() -> Iterator[Case]:
         big = _big_endian(flow)
         yield Case("dtypes", f"{name}(big-endian flow)", lambda fn=fn, big=big: fn(big), same_as(ref, atol=1e-6),
                    (big,))
-        if _float_only(name):
-            yield Case("dtypes", f"{name}(int16 flow)", lambda fn=fn: fn(flow.astype(np.int16)), ERR)
+        ints = np.round(flow).astype(np.int16)  # the one flow rule: integer flows are exact pixel values
+        yield Case("dtypes", f"{name}(int16 flow)", lambda fn=fn, ints=ints: fn(ints),
+                   same_as(lambda fn=fn, ints=ints: fn(ints.astype(np.float64)), atol=1e-6), (ints,))
         if torch is not None:
             t = torch.from_numpy(flow).to(torch.bfloat16)
             yield Case("dtypes", f"{name}(torch bfloat16 flow)", lambda fn=fn, t=t: fn(t),
@@ -702,7 +699,8 @@ def main(argv: list[str] | None = None) -> int:
     widths = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head))]
     total = ("total", *(sum(r[i] for r in rows) for i in range(1, len(head))))
     for r in [head, *rows, total]:
-        print("  ".join(str(v).ljust(w) if i == 0 else str(v).rjust(w) for i, (v, w) in enumerate(zip(r, widths))))
+        cells = enumerate(zip(r, widths, strict=True))
+        print("  ".join(str(v).ljust(w) if i == 0 else str(v).rjust(w) for i, (v, w) in cells))
     if problems:
         print("\n" + "\n".join(problems))
     return 1 if total[4] or total[5] else 0

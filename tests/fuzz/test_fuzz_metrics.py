@@ -37,7 +37,7 @@ def _pointwise_expectations(pred, gt, res, e) -> None:
 def test_pointwise_metrics(pair, wrap, endpoint):
     pred, gt = pair
     e, err = call(sk.epe, pred, gt, wrap=wrap)
-    if kind(pred) != "f" or kind(gt) != "f" or shape(pred) != shape(gt) or not same_library(pred, gt):
+    if kind(pred) not in "iuf" or kind(gt) not in "iuf" or shape(pred) != shape(gt) or not same_library(pred, gt):
         assert err is not None
     if err is not None:
         return
@@ -76,7 +76,7 @@ def test_flow_metrics_and_accumulator(pair, valid_kind, protocol, unit, aggregat
     mask = np.isfinite(g).all(axis=-3) if valid is None else np.isfinite(g).all(axis=-3) & (as_numpy(valid) >= 0.5)
     assert r.counts["all"]["pixels"] <= mask.sum()
     bad_pred = (mask & ~np.isfinite(p).all(axis=-3)).any()
-    for region, values in r.values.items():
+    for values in r.values.values():
         assert set(values) == set(METRICS)
         for metric in ("px1", "px3", "px5", "fl_all"):
             assert math.isnan(values[metric]) or 0.0 <= values[metric] <= 1.0
