@@ -61,3 +61,19 @@ def devices() -> list[str]:
     except ImportError:
         pass
     return out
+
+
+@pytest.fixture
+def small_planar_views(monkeypatch):
+    """Planar-on-sphere models (`tanimg-raft`, `cubemap-raft`) built by name use few, small views.
+
+    Their registered views (80 tangent images, or 6 faces of 256 px) cost tens of times a test
+    panorama's pixels; tests that run every registered model through the command line use the
+    smallest views the planar RAFT accepts instead (20 tangent images / 6 faces of 128 px).
+    """
+    pytest.importorskip("torch")
+    from spherekit.flow import CubemapRAFT, TanImgRAFT
+    from spherekit.projections import Cubemap, TangentImages
+
+    monkeypatch.setattr(TanImgRAFT, "default_projection", staticmethod(lambda: TangentImages(128, level=0)))
+    monkeypatch.setattr(CubemapRAFT, "default_projection", staticmethod(lambda: Cubemap(128)))

@@ -14,6 +14,7 @@ from spherekit.cli import main
 from .helpers import assert_user_error, run_cli, smooth_image, write_png
 
 torch = pytest.importorskip("torch")
+pytestmark = pytest.mark.usefixtures("small_planar_views")  # tanimg-raft and cubemap-raft on few small views
 
 from spherekit.flow import get_model, list_models, model_spec
 from spherekit.io import read_flow

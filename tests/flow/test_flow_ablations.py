@@ -48,7 +48,7 @@ def test_plan_covers_the_tables(ablations) -> None:
         "prior-raft-official-x90-128x256-s0", "prior-raft-spherical-x90-128x256-s0"]
     with pytest.raises(ValueError, match="unknown model 'no-such-model'"):
         ablations.build_plan(["no-such-model"], 64, [0], ["1"])
-    assert ablations.default_models()[:2] == ["gma", "prior-gma"]
+    assert ablations.default_models()[:3] == ["cubemap-raft", "gma", "prior-gma"]  # planar model, then its PriOr version
 
 
 def test_tiny_run_resumes_skips_refuses_and_reports(tmp_path, ablations, capsys) -> None:

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
+pytestmark = pytest.mark.usefixtures("small_planar_views")  # tanimg-raft and cubemap-raft on few small views
 
 from spherekit.data import SyntheticPanoramaDataset
 from spherekit.flow import (
