@@ -186,7 +186,8 @@ def test_renormalized_equals_the_naive_difference(seed, scale):
     # small displacements keep their relative precision (no cancellation)
     tiny = _disp.renormalized(1e-9 * D / scale, s)
     lin = D / scale - s * np.sum(s * D / scale, axis=1, keepdims=True) / np.sum(s * s, axis=1, keepdims=True)
-    np.testing.assert_allclose(tiny * 1e9, lin / np.linalg.norm(s, axis=1, keepdims=True), rtol=1e-6)
+    want = lin / np.linalg.norm(s, axis=1, keepdims=True)   # the first-order term; the rest is O(1e-9) of it
+    np.testing.assert_allclose(tiny * 1e9, want, rtol=1e-6, atol=1e-7 * float(np.abs(want).max()))
 
 
 def test_round_trip_orthogonal_primitive_smooth_motions():
