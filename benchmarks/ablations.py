@@ -463,6 +463,29 @@ def _cells(runs: Sequence[dict[str, Any]], iters: int) -> list[str]:
     return cells
 
 
+def zero_flow_scores(height: int, settings: Settings) -> dict[str, dict[str, float]]:
+    """The metrics of predicting no motion on the held-out pairs of a `height`-row job (the reference row).
+
+    A model that has learned anything scores below it; at the scores of this row or above, the
+    differences between models say nothing about their design.
+    """
+    import torch
+
+    import spherekit.metrics as skm
+
+    data = dataset(height, settings.eval_pairs, EVAL_SEED, settings)
+    acc = skm.FlowMetricAccumulator("prior")
+    for i in range(settings.eval_pairs):
+        sample = data[i]
+        acc.update(torch.zeros_like(sample["flow"][None]), sample["flow"][None], sample["valid"][None])
+    r = acc.compute()
+    return {region: {m: float(r[region][m]) for m in ("epe", "sepe")} for region in REGIONS}
+
+
+def _zero_cells(scores: dict[str, dict[str, float]]) -> list[str]:
+    return [f"{scores[region][metric]:.{digits}f}" for metric, digits in (("epe", 2), ("sepe", 1)) for region in REGIONS]
+
+
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
@@ -478,12 +501,21 @@ def report(results: Path, plan: Sequence[Job] = ()) -> str:
     out = ["# PriOr-Flow ablations on synthetic panoramas", ""]
     iters = [int(i) for i in any_run["settings"]["eval_iters"]] if any_run is not None else [12, 4]
     first = iters[0]
+    zero: dict[int, dict[str, dict[str, float]]] = {}
+
+    def zero_row(h: int) -> list[str]:
+        if h not in zero and any_run is not None:
+            settings = Settings(**{**any_run["settings"], "eval_iters": tuple(any_run["settings"]["eval_iters"])})
+            zero[h] = zero_flow_scores(h, settings)
+        return _zero_cells(zero[h])
+
     if any_run is not None:
         s = any_run["settings"]
         out += [(f"{s['steps']} steps, batch {s['batch_size']}, peak lr {s['lr']}, {s['train_iters']} training "
                  f"iterations; {s['eval_pairs']} held-out pairs (seed {any_run['eval_seed']}); PriOr-Flow protocol: "
                  "EPE in px (pooled over pixels), SEPE in mrad (mean of per-image means); ± is half the range "
-                 "over the seeds."), ""]
+                 "over the seeds. The zero-flow row scores a prediction of no motion on the same pairs: "
+                 "a model that has learned anything scores below it."), ""]
     main = {k: v for k, v in groups.items() if k[1] == "spherical" and k[2] in (None, "x90")}
     for h in sorted({k[3] for k in main}):
         models = [k for k in main if k[3] == h]
@@ -493,7 +525,8 @@ def report(results: Path, plan: Sequence[Job] = ()) -> str:
         models.sort(key=lambda k: (order.get(k[0], len(order)), k[0]))
         out += [f"## Table 1: EPE and SEPE by region ({h}x{2 * h}, {first} iterations)", ""]
         out.append(_table(["model", "seeds", *metric_header],
-                          [[k[0], str(len(main[k])), *_cells(main[k], first)] for k in models]))
+                          [[k[0], str(len(main[k])), *_cells(main[k], first)] for k in models]
+                          + [["zero flow (reference)", "—", *zero_row(h)]]))
         out += ["", f"## Table 3: PriOr versions of the planar models ({h}x{2 * h})", ""]
         rows = []
         for k in models:
@@ -535,6 +568,7 @@ def report(results: Path, plan: Sequence[Job] = ()) -> str:
                 ms = t.get(str(it))
                 rows.append([k[1], str(it), str(len(geo[k])), *_cells(geo[k], it),
                              f"{ms:.0f}" if ms is not None else "—"])
+        rows.append(["zero flow (reference)", "—", "—", *zero_row(h), "—"])
         out += [_table(["geometry", "iters", "seeds", *metric_header, "forward (ms)"], rows), ""]
     if times:
         out += [(f"Forward times: batch 1, `test_mode`, no gradient, {timing['device']}, {timing['threads']} "

@@ -87,6 +87,10 @@ def test_tiny_run_resumes_skips_refuses_and_reports(tmp_path, ablations, capsys)
     text = capsys.readouterr().out
     assert "## Table 1" in text and "## Table 3" in text and "## Table 4" in text and "## Table 5" not in text
     assert "| prior-raft | 1 |" in text and "| x45 | 1 |" in text
+    settings = ablations.Settings(eval_pairs=1, texture_size=32)
+    zero = ablations.zero_flow_scores(64, settings)  # no motion predicted on the same held-out pair
+    assert zero["all"]["epe"] > 0 and zero["poles"]["sepe"] > 0
+    assert f"| zero flow (reference) | — | {zero['equator']['epe']:.2f} | {zero['poles']['epe']:.2f} |" in text
     assert ablations.main([*args, "--steps", "3", "--force", "--jobs", jobs[0], "--stop-after", "1"]) == 0
     assert not (res / jobs[0] / "metrics.json").exists()  # started again
     assert json.loads((res / jobs[0] / "config.json").read_text())["settings"]["steps"] == 3
