@@ -3,7 +3,7 @@
 [`ERP`][spherekit.projections.erp.ERP], [`Perspective`][spherekit.projections.perspective.Perspective],
 [`Cubemap`][spherekit.projections.cubemap.Cubemap] and [`TangentImages`][spherekit.projections.tangent.TangentImages]
 implement the [`Projection`][spherekit.projections.base.Projection] interface;
-[`resample`][spherekit.projections.any_to_any.resample] converts images
+[`resample`][spherekit.projections.antialias.resample] converts images
 between any two of them, [`resample_flow`][spherekit.projections.flow.resample_flow] converts flows.
 """
 

@@ -1,6 +1,6 @@
 """Anti-aliased any-to-any resampling: supersample each destination pixel with `k × k` sub-rays.
 
-[`spherekit.resample`][spherekit.projections.any_to_any.resample] reads the source once per destination pixel centre,
+[`spherekit.resample`][spherekit.projections.antialias.resample] reads the source once per destination pixel centre,
 which aliases when the destination is much coarser than the source (an ERP
 panorama to a small perspective view or cubemap).
 [`resample_antialiased`][spherekit.projections.antialias.resample_antialiased]

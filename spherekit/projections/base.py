@@ -3,7 +3,7 @@
 Every projection uses the pixel-centre rule of `docs/conventions.md`:
 pixel `(m, n)` is centred at continuous coordinates `(m, n)`, so an
 `S`-pixel-wide image covers `[-0.5, S - 0.5]`. Resampling
-([`spherekit.resample`][spherekit.projections.any_to_any.resample]) is written once against this interface:
+([`spherekit.resample`][spherekit.projections.antialias.resample]) is written once against this interface:
 `dst` says which ray each output pixel looks along, `src` where that ray
 falls in the input image and how to sample there.
 """
