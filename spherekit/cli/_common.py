@@ -16,17 +16,19 @@ import os
 import sys
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Self, TypeVar
+from typing import Any, TypeVar, get_args
 
 import numpy as np
 
 from spherekit.io.image import IMAGE_EXTENSIONS, png_header
+from spherekit.typing import Mode
 
 __all__ = [
     "CLIError",
     "EXIT_OK",
     "EXIT_ERROR",
     "EXIT_USAGE",
+    "MODES",
     "IMAGE_EXTENSIONS",
     "ArgumentParser",
     "HelpFormatter",
@@ -66,6 +68,8 @@ EXIT_ERROR = 1
 #: User error: missing file, wrong format, bad option (argparse uses 2 too).
 EXIT_USAGE = 2
 
+MODES: tuple[Mode, ...] = get_args(Mode)
+"""the `--mode` choices of the resampling commands (`spherekit.typing.Mode`)"""
 
 T = TypeVar("T")
 
@@ -81,7 +85,7 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
 class ArgumentParser(argparse.ArgumentParser):
     """`argparse.ArgumentParser` whose usage errors are one line on stderr (exit code 2)."""
 
-    def error(self, message: str) -> Any:  # type: ignore[override]
+    def error(self, message: str) -> Any:
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
@@ -465,7 +469,8 @@ def is_kitti_flow(path: str | os.PathLike[str]) -> bool:
 
 def iter_files(root: Path, extensions: Sequence[str]) -> tuple[list[Path], list[Path]]:
     """Files under `root` (recursive, sorted) as paths relative to it: `(matching, skipped)`."""
-    matching, skipped = [], []
+    matching: list[Path] = []
+    skipped: list[Path] = []
     for p in sorted(root.rglob("*")):
         if p.is_file():
             (matching if p.suffix.lower() in extensions else skipped).append(p.relative_to(root))
@@ -488,7 +493,7 @@ class _NoBar:
     def write(text: str) -> None:
         print(text)
 
-    def __enter__(self) -> Self:
+    def __enter__(self) -> _NoBar:
         return self
 
     def __exit__(self, *exc: object) -> None:

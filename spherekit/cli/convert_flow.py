@@ -14,7 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from ..typing import Mode
 from ._common import (
+    MODES,
     CLIError,
     HelpFormatter,
     add_rotation_arguments,
@@ -59,7 +61,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--from", dest="from_view", choices=VIEWS,
                    help="view the input flow is in (default: 'ortho' with --to prim, else 'prim')")
     add_rotation_modifiers(p)
-    p.add_argument("--mode", choices=("nearest", "bilinear", "bicubic"), default="bilinear",
+    p.add_argument("--mode", choices=MODES, default="bilinear",
                    help="interpolation of the endpoint-ray field (default: bilinear)")
     p.set_defaults(handler=run)
     return p
@@ -85,11 +87,14 @@ def conversion_rotation(args: argparse.Namespace) -> np.ndarray:
         target = view_rotation(args.to)
     else:
         from_view = args.from_view or "prim"
-        target = rotation_from_args(args)
+        rotation = rotation_from_args(args)
+        if rotation is None:  # the parser requires one of them; a hand-made namespace may not
+            raise CLIError("convert-flow needs the target view: --to, --euler or --axis-angle")
+        target = rotation
     return view_rotation(from_view).T @ target
 
 
-def convert_flow_array(flow: np.ndarray, R: np.ndarray, mode: str = "bilinear") -> np.ndarray:
+def convert_flow_array(flow: np.ndarray, R: np.ndarray, mode: Mode = "bilinear") -> np.ndarray:
     """A `(2, H, W)` flow expressed in the view rotated by `R` (NaN = invalid pixels stay NaN).
 
     `mode` interpolates the ray-displacement field
@@ -107,7 +112,7 @@ def _is_flow_file(path: Path) -> bool:
     return path.suffix.lower() != ".png" or is_kitti_flow(path)
 
 
-def _convert_file(src: Path, dst: Path, R: np.ndarray, mode: str) -> tuple[int, ...]:
+def _convert_file(src: Path, dst: Path, R: np.ndarray, mode: Mode) -> tuple[int, ...]:
     from spherekit.io import read_flow, write_flow
 
     flow = read_flow(src)

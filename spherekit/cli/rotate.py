@@ -14,8 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from ..typing import Mode
 from ._common import (
     IMAGE_EXTENSIONS,
+    MODES,
     CLIError,
     HelpFormatter,
     add_rotation_arguments,
@@ -36,7 +38,6 @@ from ._common import (
 
 __all__ = ["add_parser", "run", "MODES"]
 
-MODES = ("nearest", "bilinear", "bicubic")
 
 EPILOG = """examples:
   spherekit rotate pano.png ortho.png --ortho             # the PriOr orthogonal view
@@ -80,7 +81,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 class _Rotator:
     """Rotates images and flows by one `R`, building each size's sampling grid once."""
 
-    def __init__(self, R: np.ndarray, mode: str) -> None:
+    def __init__(self, R: np.ndarray, mode: Mode) -> None:
         self.R = R
         self.mode = mode
         self._grids: dict[tuple[int, int, str], Any] = {}

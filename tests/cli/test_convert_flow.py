@@ -120,3 +120,13 @@ def test_mode_reaches_convert_flow(tmp_path, capsys, mode):
     expected = np.asarray(convert_flow(flow, sk.R_ORTHO, mode=mode))
     np.testing.assert_allclose(read_flow(tmp_path / "c.flo"), expected, atol=1e-4)
     np.testing.assert_allclose(read_flow(tmp_path / "r.flo"), expected, atol=1e-4)
+
+
+def test_conversion_rotation_without_a_target_is_a_user_error():
+    import argparse
+
+    from spherekit.cli import CLIError
+    from spherekit.cli.convert_flow import conversion_rotation
+
+    with pytest.raises(CLIError, match="--to, --euler or --axis-angle"):
+        conversion_rotation(argparse.Namespace(to=None, from_view=None))
