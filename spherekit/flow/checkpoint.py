@@ -114,17 +114,18 @@ def load_checkpoint(
         obj = path_or_state_dict
     ckpt = unwrap_state_dict(obj)
     own = model.state_dict()
-    transfer = getattr(model, "planar_transfer", None)  # (model prefix, checkpoint prefix, kept prefix)
+    transfer: tuple[str, str, str] | None = getattr(model, "planar_transfer", None)  # (model, checkpoint, kept) prefixes
     primitive = (transfer or DualViewFlowModel.planar_transfer or ("ODDC.",))[0]
     dual_ckpt = any(k.startswith(primitive) for k in ckpt)
-    from_planar = transfer is not None and not dual_ckpt and any(k.startswith(transfer[1]) for k in ckpt)
+    # the transfer that applies: a planar checkpoint loaded into a model that declares one
+    planar = transfer if transfer is not None and not dual_ckpt and any(k.startswith(transfer[1]) for k in ckpt) else None
     report = LoadReport(source="dual-view" if dual_ckpt else "planar")
     new_state: dict[str, torch.Tensor] = {}
     used: set[str] = set()
     for key, cur in own.items():
         src = key
-        if from_planar and key not in ckpt and key.startswith(transfer[0]) and not key.startswith(transfer[2]):
-            src = transfer[1] + key[len(transfer[0]):]
+        if planar is not None and key not in ckpt and key.startswith(planar[0]) and not key.startswith(planar[2]):
+            src = planar[1] + key[len(planar[0]):]
         if src not in ckpt:
             report.missing.append(key)
             continue
@@ -144,7 +145,7 @@ def load_checkpoint(
             k, (a, b) = next(iter(report.mismatched.items()))
             raise ValueError(f"checkpoint shape mismatch for {len(report.mismatched)} key(s), e.g. {k!r}: "
                              f"checkpoint {a}, model {b}")
-        missing = [k for k in report.missing if not (from_planar and k.startswith(transfer[2]))]
+        missing = [k for k in report.missing if not (planar is not None and k.startswith(planar[2]))]
         if missing or report.unexpected:
             raise KeyError(f"checkpoint does not match the model: missing {missing[:5]}"
                            f"{' ...' if len(missing) > 5 else ''} ({len(missing)}), unexpected "

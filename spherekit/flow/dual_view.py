@@ -26,12 +26,14 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import torch
+import torch.nn as nn
 
 from .corr import groupwise_correlation
 from .dccl import DCCL
 from .geometry import Geometry, View
 from .model import FlowModel, FlowOutput, autocast_if, coords_grid, no_autocast
 from .official_geometry import OfficialPriorGeometry
+from .update import UpdateBlock
 
 __all__ = ["DualViewFlowModel"]
 
@@ -57,6 +59,14 @@ class DualViewFlowModel(FlowModel):
     planar_transfer: ClassVar[tuple[str, str, str] | None] = ("ODDC.", "update_block.", "ODDC.encoder.")
     confidence_groups: int = 4
     """groups of the group-wise confidences"""
+    fnet: nn.Module
+    """the feature encoder shared by the views (registered by the subclass)"""
+    cnet: nn.Module
+    """the context encoder shared by the views (registered by the subclass)"""
+    ODDC: UpdateBlock
+    """the primitive branch: the base update block with a dual-view motion encoder (registered by the subclass)"""
+    update_block: UpdateBlock
+    """the orthogonal branch: the base update block (registered by the subclass)"""
 
     def __init__(self, geometry: str | Geometry = "spherical", view: Any = "x90", mixed_precision: bool = False) -> None:
         super().__init__(geometry, mixed_precision)

@@ -13,12 +13,11 @@ import argparse
 import csv
 import json
 import sys
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence, Sized
 from pathlib import Path
 from typing import Any
 
 import torch
-from torch import nn
 
 from spherekit.cli import int_option
 
@@ -31,6 +30,7 @@ from .cli_args import (
     load_weights,
 )
 from .infer import estimate_flow
+from .model import FlowModel
 from .registry import model_spec
 
 __all__ = ["DATASETS", "build_dataset", "build_parser", "check_dataset_options", "evaluate", "main", "run"]
@@ -47,7 +47,7 @@ def _batched(t: Any, dims: int, name: str) -> torch.Tensor:
 
 @torch.no_grad()
 def evaluate(
-    model: nn.Module,
+    model: FlowModel,
     samples: Iterable[Mapping[str, Any]],
     *,
     iters: int = 12,
@@ -93,7 +93,7 @@ def evaluate(
     if progress:
         from tqdm.auto import tqdm
 
-        total = limit if limit is not None else (len(samples) if hasattr(samples, "__len__") else None)
+        total = limit if limit is not None else (len(samples) if isinstance(samples, Sized) else None)
         samples = tqdm(samples, total=total, desc="evaluate", dynamic_ncols=True)
     for sample in samples:
         im1 = _batched(sample["image1"], 3, "image1").float() * image_scale

@@ -7,8 +7,6 @@ Parameter names, shapes and registration order equal the official
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import torch
 import torch.nn as nn
 
@@ -94,17 +92,19 @@ class BasicEncoder(nn.Module):
         self.in_planes = dim
         return nn.Sequential(*layers)
 
-    def forward(self, x: torch.Tensor | Sequence[torch.Tensor]) -> torch.Tensor | tuple[torch.Tensor, ...]:
+    def forward(
+        self, x: torch.Tensor | list[torch.Tensor] | tuple[torch.Tensor, ...]
+    ) -> torch.Tensor | tuple[torch.Tensor, ...]:
         """Encode `(N, 3, H, W)`, or a list of such tensors run as one batch (returns a tuple)."""
-        is_list = isinstance(x, (list, tuple))
-        if is_list:
-            batch_dim = x[0].shape[0]
-            x = torch.cat(list(x), dim=0)
+        if isinstance(x, (list, tuple)):
+            batch = x[0].shape[0]
+            return torch.split(self._encode(torch.cat(list(x), dim=0)), batch, dim=0)
+        return self._encode(x)
+
+    def _encode(self, x: torch.Tensor) -> torch.Tensor:
         x = self.relu1(self.norm1(self.conv1(x)))
         x = self.layer3(self.layer2(self.layer1(x)))
         x = self.conv2(x)
         if self.training and self.dropout is not None:
             x = self.dropout(x)
-        if is_list:
-            return torch.split(x, batch_dim, dim=0)
         return x

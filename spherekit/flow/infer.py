@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torch import nn
 
 from ..sampling import pad_erp, sample_erp
 from .geometry import Geometry, resolve_geometry
+from .model import FlowModel
 from .official_geometry import OfficialRAFTGeometry
 
 __all__ = ["build_parser", "estimate_flow", "main", "pad_erp_to_multiple", "resize_erp", "resize_flow", "run",
@@ -85,7 +85,7 @@ def resize_flow(flow: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
 
 @torch.no_grad()
 def estimate_flow(
-    model: nn.Module,
+    model: FlowModel,
     image1: torch.Tensor,
     image2: torch.Tensor,
     iters: int = 12,

@@ -18,8 +18,10 @@ the convex upsampling and the padding of every convolution.
 from __future__ import annotations
 
 import torch
+import torch.nn as nn
 
 from .model import FlowModel, FlowOutput, autocast_if, coords_grid, no_autocast
+from .update import UpdateBlock
 
 __all__ = ["IterativeFlowModel"]
 
@@ -33,6 +35,13 @@ class IterativeFlowModel(FlowModel):
     resolution, 1/8-res pixels; only the last iteration is upsampled). `init_flow`:
     `(B, 2, H/8, W/8)` in 1/8-res pixels.
     """
+
+    fnet: nn.Module
+    """the feature encoder (registered by the subclass)"""
+    cnet: nn.Module
+    """the context encoder (registered by the subclass)"""
+    update_block: UpdateBlock
+    """the update block (registered by the subclass)"""
 
     def context_attention(self, inp: torch.Tensor) -> torch.Tensor | None:
         """The extra computed once from the context features `inp (B, context_dim, h, w)` (none for RAFT)."""

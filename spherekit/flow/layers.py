@@ -45,9 +45,18 @@ class ERPConv2d(nn.Conv2d):
     circular: bool = False
     copy_max_elements: int = CIRCULAR_COPY_MAX_ELEMENTS
 
+    def _row_col_padding(self) -> tuple[int, int]:
+        """`(rows, columns)` of padding; circular mode needs it as integers, not `"same"`/`"valid"`."""
+        if isinstance(self.padding, str):
+            raise ValueError(f"circular ERPConv2d needs integer padding, got padding={self.padding!r}")
+        ph, pw = self.padding
+        return ph, pw
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        ph, pw = self.padding if isinstance(self.padding, tuple) else (self.padding, self.padding)
-        if not self.circular or pw == 0:
+        if not self.circular:
+            return super().forward(x)
+        ph, pw = self._row_col_padding()
+        if pw == 0:
             return super().forward(x)
         W = x.shape[-1]
         if pw > W:
@@ -92,14 +101,16 @@ class ERPConv2d(nn.Conv2d):
 
         Convolutions with the same horizontal padding can share it (`forward_padded`).
         """
-        pw = self.padding[1] if isinstance(self.padding, tuple) else self.padding
-        if not self.circular or pw == 0 or pw > x.shape[-1] or x.numel() > self.copy_max_elements:
+        if not self.circular:
+            return None
+        pw = self._row_col_padding()[1]
+        if pw == 0 or pw > x.shape[-1] or x.numel() > self.copy_max_elements:
             return None
         return F.pad(x, (pw, pw, 0, 0), mode="circular")
 
     def forward_padded(self, xp: torch.Tensor) -> torch.Tensor:
         """The convolution of an input already padded across the seam (`padded_input`)."""
-        ph = self.padding[0] if isinstance(self.padding, tuple) else self.padding
+        ph = self._row_col_padding()[0]
         return F.conv2d(xp, self.weight, self.bias, self.stride, (ph, 0), self.dilation, self.groups)
 
 
@@ -128,8 +139,8 @@ def convex_upsample(flow: torch.Tensor, mask: torch.Tensor, neighbours: torch.Te
     N, _, H, W = flow.shape
     mask = torch.softmax(mask.float().view(N, 1, 9, 8, 8, H, W), dim=2)
     if neighbours is None:
-        up = F.unfold(8 * flow, [3, 3], padding=1)
+        up = F.unfold(8 * flow, (3, 3), padding=1)
     else:
-        up = F.unfold(neighbours, [3, 3], padding=0)
+        up = F.unfold(neighbours, (3, 3), padding=0)
     up = torch.sum(mask * up.view(N, 2, 9, 1, 1, H, W), dim=2)
     return up.permute(0, 1, 4, 2, 5, 3).reshape(N, 2, 8 * H, 8 * W)

@@ -33,7 +33,7 @@ class ModelSpec:
     @property
     def options(self) -> tuple[str, ...]:
         """The keyword options of the model's constructor (besides `geometry`)."""
-        params = inspect.signature(self.cls.__init__).parameters
+        params = inspect.signature(self.cls).parameters
         return tuple(p for p in params if p not in ("self", "geometry")
                      and params[p].kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY))
 

@@ -45,14 +45,18 @@ from .cli_args import (
     load_weights,
 )
 from .loss import WEIGHTINGS
+from .model import FlowModel
 from .registry import model_spec
 
 __all__ = ["TrainConfig", "build_parser", "fetch_optimizer", "main", "run", "train", "train_step"]
 
 
-def _core(model: nn.Module) -> nn.Module:
-    """The network inside a `DistributedDataParallel` wrapper (or `model` itself)."""
-    return model.module if isinstance(model, DistributedDataParallel) else model
+def _core(model: nn.Module) -> FlowModel:
+    """The `FlowModel` inside a `DistributedDataParallel` wrapper (or `model` itself)."""
+    core = model.module if isinstance(model, DistributedDataParallel) else model
+    if not isinstance(core, FlowModel):
+        raise TypeError(f"model must be a FlowModel (or a DistributedDataParallel wrapping one), got {type(core).__name__}")
+    return core
 
 
 def _is_main_process() -> bool:
@@ -199,7 +203,7 @@ def train(
     model.train()
     if cfg.freeze_bn:
         core.freeze_bn()
-    sampler = getattr(loader, "sampler", None)
+    sampler: Any = getattr(loader, "sampler", None)
     step = epoch = 0
     if resume is not None:
         state = torch.load(resume, map_location=device, weights_only=True) if isinstance(resume, (str, Path)) \
@@ -215,10 +219,10 @@ def train(
         if step >= cfg.steps:
             raise ValueError(f"the resumed state is at step {step}, not before cfg.steps = {cfg.steps}")
 
-    def save_state() -> None:
+    def save_state(directory: Path) -> None:
         torch.save({"model": core.state_dict(), "optimizer": optimizer.state_dict(),
                     "scheduler": scheduler.state_dict(), "scaler": scaler.state_dict(), "step": step},
-                   save / "state.pth")
+                   directory / "state.pth")
 
     while step < cfg.steps:
         if hasattr(sampler, "set_epoch"):
@@ -234,14 +238,14 @@ def train(
             if save is not None and step % cfg.save_every == 0:
                 if cfg.snapshots:
                     torch.save(core.state_dict(), save / f"{step}.pth")
-                save_state()
+                save_state(save)
             if step >= cfg.steps:
                 break
         if n_batches == 0:
             raise ValueError("the training loader yielded no batch")
     if save is not None:
         torch.save(core.state_dict(), save / "final.pth")
-        save_state()
+        save_state(save)
     return model
 
 
@@ -401,9 +405,10 @@ def run(args: argparse.Namespace) -> int:
         if aug is None:
             raise ImportError("this spherekit installation has no spherekit.data.SphericalAugment")
         ds.transform = aug()
-    sampler = (torch.utils.data.distributed.DistributedSampler(ds, num_replicas=world, rank=rank, shuffle=True,
-                                                               seed=args.seed, drop_last=True)
-               if world > 1 else None)
+    sampler: torch.utils.data.distributed.DistributedSampler | None = None
+    if world > 1:
+        sampler = torch.utils.data.distributed.DistributedSampler(ds, num_replicas=world, rank=rank, shuffle=True,
+                                                                  seed=args.seed, drop_last=True)
     loader = torch.utils.data.DataLoader(ds, batch_size=args.batch_size, shuffle=sampler is None, sampler=sampler,
                                          drop_last=True, num_workers=args.num_workers,
                                          persistent_workers=args.num_workers > 0)

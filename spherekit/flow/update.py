@@ -59,10 +59,10 @@ class SepConvGRU(nn.Module):
         self.convq2 = ERPConv2d(c, hidden_dim, (5, 1), padding=(2, 0))
 
     @staticmethod
-    def _step(h: torch.Tensor, x: torch.Tensor, cz: nn.Module, cr: nn.Module, cq: nn.Module) -> torch.Tensor:
+    def _step(h: torch.Tensor, x: torch.Tensor, cz: ERPConv2d, cr: ERPConv2d, cq: ERPConv2d) -> torch.Tensor:
         hx = torch.cat([h, x], dim=1)
-        hxp = cz.padded_input(hx) if isinstance(cz, ERPConv2d) and isinstance(cr, ERPConv2d) else None
-        if hxp is not None:  # z and r read the same input: one padded copy for both
+        hxp = cz.padded_input(hx)
+        if hxp is not None:  # z and r read the same input (same padding): one padded copy for both
             z = torch.sigmoid(cz.forward_padded(hxp))
             r = torch.sigmoid(cr.forward_padded(hxp))
         else:

@@ -116,6 +116,17 @@ def test_erp_conv_circular_is_roll_equivariant_and_differentiable(copy: bool) ->
     torch.testing.assert_close(conv(x), F.conv2d(x, conv.weight, conv.bias, padding=1))
 
 
+def test_erp_conv_string_padding_is_plain_but_refused_circular() -> None:
+    conv = ERPConv2d(3, 4, 3, padding="same")
+    x = torch.rand(1, 3, 6, 10)
+    torch.testing.assert_close(conv(x), F.conv2d(x, conv.weight, conv.bias, padding="same"))
+    layers.set_circular(conv, True)
+    with pytest.raises(ValueError, match="integer padding, got padding='same'"):
+        conv(x)
+    with pytest.raises(ValueError, match="integer padding"):
+        conv.padded_input(x)
+
+
 # ---------------------------------------------------------------------------------------------- spherical geometry
 def test_spherical_views_are_the_librarys_rotated_views() -> None:
     g = SphericalGeometry()

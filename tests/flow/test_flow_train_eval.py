@@ -56,6 +56,8 @@ def test_train_config_and_schedule() -> None:
     assert max(lrs) == pytest.approx(cfg.lr, rel=1e-2) and lrs.index(max(lrs)) in range(50, 56)
     with pytest.raises(ValueError, match="no batch"):
         train(RAFT(), [], TrainConfig(steps=1))
+    with pytest.raises(TypeError, match="model must be a FlowModel .* got Linear"):
+        train(torch.nn.Linear(2, 2), _samples(1), TrainConfig(steps=1))
 
 
 def test_evaluate_in_memory() -> None:
