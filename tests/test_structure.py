@@ -14,11 +14,6 @@ import spherekit as sk
 
 PACKAGE = Path(sk.__file__).resolve().parent
 
-#: the allow-list: subpackages not yet held to the rule (spherekit.flow, spherekit.cli); every other
-#: module of spherekit is checked
-NOT_YET_CHECKED = ("flow", "cli")
-
-
 def _module_dir(path: Path, level: int, module: str | None) -> Path:
     base = path.parent
     for _ in range(level - 1):
@@ -45,13 +40,8 @@ def _private_imports(path: Path, root: Path = PACKAGE.parent) -> list[str]:
     return found
 
 
-def _checked_files() -> list[Path]:
-    return [p for p in sorted(PACKAGE.rglob("*.py"))
-            if p.relative_to(PACKAGE).parts[0] not in NOT_YET_CHECKED]
-
-
 def test_no_private_name_is_imported_across_modules():
-    found = [line for p in _checked_files() for line in _private_imports(p)]
+    found = [line for p in sorted(PACKAGE.rglob("*.py")) for line in _private_imports(p)]
     assert not found, "private names imported across modules (make them public in an internal module):\n" + \
         "\n".join(found)
 

@@ -45,7 +45,7 @@ from typing import Any, ClassVar, cast
 import numpy as np
 import torch
 
-from ..rotations import check_rotation, rotation_x, rotation_y, rotation_z
+from ..rotations import rotation_like, rotation_x, rotation_y, rotation_z
 
 __all__ = ["GEOMETRIES", "VIEWS", "Geometry", "View", "resolve_geometry", "resolve_view"]
 
@@ -108,8 +108,7 @@ def resolve_view(view: str | View | Any) -> View:
         m = _euler_zyx(VIEWS[view])
         m.setflags(write=False)
         return View(view, m, VIEWS[view])
-    R = check_rotation(view, "view", batch=False)
-    m = np.array(R.detach().cpu().numpy() if isinstance(R, torch.Tensor) else R, dtype=np.float64)
+    m = np.array(rotation_like(view, dtype=np.float64, name="view", batch=False))  # a copy, made read-only below
     m.setflags(write=False)
     return View(None, m)
 

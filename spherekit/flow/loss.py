@@ -23,6 +23,7 @@ from typing import Any
 
 import torch
 
+from .._array import check_flow
 from .._cache import LRUCache
 from ..area import pixel_weights
 from .geometry import Geometry, resolve_geometry
@@ -41,12 +42,19 @@ def _pixel_weights(H: int, W: int, like: torch.Tensor) -> torch.Tensor:
     return _WEIGHTS.get(key, lambda: pixel_weights(H, W, like=like, dtype=like.dtype))
 
 
-def _check_flow(t: object, name: str) -> torch.Tensor:
+def _check_batched_flow(t: object, name: str) -> torch.Tensor:
+    """`t` by the flow rule of `spherekit._array.check_flow`, narrowed to what a loss needs.
+
+    A loss argument must also be a floating torch tensor with exactly one batch dimension,
+    `(B, 2, H, W)`: predictions carry the autograd graph (an integer or numpy prediction is a
+    bug, not data to convert), and the loss weighs and averages over `B`.
+    """
     if not isinstance(t, torch.Tensor) or not t.is_floating_point():
-        raise TypeError(f"{name} must be a floating torch.Tensor (B, 2, H, W), got {type(t).__name__}")
-    if t.dim() != 4 or t.shape[1] != 2:
+        raise TypeError(f"{name} must be a floating torch.Tensor (B, 2, H, W), got {type(t).__name__}"
+                        + (f" of dtype {t.dtype}" if isinstance(t, torch.Tensor) else ""))
+    if t.dim() != 4:
         raise ValueError(f"{name} must have shape (B, 2, H, W), got {tuple(t.shape)}")
-    return t
+    return check_flow(t, name)
 
 
 def sequence_loss(
@@ -80,9 +88,9 @@ def sequence_loss(
     """
     if not flow_preds:
         raise ValueError("flow_preds must hold at least one prediction")
-    flow_gt = _check_flow(flow_gt, "flow_gt")
+    flow_gt = _check_batched_flow(flow_gt, "flow_gt")
     for i, p in enumerate(flow_preds):
-        if _check_flow(p, f"flow_preds[{i}]").shape != flow_gt.shape:
+        if _check_batched_flow(p, f"flow_preds[{i}]").shape != flow_gt.shape:
             raise ValueError(f"flow_preds[{i}] has shape {tuple(p.shape)}, flow_gt {tuple(flow_gt.shape)}")
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
@@ -138,7 +146,7 @@ def orthogonal_ground_truth(
     Returns:
         `(flow_gt_B, valid_B)`, `(B, 2, H, W)` and `(B, H, W)` float.
     """
-    flow_gt = _check_flow(flow_gt, "flow_gt")
+    flow_gt = _check_batched_flow(flow_gt, "flow_gt")
     g = resolve_geometry(geometry, official=OfficialPriorGeometry)
     return g.second_view_ground_truth(flow_gt, valid, g.check_view(view))
 

@@ -70,6 +70,16 @@ def test_named_views_are_the_papers() -> None:
     R = sk.random_rotation(seed=2)
     v = resolve_view(torch.from_numpy(R))
     assert v.name is None and v.angles is None and np.array_equal(v.matrix, R) and not v.matrix.flags.writeable
+    # the view holds its own float64 copy: the caller's matrix stays writable and later edits do not reach it
+    Rt = torch.from_numpy(R.astype(np.float32))
+    for given_R in (R, Rt, R.tolist()):
+        m = resolve_view(given_R).matrix
+        assert m.dtype == np.float64 and not m.flags.writeable
+    resolve_view(R)
+    assert R.flags.writeable
+    v32 = resolve_view(Rt)
+    Rt[0, 0] = 5.0
+    np.testing.assert_allclose(v32.matrix, R, atol=1e-7)
     assert resolve_view(v) is v and resolve_view("x45") == resolve_view("x45") != v
     with pytest.raises(ValueError, match="view must be one of"):
         resolve_view("z90")

@@ -71,6 +71,14 @@ def test_loss_errors_and_gradient() -> None:
         sequence_loss([gt], gt, torch.ones(8, 16))
     with pytest.raises(TypeError, match="flow_gt"):
         sequence_loss([gt], gt.long())
+    with pytest.raises(TypeError, match="flow_gt"):
+        sequence_loss([gt], gt.numpy())
+    with pytest.raises(ValueError, match=r"flow_gt must have shape \(B, 2, H, W\)"):
+        sequence_loss([gt[0]], gt[0])
+    with pytest.raises(ValueError, match="flow_gt must have non-empty H and W"):
+        sequence_loss([gt[..., :0]], gt[..., :0])
+    with pytest.raises(ValueError, match=r"flow_gt must have shape \(\.\.\., 2, H, W\)"):
+        sequence_loss([gt[:, :1]], gt[:, :1])
     pred = torch.rand(1, 2, 8, 16, requires_grad=True)
     sequence_loss([pred], gt)[0].backward()
     assert pred.grad is not None and pred.grad.abs().sum() > 0
