@@ -41,7 +41,8 @@ class SKODDCMotionEncoder(nn.Module):
     124 features, then `flow_a` and `flow_b`.
 
     Args:
-        corr_levels, corr_radius: DCCL pyramid levels and window radius.
+        corr_levels: DCCL pyramid levels.
+        corr_radius: DCCL window radius.
         groups: channels of each group-wise confidence.
         kernels: depthwise kernel sizes of the PC blocks (SKFlow's `k_conv`).
     """
