@@ -16,6 +16,7 @@ are the same pipeline around a planar RAFT as `FlowModel`s, so that `estimate_fl
 
 from __future__ import annotations
 
+from abc import abstractmethod
 from typing import Any, ClassVar
 
 import numpy as np
@@ -207,9 +208,9 @@ class PlanarOnSphereModel(FlowModel):
         self.low_views = TiledProjection(S // 8, v.rotations, v.focal / 8.0, v.cells, v.grid_shape)
 
     @staticmethod
+    @abstractmethod
     def default_projection() -> Any:
         """The views used when `projection` is not given."""
-        raise NotImplementedError
 
     @classmethod
     def _spherical(cls, geometry: str | Geometry) -> Geometry:

@@ -25,6 +25,7 @@ propagate to every output that reads them.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from typing import Any, cast
 
 import numpy as np
@@ -65,7 +66,7 @@ def has_numba() -> bool:
     return _kernels() is not None
 
 
-class GridSampler:
+class GridSampler(ABC):
     """What every sampling grid offers: `SamplingGrid` and `spherekit.projections.TiledSamplingGrid`.
 
     A grid reads images of size `src_size` at fixed source positions and returns images of
@@ -84,28 +85,28 @@ class GridSampler:
     """source row positions `(*gbatch, Ho, Wo)`"""
 
     @property
+    @abstractmethod
     def out_size(self) -> tuple[int, int]:
         """`(Ho, Wo)` of the images this grid produces."""
-        raise NotImplementedError
 
     @property
+    @abstractmethod
     def batch_shape(self) -> tuple[int, ...]:
         """Leading batch dimensions of the grid (`()` for a single grid)."""
-        raise NotImplementedError
 
     @property
+    @abstractmethod
     def nbytes(self) -> int:
         """Memory held by the positions, in bytes."""
-        raise NotImplementedError
 
+    @abstractmethod
     def prepare(self, mode: Mode = "bilinear") -> GridSampler:
         """Precompute the compiled kernel's plan for `mode` now; returns the grid itself."""
-        raise NotImplementedError
 
+    @abstractmethod
     def apply(self, image: Array, mode: Mode = "bilinear", *, kernel: Kernel = "auto", out: Any = None,
               layout: ImageLayout | None = None) -> Any:
         """`__call__` for a channels-first `image (*batch, C, H, W)` and `out`, without a layout conversion."""
-        raise NotImplementedError
 
     def __call__(self, image: Array, mode: Mode = "bilinear", *, kernel: Kernel = "auto", out: Any = None,
                  channel_axis: ChannelAxis = -3) -> Any:
