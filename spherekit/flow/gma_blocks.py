@@ -15,6 +15,8 @@ neither part needs anything ERP-specific.
 
 from __future__ import annotations
 
+from abc import abstractmethod
+
 import torch
 import torch.nn as nn
 
@@ -111,7 +113,34 @@ class MotionAggregator(nn.Module):
         return fmap + self.gamma * out
 
 
-class GMAUpdateBlock(UpdateBlock):
+class GlobalMotionUpdateBlock(UpdateBlock):
+    """An update block with GMA's global motion aggregation (GMA's and SKFlow's).
+
+    `update(net, inp, motion, attention)` aggregates `motion` with the context attention,
+    steps the hidden state on `[inp, motion, aggregated motion]` (`step`, the one part the
+    models differ in) and returns `(net, 0.25 * mask(net), flow_head(net))`. Subclasses set
+    `encoder`, `gru`, `flow_head`, `mask` and `aggregator`, and implement `step`.
+    """
+
+    aggregator: MotionAggregator
+    flow_head: nn.Module
+    mask: nn.Module
+
+    @abstractmethod
+    def step(self, net: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+        """The new hidden state from `net (B, hidden_dim, h, w)` and the GRU input `features`."""
+
+    def update(
+        self, net: torch.Tensor, inp: torch.Tensor, motion: torch.Tensor, attention: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        if attention is None:
+            raise ValueError(f"{type(self).__name__} needs the attention map of the context features")
+        motion_global = self.aggregator(attention, motion)
+        net = self.step(net, torch.cat([inp, motion, motion_global], dim=1))
+        return net, 0.25 * self.mask(net), self.flow_head(net)
+
+
+class GMAUpdateBlock(GlobalMotionUpdateBlock):
     """GMA's update block: RAFT's motion encoder, the aggregator, a SepConvGRU, flow and mask heads.
 
     `forward(net, inp, corr, flow, attention)` → `(net, mask, delta_flow)`: the
@@ -137,11 +166,5 @@ class GMAUpdateBlock(UpdateBlock):
         self.mask = mask_head(hidden_dim)
         self.aggregator = MotionAggregator(dim=128, heads=heads, dim_head=128)
 
-    def update(
-        self, net: torch.Tensor, inp: torch.Tensor, motion: torch.Tensor, attention: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        if attention is None:
-            raise ValueError("GMAUpdateBlock needs the attention map of the context features")
-        motion_global = self.aggregator(attention, motion)
-        net = self.gru(net, torch.cat([inp, motion, motion_global], dim=1))
-        return net, 0.25 * self.mask(net), self.flow_head(net)
+    def step(self, net: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+        return self.gru(net, features)

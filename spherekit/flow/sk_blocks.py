@@ -18,9 +18,9 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from .gma_blocks import MotionAggregator
+from .gma_blocks import GlobalMotionUpdateBlock, MotionAggregator
 from .layers import ERPConv2d
-from .update import UpdateBlock, mask_head
+from .update import mask_head
 
 __all__ = ["DepthwiseConv2d", "PCBlock", "SKMotionEncoder", "SKUpdateBlock"]
 
@@ -111,7 +111,7 @@ class SKMotionEncoder(nn.Module):
         return torch.cat([self.conv(torch.cat([cor, flo], dim=1)), flow], dim=1)
 
 
-class SKUpdateBlock(UpdateBlock):
+class SKUpdateBlock(GlobalMotionUpdateBlock):
     """SKFlow's update block (`SKUpdateBlock6_Deep_nopoolres_AllDecoder`).
 
     `forward(net, inp, corr, flow, attention)` → `(net, mask, delta_flow)`: motion
@@ -142,11 +142,5 @@ class SKUpdateBlock(UpdateBlock):
         self.mask = mask_head(hidden_dim)
         self.aggregator = MotionAggregator(dim=128, heads=heads, dim_head=128)
 
-    def update(
-        self, net: torch.Tensor, inp: torch.Tensor, motion: torch.Tensor, attention: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        if attention is None:
-            raise ValueError("SKUpdateBlock needs the attention map of the context features")
-        motion_global = self.aggregator(attention, motion)
-        net = self.gru(torch.cat([net, inp, motion, motion_global], dim=1))
-        return net, 0.25 * self.mask(net), self.flow_head(net)
+    def step(self, net: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+        return self.gru(torch.cat([net, features], dim=1))
