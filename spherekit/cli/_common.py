@@ -43,6 +43,7 @@ __all__ = [
     "check_output_folder",
     "create_parents",
     "reject_nested_folders",
+    "folder_inputs",
     "int_option",
     "float_option",
     "physical_memory",
@@ -336,6 +337,32 @@ def reject_nested_folders(src: PathArg, dst: PathArg) -> None:
     if s in d.parents:
         raise CLIError(f"OUT {dst} is inside IN {src}: its files would be read as inputs next time; "
                        "write the outputs to another folder")
+
+
+def folder_inputs(src: Path, dst: Path, extensions: Sequence[str], *, force: bool, what: str,
+                  keep: Callable[[Path], bool] | None = None) -> tuple[list[Path], list[Path]]:
+    """The files a folder command (IN and OUT folders) processes, checked before any work: `(files, skipped)`.
+
+    `dst` must not be a file nor `src` or inside it (`reject_nested_folders`); `files` are the
+    files under `src` with one of `extensions` for which `keep(src / rel)` holds (all without
+    `keep`), relative to `src`, the others are `skipped`; their outputs `dst / rel` go through
+    `check_outputs` against the inputs and `force`.
+
+    Raises:
+        CLIError: any of the above fails, or no file is kept (`"no <what> in <src>"`).
+    """
+    if dst.exists() and not dst.is_dir():
+        raise CLIError(f"IN is a folder, so OUT must be a folder too; {dst} is a file")
+    reject_nested_folders(src, dst)
+    files, skipped = iter_files(src, extensions)
+    if keep is not None:
+        dropped = [f for f in files if not keep(src / f)]
+        files = [f for f in files if f not in dropped]
+        skipped += dropped
+    if not files:
+        raise CLIError(f"no {what} in {src}")
+    check_outputs([("OUT", dst / f) for f in files], inputs=[("IN", src / f) for f in files], force=force)
+    return files, skipped
 
 
 def create_parents(paths: Iterable[PathArg]) -> None:

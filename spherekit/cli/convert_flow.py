@@ -26,10 +26,9 @@ from ._common import (
     create_parents,
     describe_rotation,
     file_kind,
+    folder_inputs,
     is_kitti_flow,
-    iter_files,
     progress,
-    reject_nested_folders,
     rotation_from_args,
 )
 
@@ -129,15 +128,8 @@ def run(args: argparse.Namespace) -> int:
     if not src.exists():
         raise CLIError(f"input not found: {src}")
     if src.is_dir():
-        if dst.exists() and not dst.is_dir():
-            raise CLIError(f"IN is a folder, so OUT must be a folder too; {dst} is a file")
-        reject_nested_folders(src, dst)
-        files, skipped = iter_files(src, FLOW_EXTENSIONS)
-        skipped += [f for f in files if not _is_flow_file(src / f)]
-        files = [f for f in files if f not in skipped]
-        if not files:
-            raise CLIError(f"no flow files ({', '.join(FLOW_EXTENSIONS)}) in {src}")
-        check_outputs([("OUT", dst / f) for f in files], inputs=[("IN", src / f) for f in files], force=args.force)
+        files, skipped = folder_inputs(src, dst, FLOW_EXTENSIONS, force=args.force, keep=_is_flow_file,
+                                       what=f"flow files ({', '.join(FLOW_EXTENSIONS)})")
         for rel in progress(files, total=len(files), desc="convert-flow"):
             create_parents([dst / rel])
             _convert_file(src / rel, dst / rel, R, args.mode)

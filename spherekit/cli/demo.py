@@ -132,9 +132,10 @@ def run_demo(out: Path, size: int = DEFAULT_SIZE, *, seed: int = 0, force: bool 
     seconds["render"] = time.perf_counter() - t0
 
     t = time.perf_counter()
-    write_image(paths["image1.png"], _to_uint8(pair["image1"]))
+    image1 = _to_uint8(pair["image1"])
+    write_image(paths["image1.png"], image1)
     write_image(paths["image2.png"], _to_uint8(pair["image2"]))
-    write_image(paths["image1_orthogonal.png"], sk.orthogonal_view(_to_uint8(pair["image1"])))
+    write_image(paths["image1_orthogonal.png"], sk.orthogonal_view(image1))
     write_flow(paths["flow.flo"], flow)
     write_flow(paths["flow_orthogonal.flo"], flow_o)
     # one colour scale for both views, by the library's default rule over both flows

@@ -27,11 +27,10 @@ from ._common import (
     create_parents,
     describe_rotation,
     file_kind,
+    folder_inputs,
     is_kitti_flow,
-    iter_files,
     progress,
     read_image,
-    reject_nested_folders,
     rotation_from_args,
     write_image,
 )
@@ -159,14 +158,9 @@ def run(args: argparse.Namespace) -> int:
     if not src.exists():
         raise CLIError(f"input not found: {src}")
     if src.is_dir():
-        if dst.exists() and not dst.is_dir():
-            raise CLIError(f"IN is a folder, so OUT must be a folder too; {dst} is a file")
-        reject_nested_folders(src, dst)
         exts = tuple(sorted(set(IMAGE_EXTENSIONS) | set(FLOW_EXTENSIONS)))
-        files, skipped = iter_files(src, exts)
-        if not files:
-            raise CLIError(f"no images ({', '.join(IMAGE_EXTENSIONS)}) or flows in {src}")
-        check_outputs([("OUT", dst / f) for f in files], inputs=[("IN", src / f) for f in files], force=args.force)
+        files, skipped = folder_inputs(src, dst, exts, force=args.force,
+                                       what=f"images ({', '.join(IMAGE_EXTENSIONS)}) or flows")
         kinds = {rel: _kind(src / rel) for rel in files}
         counts = {"image": 0, "flow": 0}
         for rel in progress(files, total=len(files), desc="rotate"):
