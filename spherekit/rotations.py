@@ -252,10 +252,7 @@ def to_scipy(R: RotationLike) -> Any:
     """Rotation matrices `(3, 3)` or `(N, 3, 3)` (numpy or torch) → `scipy.spatial.transform.Rotation`."""
     from scipy.spatial.transform import Rotation
 
-    R = check_rotation(R)
-    if is_torch(R):
-        R = R.detach().cpu().numpy()
-    R = np.asarray(R, dtype=np.float64)
+    R = rotation_like(R, dtype=np.float64)
     if R.ndim > 3:
         raise ValueError(f"R must have shape (3, 3) or (N, 3, 3) for scipy, got {R.shape}")
     return Rotation.from_matrix(R)

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, check_flow, check_size, is_torch
+from .._array import array_namespace, check_flow, check_size, is_torch, to_numpy
 from .._cache import LRUCache
 from .._periodic import wrap_centered
 from ..rotations import R_ORTHO, check_rotation, rotation_like
@@ -50,8 +50,7 @@ def _grid(R: Any, H: int, W: int, flow: Any, mode: Mode, Rt: Any) -> tuple[Sampl
     if is_torch(R) and R.requires_grad:
         grid = SamplingGrid.from_rotation(R.to(flow.dtype), H, W, dtype=flow.dtype, like=R)
         return grid, start_rays(grid, mode, flow, Rt)
-    Rn = R.detach().cpu().numpy() if is_torch(R) else np.asarray(R)
-    Rn = np.ascontiguousarray(Rn, dtype=np.float64)
+    Rn = np.ascontiguousarray(to_numpy(R), dtype=np.float64)
     np_dtype = np.float64 if "float64" in str(flow.dtype) else np.float32
     key = (Rn.shape, Rn.tobytes(), H, W, np.dtype(np_dtype).str)
     grid = _GRIDS.get(key, lambda: SamplingGrid.from_rotation(Rn.astype(np_dtype), H, W, dtype=np_dtype))
@@ -119,11 +118,11 @@ def convert_flow(flow: Array, R: RotationLike, *, mode: Mode = "bilinear") -> An
                          f"{tuple(flow.shape[:-3])}") from None
     H, W = flow.shape[-2:]
     if is_torch(flow) and flow.device.type == "cpu" and not flow.requires_grad and not R.requires_grad \
-            and fast_path(np.empty(0, str(flow.dtype).replace("torch.", ""))):
+            and fast_path(flow_np := flow.numpy()):
         import torch
 
         # no autograd needed: the compiled numpy passes on the tensor's memory (5-10x faster for small maps)
-        return torch.from_numpy(convert_flow(flow.numpy(), R.detach().numpy(), mode=mode))
+        return torch.from_numpy(convert_flow(flow_np, R.numpy(), mode=mode))
     xp = array_namespace(flow)
     Rt = xp.matrix_transpose(R.to(flow.dtype)) if is_torch(R) else np.swapaxes(np.asarray(R, dtype=flow.dtype), -1, -2)
     grid, start = _grid(R, H, W, flow, mode, Rt)

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, check_array, is_torch
+from .._array import array_namespace, check_array, is_torch, to_numpy
 from .._cache import LRUCache
 from ..typing import Array
 from .pointwise import check_flow_pair, epe, mpf_rad, outlier_mask, sepe
@@ -277,14 +277,14 @@ class FlowMetricAccumulator:
         [`reset`][spherekit.metrics.accumulator.FlowMetricAccumulator.reset] (does not reset)."""
         if self._size is None or not self._rows:
             raise RuntimeError("compute() called before any update()")
-        rows = np.concatenate([_to_numpy(r) for r in self._rows], axis=0)
+        rows = np.concatenate([to_numpy(r) for r in self._rows], axis=0)
         return self.summarise(rows, self._size)
 
     def summarise(self, rows: Any, size: tuple[int, int]) -> FlowMetrics:
         """[`FlowMetrics`][spherekit.metrics.accumulator.FlowMetrics] from stacked per-image rows `(N, R, K + 2)` (see
         [`batch_rows`][spherekit.metrics.accumulator.FlowMetricAccumulator.batch_rows])."""
         p = self.protocol
-        rows = _to_numpy(rows).astype(np.float64)
+        rows = to_numpy(rows).astype(np.float64)
         K = len(METRICS)
         if rows.ndim != 3 or rows.shape[1:] != (len(p.regions), K + 2):
             raise ValueError(f"rows must have shape (N, {len(p.regions)}, {K + 2}), got {rows.shape}")
@@ -380,10 +380,3 @@ def _nonfinite(xp: Any, flow: Any) -> Any:
                 return None
     bad = ~(xp.isfinite(flow[0]) & xp.isfinite(flow[1]))
     return bad if is_torch(flow) or bool(bad.any()) else None
-
-
-def _to_numpy(x: Any) -> np.ndarray:
-    if is_torch(x):
-        return x.detach().cpu().numpy()
-    return np.asarray(x)
-
