@@ -150,9 +150,9 @@ def _cached_view(R: np.ndarray, key: str, image: Any, mode: Mode, out_size: tupl
     img, layout = image_layout(image, channel_axis)
     H, W = img.shape[-2:]
     out_size = check_out_size(out_size)
-    dtype = _grid_dtype(img)
-    np_dtype = np.float64 if "64" in str(dtype) else np.float32
-    grid = _CACHE.get((key, H, W, out_size, str(dtype)),
+    # numpy positions whatever the image (torch images read per-device copies): one grid per numpy dtype
+    np_dtype = np.float64 if "64" in str(_grid_dtype(img)) else np.float32
+    grid = _CACHE.get((key, H, W, out_size, np.dtype(np_dtype).str),
                       lambda: SamplingGrid.from_rotation(R, H, W, out_size=out_size, dtype=np_dtype))
     return layout.restore(grid.apply(img, mode, out=layout.out_view(out), layout=layout), out)
 

@@ -21,7 +21,7 @@ from ..typing import Mode
 from ._build import separable_positions
 from .base import Projection
 
-__all__ = ["PLAN_CACHE", "Band", "ResamplePlan", "resample_plan", "rotation_key", "grid_and_valid",
+__all__ = ["PLAN_CACHE", "Band", "ResamplePlan", "resample_plan", "rotation_key",
            "positions_and_valid", "zero_where", "mean_of_subsamples"]
 
 #: The cache of resampling plans and projection grids (bounded in bytes; `spherekit.clear_caches()` empties it).
@@ -142,14 +142,6 @@ def positions_and_valid(src: Projection, dst: Projection, R: np.ndarray | None, 
     shape = R.shape[:-2]
     x, y, valid = (np.stack([p[i] for p in parts]).reshape(shape + parts[0][i].shape) for i in range(3))
     return x, y, valid
-
-
-def grid_and_valid(src: Projection, dst: Projection, R: np.ndarray | None, dtype: Any,
-                   sub: int = 1) -> tuple[Any, np.ndarray]:
-    """The (uncached) grid from `src` to `dst`'s pixels (or `sub × sub` sub-pixels) and its validity."""
-    x, y, valid = positions_and_valid(src, dst, R, dtype, sub)
-    valid.setflags(write=False)
-    return src.grid_from_positions(x, y), valid
 
 
 def _park_invalid(src: Projection, x: np.ndarray, y: np.ndarray, valid: np.ndarray) -> None:

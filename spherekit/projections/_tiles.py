@@ -334,8 +334,8 @@ class TiledProjection(Projection):
             return views, ImageLayout(channel_axis)
         return image_layout(tiles, channel_axis, "tiles", size=(S, S), size_of="of a tile")
 
-    def _assemble(self, tiles: Any) -> Any:
-        """Channels-first tiles (stacked on axis -4, or a sequence) → the layout image."""
+    def _tile_list(self, tiles: Any) -> list[Any]:
+        """Channels-first tiles (stacked on axis -4, or a sequence) → the list of the `N` tiles, shapes checked."""
         N, S = self.num_tiles, self.S
         if isinstance(tiles, (list, tuple)):
             views = list(tiles)
@@ -350,6 +350,12 @@ class TiledProjection(Projection):
             if tuple(tiles.shape[-4:-3]) != (N,) or tuple(tiles.shape[-2:]) != (S, S):
                 raise ValueError(f"tiles must have shape (..., {N}, C, {S}, {S}), got shape {tuple(tiles.shape)}")
             views = [tiles[..., t, :, :, :] for t in range(N)]
+        return views
+
+    def _assemble(self, tiles: Any) -> Any:
+        """Channels-first tiles (stacked on axis -4, or a sequence) → the layout image."""
+        N, S = self.num_tiles, self.S
+        views = self._tile_list(tiles)
         first = views[0]
         H, W = self.size
         shape = tuple(first.shape[:-2]) + (H, W)
@@ -430,13 +436,7 @@ class TiledProjection(Projection):
     def atlas_from_tiles(self, tiles: Any) -> Any:
         """The padded atlas `(..., C, N·P, P)` of `N` tiles `(..., C, S, S)` (a sequence, or stacked on axis -4)."""
         S, N, p = self.S, self.num_tiles, PAD
-        if not isinstance(tiles, (list, tuple)):
-            check_array(tiles, "tiles", min_ndim=4)
-            tiles = [tiles[..., t, :, :, :] for t in range(int(tiles.shape[-4]))]
-        if len(tiles) != N or any(tuple(t.shape) != tuple(tiles[0].shape) for t in tiles) \
-                or tuple(tiles[0].shape[-2:]) != (S, S):
-            raise ValueError(f"tiles must be {N} arrays of one shape (..., C, {S}, {S}), got shapes "
-                             f"{[tuple(t.shape) for t in tiles]}")
+        tiles = self._tile_list(tiles)
         first = tiles[0]
         check_image(first, "tiles[0]")
         xp = array_namespace(first)
@@ -492,10 +492,6 @@ def _invalid_positions(x: Any, y: Any) -> Any:
     if not is_torch(x) and not bool(bad.any()):
         return None
     return bad
-
-
-
-
 
 
 class TiledSamplingGrid(GridSampler):

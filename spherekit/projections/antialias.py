@@ -150,12 +150,11 @@ def resample_antialiased(image: Array, src: Projection, dst: Projection, R: Rota
     else:
         raise ValueError(f"antialias must be 'auto', True, False, None or an int >= 1, got {antialias!r}")
     floating = is_floating(image)
-    wide = (str(image.dtype) in ("float64", "torch.float64"))
     Rn = numpy_rotation(R)
     if Rn is None and R is not None or not supports_separable(dst):
         out, valid = _reference(image, src, dst, R, mode, k, floating)
         return (layout.outward(out), valid) if return_valid else layout.outward(out)
-    plan = resample_plan(src, dst, Rn, np.float64 if wide else np.float32, mode, k)
+    plan = resample_plan(src, dst, Rn, numpy_float(image.dtype), mode, k)
     if k == 1:
         out = plan.sample(image, mode)
     else:
@@ -193,8 +192,6 @@ def _reference(image: Any, src: Projection, dst: Projection, R: Any, mode: Mode,
     if not floating:
         out = round_to_dtype(out, image)
     return out, centre
-
-
 
 
 class Supersampled(Projection):

@@ -49,6 +49,7 @@ from .._compiled import kernels, warn_numpy_fallback
 from ..typing import Array, Boundary, ChannelAxis, DType, Kernel, Mode, RotationLike
 from . import _numpy
 from ._rules import MAX_POSITION, check_boundary, check_mode
+from .stack import canonical_positions
 
 
 def _kernels():
@@ -190,7 +191,7 @@ class SamplingGrid(GridSampler):
         else:
             x, y, self._invalid = _mark_invalid(x, y)
             if self._boundary == 0:
-                x, y = _canonical_sphere(x, y, H, W)
+                x, y = canonical_positions(x, y, H, W)
         if not is_torch(x):
             x, y = np.ascontiguousarray(x), np.ascontiguousarray(y)
         self.x, self.y = x, y
@@ -540,17 +541,6 @@ def _mark_invalid(x: Any, y: Any) -> tuple[Any, Any, bool | None]:
         return x, y, False  # (a NaN makes max/min NaN: the comparison fails)
     bad = ~((np.abs(x) <= lim) & (np.abs(y) <= lim))
     return np.where(bad, np.nan, x).astype(x.dtype), np.where(bad, np.nan, y).astype(x.dtype), True
-
-
-def _canonical_sphere(x: Any, y: Any, H: int, W: int) -> tuple[Any, Any]:
-    """Reflect rows across the poles (shifting by W/2) and wrap columns into `[0, W)`."""
-    xp = array_namespace(x)
-    t = xp.remainder(y + 0.5, float(2 * H))
-    flip = t > H
-    y = xp.where(flip, 2 * H - t, t) - 0.5
-    x = xp.where(flip, x + W / 2.0, x)
-    x = xp.remainder(x, float(W))
-    return x, y
 
 
 def sample_erp(image: Array, x: Array, y: Array, mode: Mode = "bilinear", *, kernel: Kernel = "auto",

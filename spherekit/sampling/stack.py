@@ -29,6 +29,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .._array import array_namespace
 from .._cache import LRUCache
 from ..typing import Array, RotationLike
 
@@ -156,11 +157,11 @@ def canonical_positions(x: Array, y: Array, H: int, W: int) -> tuple[Any, Any]:
         >>> canonical_positions(torch.tensor([9.0, 1.0]), torch.tensor([0.0, -1.5]), 4, 8)
         (tensor([1., 5.]), tensor([0.0000, 0.5000]))
     """
-    torch = _torch()
-    t = torch.remainder(y + 0.5, 2.0 * H)
+    xp = array_namespace(x)
+    t = xp.remainder(y + 0.5, 2.0 * H)
     flip = t > H
-    y = torch.where(flip, 2.0 * H - t, t) - 0.5
-    x = torch.remainder(torch.where(flip, x + W / 2.0, x), float(W))
+    y = xp.where(flip, 2.0 * H - t, t) - 0.5
+    x = xp.remainder(xp.where(flip, x + W / 2.0, x), float(W))
     return x, y
 
 
