@@ -120,22 +120,18 @@ class DualViewFlowModel(FlowModel):
             if trace is not None:
                 trace.setdefault(name, []).append(t.detach())
 
-        image1 = (2 * (image1.float() / 255.0) - 1.0).contiguous()
-        image2 = (2 * (image2.float() / 255.0) - 1.0).contiguous()
+        image1, image2 = self._normalize(image1), self._normalize(image2)
         B, _, H, W = image1.shape
         with no_autocast(dev):
             both_b = g.rotate_images(torch.cat([image1, image2], dim=1), view)
         image1_b, image2_b = (t.contiguous() for t in both_b.split([3, 3], dim=1))
 
-        hdim, cdim = self.hidden_dim, self.context_dim
         with autocast_if(amp, dev):
             cnet_a, cnet_b = self.cnet([image1, image1_b])
             rec("cnet_out0", cnet_a)
             rec("cnet_out1", cnet_b)
-            net_a, inp_a = torch.split(cnet_a, [hdim, cdim], dim=1)
-            net_b, inp_b = torch.split(cnet_b, [hdim, cdim], dim=1)
-            net_a, inp_a = torch.tanh(net_a), torch.relu(inp_a)
-            net_b, inp_b = torch.tanh(net_b), torch.relu(inp_b)
+            net_a, inp_a = self._split_context(cnet_a)
+            net_b, inp_b = self._split_context(cnet_b)
             att_a, att_b = self.context_attention(inp_a), self.context_attention(inp_b)
             fmaps = self.fnet([image1, image2, image1_b, image2_b])
         f1a, f2a, f1b, f2b = (f.float() for f in fmaps)
@@ -144,9 +140,8 @@ class DualViewFlowModel(FlowModel):
         with no_autocast(dev):
             pyramids = self.dccl.pyramids(f1a, f2a, f1b, f2b)
             warp_a = g.warp_source(f2a)
-            coords0_a = coords_grid(B, H // 8, W // 8, dev)
-            coords0_b = coords_grid(B, H // 8, W // 8, dev)
-            coords1_a, coords1_b = coords0_a.clone(), coords0_b.clone()
+            coords0 = coords_grid(B, H // 8, W // 8, dev)  # the pixel grid of both views
+            coords1_a, coords1_b = coords0.clone(), coords0.clone()
             if init_flow is not None:
                 coords1_a = coords1_a + init_flow.float()
                 coords1_b = coords1_b + g.flow_to_second(init_flow.float(), view)
@@ -156,12 +151,12 @@ class DualViewFlowModel(FlowModel):
         for it in range(iters):
             with no_autocast(dev):
                 coords1_a = coords1_a.detach()
-                flow_a = coords1_a - coords0_a
+                flow_a = coords1_a - coords0
                 conf_a = groupwise_correlation(f1a, g.warp(warp_a, coords1_a), groups)
                 coords1_b = coords1_b.detach()
-                flow_b = coords1_b - coords0_b
+                flow_b = coords1_b - coords0
                 flow_b_a = g.flow_to_first(flow_b, view)
-                conf_b_a = groupwise_correlation(f1a, g.warp(warp_a, coords0_a + flow_b_a), groups)
+                conf_b_a = groupwise_correlation(f1a, g.warp(warp_a, coords0 + flow_b_a), groups)
                 corr_a, corr_b_a = self.dccl(coords1_a, pyramids, second=False)
                 corr_b, corr_a_b = self.dccl(coords1_b, pyramids, second=True)
             rec("groupwise_corr", conf_a)
@@ -181,7 +176,7 @@ class DualViewFlowModel(FlowModel):
             rec("update_block_delta_flow", delta_b)
             coords1_a = coords1_a + delta_a.float()
             coords1_b = coords1_b + delta_b.float()
-            low_a, low_b = coords1_a - coords0_a, coords1_b - coords0_b
+            low_a, low_b = coords1_a - coords0, coords1_b - coords0
             out.low_primitive.append(low_a)
             out.low_orthogonal.append(low_b)
             if upsample == "all" or it == iters - 1:

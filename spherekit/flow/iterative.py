@@ -55,15 +55,13 @@ class IterativeFlowModel(FlowModel):
         g = self.geometry
         dev = image1.device
         amp = self.mixed_precision
-        image1 = (2 * (image1.float() / 255.0) - 1.0).contiguous()
-        image2 = (2 * (image2.float() / 255.0) - 1.0).contiguous()
+        image1, image2 = self._normalize(image1), self._normalize(image2)
         with autocast_if(amp, dev):
             fmap1, fmap2 = self.fnet([image1, image2])
         with no_autocast(dev):
             pyramid = g.cost_pyramid(fmap1.float(), fmap2.float(), self.corr_levels)
         with autocast_if(amp, dev):
-            net, inp = torch.split(self.cnet(image1), [self.hidden_dim, self.context_dim], dim=1)
-            net, inp = torch.tanh(net), torch.relu(inp)
+            net, inp = self._split_context(self.cnet(image1))
             attention = self.context_attention(inp)
         B, _, H, W = image1.shape
         coords0 = coords_grid(B, H // 8, W // 8, dev)

@@ -144,6 +144,17 @@ class FlowModel(nn.Module, ABC):
         if upsample not in UPSAMPLE:
             raise ValueError(f"upsample must be one of {UPSAMPLE}, got {upsample!r}")
 
+    # ------------------------------------------------------------------ shared steps of the forwards
+    @staticmethod
+    def _normalize(image: torch.Tensor) -> torch.Tensor:
+        """Images in 0..255 → float32 in `[-1, 1]` (what the encoders read)."""
+        return (2 * (image.float() / 255.0) - 1.0).contiguous()
+
+    def _split_context(self, cnet_out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The context encoder's output → `(tanh(hidden state), relu(context features))`."""
+        net, inp = torch.split(cnet_out, [self.hidden_dim, self.context_dim], dim=1)
+        return torch.tanh(net), torch.relu(inp)
+
     # ------------------------------------------------------------------ the interface
     @abstractmethod
     def forward_all(self, image1: torch.Tensor, image2: torch.Tensor, iters: int = 12,
