@@ -47,7 +47,7 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import interleaved_ms, load_note
+from _timing import interleaved_ms, load_note, set_threads
 
 TABLES = ("1", "3", "4", "5")
 #: `SyntheticPanoramaDataset` options of every job (camera rotation in degrees, translation in metres)
@@ -433,6 +433,8 @@ def measure_steps(jobs: Sequence[Job], settings: Settings, steps: int, device: s
 
 # ---------------------------------------------------------------------------------------- the report
 REGIONS = ("equator", "poles", "all")
+METRICS = (("epe", 2), ("sepe", 1))
+"""the table columns: metric and decimals, each for every region"""
 
 
 def _load_results(results: Path) -> dict[tuple[str, str, str | None, int], list[dict[str, Any]]]:
@@ -456,7 +458,7 @@ def _stat(values: Sequence[float], digits: int) -> str:
 
 def _cells(runs: Sequence[dict[str, Any]], iters: int) -> list[str]:
     cells = []
-    for metric, digits in (("epe", 2), ("sepe", 1)):
+    for metric, digits in METRICS:
         for region in REGIONS:
             cells.append(_stat([r["eval"][str(iters)][region][metric] for r in runs if str(iters) in r["eval"]],
                                digits))
@@ -479,11 +481,11 @@ def zero_flow_scores(height: int, settings: Settings) -> dict[str, dict[str, flo
         sample = data[i]
         acc.update(torch.zeros_like(sample["flow"][None]), sample["flow"][None], sample["valid"][None])
     r = acc.compute()
-    return {region: {m: float(r[region][m]) for m in ("epe", "sepe")} for region in REGIONS}
+    return {region: {m: float(r[region][m]) for m, _ in METRICS} for region in REGIONS}
 
 
 def _zero_cells(scores: dict[str, dict[str, float]]) -> list[str]:
-    return [f"{scores[region][metric]:.{digits}f}" for metric, digits in (("epe", 2), ("sepe", 1)) for region in REGIONS]
+    return [f"{scores[region][metric]:.{digits}f}" for metric, digits in METRICS for region in REGIONS]
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -517,11 +519,11 @@ def report(results: Path, plan: Sequence[Job] = ()) -> str:
                  "over the seeds. The zero-flow row scores a prediction of no motion on the same pairs: "
                  "a model that has learned anything scores below it."), ""]
     main = {k: v for k, v in groups.items() if k[1] == "spherical" and k[2] in (None, "x90")}
+    order = {m: i for i, m in enumerate(default_models())}
     for h in sorted({k[3] for k in main}):
         models = [k for k in main if k[3] == h]
         if len(models) < 2:  # Table 5's spherical PriOr-RAFT alone at its own size
             continue
-        order = {m: i for i, m in enumerate(default_models())}
         models.sort(key=lambda k: (order.get(k[0], len(order)), k[0]))
         out += [f"## Table 1: EPE and SEPE by region ({h}x{2 * h}, {first} iterations)", ""]
         out.append(_table(["model", "seeds", *metric_header],
@@ -642,13 +644,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if min(args.eval_iters) < 1 or (args.stop_after is not None and args.stop_after < 1):
         parser.error("--eval-iters and --stop-after must be >= 1")
-    import torch
-
-    torch.set_num_threads(args.threads)
-    with contextlib.suppress(ImportError):
-        import numba
-
-        numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
+    set_threads(args.threads)
     models = args.models or default_models()
     try:
         plan = build_plan(models, args.size, args.seeds, args.tables)
