@@ -13,12 +13,9 @@ from spherekit.errors import InputError, InputTypeError, SpherekitError
 
 PACKAGE = Path(sk.__file__).resolve().parent
 
-#: Source that may still raise a bare `ValueError` / `TypeError`, each with its reason. All entries
-#: are temporary: they are being rewritten on other branches and convert after those merge.
-ALLOWED: dict[str, str] = {
-    "sampling/": "the sampling kernels and grids are being changed on another branch",
-    "io/image.py": "its reader is being changed on another branch (decompression bombs, content sniffing)",
-}
+#: Source that may raise a bare `ValueError` / `TypeError`, each with its reason (none: every user
+#: error of the package is an `InputError` / `InputTypeError`).
+ALLOWED: dict[str, str] = {}
 
 _BARE = ("ValueError", "TypeError")
 

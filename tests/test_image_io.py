@@ -280,6 +280,7 @@ def test_dtypes_and_bits_are_checked(tmp_path: Path):
 # ---------------------------------------------------------------------------- users of the library's reader
 def test_the_flow_command_reads_rgb_like_pillow_and_16_bit_files_in_full(tmp_path: Path):
     pytest.importorskip("torch")
+    from spherekit.cli import CLIError
     from spherekit.cli.flow import _read_rgb
 
     rgba = (_smooth(4) * 255).round().astype(np.uint8)
@@ -287,13 +288,14 @@ def test_the_flow_command_reads_rgb_like_pillow_and_16_bit_files_in_full(tmp_pat
     for mode in ("L", "LA", "RGB", "RGBA"):
         pim.convert(mode).save(tmp_path / f"{mode}.png")
         want = np.asarray(pim.convert(mode).convert("RGB"), np.float32).transpose(2, 0, 1)
-        got = _read_rgb(str(tmp_path / f"{mode}.png"))
+        got, shape = _read_rgb(str(tmp_path / f"{mode}.png"))
         assert got.dtype.is_floating_point and tuple(got.shape) == (3, 16, 32)
+        assert shape == (1 if mode in ("L", "LA") else 3, 16, 32)  # grey or colour, for check_frame_pair
         np.testing.assert_array_equal(got.numpy(), want)
     deep = (_smooth() * 65535).round().astype(np.uint16)
     write_image(tmp_path / "deep.png", deep)
-    np.testing.assert_allclose(_read_rgb(str(tmp_path / "deep.png")).numpy(), deep * (255 / 65535), rtol=1e-6)
-    with pytest.raises(FileNotFoundError):
+    np.testing.assert_allclose(_read_rgb(str(tmp_path / "deep.png"))[0].numpy(), deep * (255 / 65535), rtol=1e-6)
+    with pytest.raises(CLIError, match="IMAGE not found"):
         _read_rgb(str(tmp_path / "missing.png"))
 
 

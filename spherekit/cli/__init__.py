@@ -47,7 +47,7 @@ from ._common import (
 )
 
 __all__ = [
-    "main", "build_parser", "MODEL_COMMANDS",
+    "main", "build_parser", "MODEL_COMMANDS", "MODEL_NAMES",
     "CLIError", "EXTRAS", "install_hint", "check_memory", "check_output_folder", "check_outputs", "create_parents",
     "csv_number", "float_option", "int_option", "progress_bar", "require_file", "run_command",
 ]
@@ -65,7 +65,7 @@ MODEL_COMMANDS: dict[str, tuple[str, str]] = {
 Each module has `build_parser(parser)` and `run(args) -> int` (run through `run_command`: one-line
 usage errors, `--force`, `--debug`) and `main(argv)`, so that `python -m spherekit.cli.train` (and
 `torchrun -m spherekit.cli.train`) runs it too. `{models}` in a help text is replaced by the
-registered flow models (`spherekit.flow.list_models()`).
+registered flow models (`MODEL_NAMES`).
 """
 
 _EPILOG = """examples:
@@ -78,13 +78,10 @@ _EPILOG = """examples:
 run 'spherekit COMMAND --help' for the options of a command."""
 
 
-def registered_models() -> list[str] | None:
-    """The names of `spherekit.flow.list_models()`, or None when spherekit.flow cannot be imported (no torch)."""
-    try:
-        from spherekit.flow import list_models
-    except ImportError:
-        return None  # a missing dependency only shortens the help text
-    return list_models()
+MODEL_NAMES: tuple[str, ...] = (
+    "cubemap-raft", "gma", "prior-gma", "prior-raft", "prior-skflow", "raft", "skflow", "tanimg-raft",
+)
+"""The registered flow models, `spherekit.flow.list_models()`, named without importing torch (for `--help`)."""
 
 
 def _command_help(name: str, models: list[str] | None) -> str:
@@ -99,8 +96,8 @@ def build_parser(*, with_models: bool = False) -> ArgumentParser:
     """The `spherekit` argument parser with every available command.
 
     Args:
-        with_models: name the registered flow models in the help of the model commands (imports
-            torch through `spherekit.flow`; `spherekit --help` does, parsing a command does not).
+        with_models: name the registered flow models (`MODEL_NAMES`) in the help of the model
+            commands, as `spherekit --help` does.
 
     Returns:
         The parser; its `parse_args` gives the `command` and the `handler` that runs it.
@@ -115,7 +112,7 @@ def build_parser(*, with_models: bool = False) -> ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=ArgumentParser)
     for module in _BUILTIN:
         module.add_parser(sub)
-    models = registered_models() if with_models else None
+    models = list(MODEL_NAMES) if with_models else None
     for name in MODEL_COMMANDS:
         sub.add_parser(name, help=_command_help(name, models), add_help=False)
     return parser

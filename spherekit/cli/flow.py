@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..errors import InputError
 from ..flow.inference import FITS, estimate_flow, valid_size
 from ..flow.models.registry import model_spec
-from ..io import FLOW_EXTENSIONS, ImageFileError, read_image, write_flow
+from ..io import FLOW_EXTENSIONS, read_image, write_flow
 from ._common import CLIError, check_outputs, create_parents, int_option, require_file, run_command
 from ._flow_args import (
     add_device_argument,
@@ -28,25 +29,28 @@ from ._flow_args import (
     iteration_progress,
     load_weights,
 )
+from .frames import check_frame_pair, erp_aspect_warning
 
 __all__ = ["build_parser", "main", "run"]
 
 
-def _read_rgb(path: str | Path, label: str = "IMAGE") -> torch.Tensor:
+def _read_rgb(path: str | Path, label: str = "IMAGE") -> tuple[torch.Tensor, tuple[int, int, int]]:
     """An image file, read by `spherekit.io.read_image`, as the `(3, H, W)` float32 RGB tensor in `[0, 255]`.
 
     Grey images are repeated into the three channels and alpha is dropped; 16-bit PNGs keep
     their precision (scaled to `[0, 255]`). A missing or unreadable file is a `CLIError` naming `label`.
+    Also returns the frame's `(C, H, W)` for `check_frame_pair`: `C` is 1 for grey (with or without
+    alpha), 3 for colour.
     """
     p = require_file(path, label)
     try:
         img = read_image(p)
-    except ImageFileError as exc:
+    except InputError as exc:  # an ImageFileError, or a file extension that is not an image's
         raise CLIError(f"{label} {p} is not a readable image ({exc})") from exc
     rgb = (np.repeat(img[:1], 3, axis=0) if img.shape[0] < 3 else img[:3]).astype(np.float32)
     if img.dtype == np.uint16:
         rgb *= np.float32(255.0 / 65535.0)
-    return torch.from_numpy(rgb)
+    return torch.from_numpy(rgb), (1 if img.shape[0] < 3 else 3, img.shape[1], img.shape[2])
 
 
 def build_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -69,7 +73,9 @@ def build_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     add_device_argument(parser)
     parser.add_argument("--orthogonal", metavar="OUT_B",
                         help="also write the second-branch flow of a dual-view model (view-B pixels)")
-    parser.add_argument("--png", metavar="OUT_PNG", help="also write the colour coding of the flow (spherekit.viz)")
+    parser.add_argument("--png", metavar="OUT_PNG",
+                        help="also write the colour coding of the flow with its colour wheel and saturation radius "
+                             "(as spherekit viz --legend)")
     return parser
 
 
@@ -83,17 +89,18 @@ def run(args: argparse.Namespace) -> int:
     if args.orthogonal and not model_spec(args.model).dual_view:
         raise CLIError(f"--orthogonal needs a dual-view model; --model {args.model} has a single view")
     p1, p2 = Path(args.image1), Path(args.image2)
-    im1, im2 = _read_rgb(p1, "IMAGE1"), _read_rgb(p2, "IMAGE2")
-    size1, size2 = tuple(im1.shape[-2:]), tuple(im2.shape[-2:])
-    if size1 != size2:
-        raise CLIError(f"IMAGE1 is {size1[0]}x{size1[1]} but IMAGE2 is {size2[0]}x{size2[1]} (H x W)")
+    (im1, shape1), (im2, shape2) = _read_rgb(p1, "IMAGE1"), _read_rgb(p2, "IMAGE2")
+    check_frame_pair(shape1, shape2)
     outputs = {"OUT": args.output, "--orthogonal": args.orthogonal, "--png": args.png}
     check_outputs(outputs, inputs={"IMAGE1": p1, "IMAGE2": p2, "--checkpoint": args.checkpoint}, force=args.force)
     device = check_device(args.device)
-    H, W = size1
+    H, W = shape1[1:]
     Hm, Wm = valid_size(H, W, args.geometry)
     check_model_memory("IMAGE1", f"estimating the flow of {H} x {W} panoramas (run at {Hm} x {Wm})", Hm, Wm,
                        model=args.model, device=device)
+    aspect = erp_aspect_warning(H, W)
+    if aspect is not None:
+        print(f"spherekit flow: warning: {aspect}", file=sys.stderr)
     model = build_model(args)
     if args.checkpoint:
         load_weights(model, args.checkpoint, "--checkpoint", args.model)
@@ -115,10 +122,10 @@ def run(args: argparse.Namespace) -> int:
     if args.orthogonal:
         print(f"wrote {written[1]} (second-branch flow, view-B pixels)")
     if args.png:
-        from spherekit.viz import flow_to_color, save_png
+        from .viz import write_flow_picture
 
-        save_png(args.png, flow_to_color(flows[0].cpu().numpy()))
-        print(f"wrote {args.png} (colour coding of {written[0].name})")
+        saturation = write_flow_picture(args.png, flows[0].cpu().numpy())
+        print(f"wrote {args.png} (colour coding of {written[0].name} with its colour wheel, {saturation})")
     return 0
 
 

@@ -40,7 +40,7 @@ import numpy as np
 
 from spherekit._array import check_channel_axis, check_number, image_layout, round_to_dtype, to_numpy
 from spherekit._files import atomic_path
-from spherekit.errors import InputError
+from spherekit.errors import InputError, InputTypeError
 from spherekit.io._common import FlowFileError, PathLike, check_path, file_extension
 from spherekit.io.png import read_png, write_png
 
@@ -184,7 +184,7 @@ def _float_dtype(dtype: Any) -> np.dtype | None:
     except TypeError:
         dt = None
     if dt is None or dt.kind != "f":
-        raise TypeError(f"dtype must be None (the file's uint8 or uint16) or a numpy floating dtype "
+        raise InputTypeError(f"dtype must be None (the file's uint8 or uint16) or a numpy floating dtype "
                         f"(values scaled to [0, 1]), got {dtype!r}")
     return dt
 
@@ -236,7 +236,7 @@ def read_image(path: PathLike, *, channel_axis: ChannelAxis = -3, dtype: DType =
         Image = _pillow("reading a JPEG file" if kind == "jpeg" else "reading this PNG file", kind == "jpeg")
         hwc = _read_with_pillow(path, Image) if Image is not None else _read_with_codec(path, need_pillow=True)
     if ca is None and hwc.shape[-1] != 1:
-        raise ValueError(f"{name} has {hwc.shape[-1]} channels, but channel_axis=None reads single-channel "
+        raise InputError(f"{name} has {hwc.shape[-1]} channels, but channel_axis=None reads single-channel "
                          "images (..., H, W): pass channel_axis=-3 or -1")
     if dt is not None:
         scale = 65535.0 if hwc.dtype == np.uint16 else 255.0
@@ -324,18 +324,18 @@ def write_image(path: PathLike, image: Array, *, channel_axis: ChannelAxis = -3,
         raise InputError(f"quality must be an int in [1, 100], got {quality!r}")
     img, layout = image_layout(image, channel_axis)
     if img.ndim != 3:
-        raise ValueError(f"image must be one image {layout.form.replace('..., ', '')} for channel_axis="
+        raise InputError(f"image must be one image {layout.form.replace('..., ', '')} for channel_axis="
                          f"{layout.channel_axis}, got shape {tuple(image.shape)}")
     C = int(img.shape[0])
     allowed = (1, 3) if ext != ".png" else (1, 2, 3, 4)
     if C not in allowed:
         what = "JPEG holds grey or RGB images (1 or 3 channels; write a .png for alpha)" if ext != ".png" else \
             "PNG holds 1 (grey), 2 (grey + alpha), 3 (RGB) or 4 (RGBA) channels"
-        raise ValueError(f"{what}, got {C} channels: image of shape {tuple(image.shape)} with channel_axis="
+        raise InputError(f"{what}, got {C} channels: image of shape {tuple(image.shape)} with channel_axis="
                          f"{layout.channel_axis} ({layout.form})")
     samples = _samples(to_numpy(img), bits)
     if samples.dtype == np.uint16 and ext != ".png":
-        raise ValueError(f"{os.fsdecode(path)}: a 16-bit image can only be written as PNG (JPEG holds 8 bits)")
+        raise InputError(f"{os.fsdecode(path)}: a 16-bit image can only be written as PNG (JPEG holds 8 bits)")
     if samples.dtype == np.uint16:
         write_png(path, samples)
         return
@@ -356,21 +356,21 @@ def _samples(arr: np.ndarray, bits: int | None) -> np.ndarray:
     """`(C, H, W)` values as the uint8 or uint16 samples of the file (floats scaled, rounded and clipped)."""
     kind = arr.dtype.kind
     if bits is not None and (isinstance(bits, bool) or bits not in (8, 16)):
-        raise ValueError(f"bits must be None, 8 or 16, got {bits!r}")
+        raise InputError(f"bits must be None, 8 or 16, got {bits!r}")
     if kind in "iu":
         if arr.dtype not in (np.uint8, np.uint16):
-            raise TypeError(f"image must have dtype uint8, uint16 or a floating dtype (values in [0, 1]), got "
+            raise InputTypeError(f"image must have dtype uint8, uint16 or a floating dtype (values in [0, 1]), got "
                             f"{arr.dtype}: convert it explicitly (e.g. np.clip(image, 0, 255).astype(np.uint8))")
         if bits is not None and bits != 8 * arr.dtype.itemsize:
-            raise ValueError(f"bits={bits} does not match the image's dtype {arr.dtype}; integer images are "
+            raise InputError(f"bits={bits} does not match the image's dtype {arr.dtype}; integer images are "
                              "written as they are (convert the values first)")
         return arr
     if kind != "f":
-        raise TypeError(f"image must have dtype uint8, uint16 or a floating dtype (values in [0, 1]), got {arr.dtype}")
+        raise InputTypeError(f"image must have dtype uint8, uint16 or a floating dtype (values in [0, 1]), got {arr.dtype}")
     top = 65535.0 if bits == 16 else 255.0
     work = arr.astype(np.float64, copy=False)              # float32 would misround some 16-bit levels
     if not bool(np.isfinite(work).all()):
-        raise ValueError("image has NaN or infinite values, which an image file cannot hold (replace them first)")
+        raise InputError("image has NaN or infinite values, which an image file cannot hold (replace them first)")
     outside = int(np.count_nonzero((work < 0) | (work > 1)))
     if outside:
         warnings.warn(f"image has {outside} values outside [0, 1] (from {float(work.min()):.4g} to "

@@ -47,6 +47,7 @@ from .._array import (
 )
 from .._compiled import kernels, warn_numpy_fallback
 from .._rules import MAX_POSITION, check_boundary, check_mode
+from ..errors import InputError, InputTypeError
 from ..typing import Array, Boundary, ChannelAxis, DType, Kernel, Mode, RotationLike
 from . import _numpy
 from .stack import canonical_positions
@@ -183,7 +184,7 @@ class SamplingGrid(GridSampler):
     ) -> None:
         check_positions(x, y, min_ndim=2)
         if not (isinstance(src_size, (tuple, list)) and len(src_size) == 2):
-            raise TypeError(f"src_size must be a pair (H, W), got {src_size!r}")
+            raise InputTypeError(f"src_size must be a pair (H, W), got {src_size!r}")
         H, W = check_size(*src_size, names=("src_size[0]", "src_size[1]"))
         self._boundary = check_boundary(boundary)
         self.boundary = boundary
@@ -293,19 +294,19 @@ class SamplingGrid(GridSampler):
         code = check_mode(mode)
         H, W = image.shape[-2:]
         if (H, W) != self.src_size:
-            raise ValueError(f"image must have size (H, W) = {self.src_size} for this grid, got shape {tuple(image.shape)}")
+            raise InputError(f"image must have size (H, W) = {self.src_size} for this grid, got shape {tuple(image.shape)}")
         batch = tuple(image.shape[:-3])
         try:
             bshape = tuple(np.broadcast_shapes(batch, self.batch_shape))
         except ValueError:
-            raise ValueError(f"image batch shape {batch} does not broadcast with the grid's batch shape "
+            raise InputError(f"image batch shape {batch} does not broadcast with the grid's batch shape "
                              f"{self.batch_shape}") from None
         kernel = self._pick_kernel(image, kernel)
         shape = bshape + tuple(image.shape[-3:-2]) + self.out_size
         if out is not None:
             self._check_out(out, image, shape, layout)
         if dtype_kind(image) in "iu" and self._invalid is not False and self._has_invalid():
-            raise ValueError(f"image has the integer dtype {image.dtype}, which cannot hold the NaN that this grid's "
+            raise InputError(f"image has the integer dtype {image.dtype}, which cannot hold the NaN that this grid's "
                              f"non-finite or out-of-range positions (|x| or |y| > {MAX_POSITION:.0f} px) sample: "
                              "sample a floating image, or replace those positions")
         if 0 in shape:
@@ -325,20 +326,20 @@ class SamplingGrid(GridSampler):
     def _check_out(self, out: Any, image: Any, shape: tuple[int, ...], layout: ImageLayout) -> None:
         check_array(out, "out", kinds=REAL)
         if is_torch(out) != is_torch(image):
-            raise TypeError(f"out must be a {'torch tensor' if is_torch(image) else 'numpy array'} like the image, "
+            raise InputTypeError(f"out must be a {'torch tensor' if is_torch(image) else 'numpy array'} like the image, "
                             f"got {type(out).__name__}")
         if tuple(out.shape) != shape:
-            raise ValueError(f"out must have shape {layout.shape(shape)}, got {layout.shape(tuple(out.shape))}")
+            raise InputError(f"out must have shape {layout.shape(shape)}, got {layout.shape(tuple(out.shape))}")
         dtype = image.dtype if is_torch(image) else image.dtype.newbyteorder("=")
         if out.dtype != dtype:
-            raise TypeError(f"out must have the image's dtype {dtype}, got {out.dtype}")
+            raise InputTypeError(f"out must have the image's dtype {dtype}, got {out.dtype}")
         if not is_torch(out) and not out.flags.writeable:
-            raise ValueError("out must be writable, got a read-only array")
+            raise InputError("out must be writable, got a read-only array")
         if is_torch(out):
             if out.device != image.device:
-                raise ValueError(f"out must be on the image's device {image.device}, got {out.device}")
+                raise InputError(f"out must be on the image's device {image.device}, got {out.device}")
             if _needs_grad(image, self.x) or out.requires_grad:
-                raise ValueError("out= is not supported with autograd (image, positions or out require grad)")
+                raise InputError("out= is not supported with autograd (image, positions or out require grad)")
 
     def _pick_kernel(self, image: Any, kernel: Kernel) -> Kernel:
         check_choice(kernel, "kernel", KERNELS)
@@ -346,10 +347,10 @@ class SamplingGrid(GridSampler):
         if kernel == "numba" and _kernels() is None:
             raise ImportError("kernel='numba' needs numba: pip install numba")
         if kernel == "torch" and not torch_img:
-            raise ValueError("kernel='torch' needs a torch tensor image")
+            raise InputError("kernel='torch' needs a torch tensor image")
         if kernel != "auto":
             if kernel in ("numba", "numpy") and torch_img and (image.device.type != "cpu" or _needs_grad(image, self.x)):
-                raise ValueError(f"kernel={kernel!r} needs a CPU image and positions without autograd")
+                raise InputError(f"kernel={kernel!r} needs a CPU image and positions without autograd")
             return kernel
         if torch_img:
             if image.device.type != "cpu" or _needs_grad(image, self.x) or _kernels() is None:
@@ -515,7 +516,7 @@ def _needs_grad(image: Any, x: Any) -> bool:
 
 def _pair(v: Any, name: str) -> tuple[Any, Any]:
     if not (isinstance(v, (tuple, list)) and len(v) == 2):
-        raise TypeError(f"{name} must be a pair (H, W), got {v!r}")
+        raise InputTypeError(f"{name} must be a pair (H, W), got {v!r}")
     return v[0], v[1]
 
 

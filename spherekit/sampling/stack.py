@@ -35,6 +35,7 @@ import numpy as np
 from .._array import array_namespace
 from .._cache import LRUCache
 from .._rules import MAX_POSITION
+from ..errors import InputError, InputTypeError
 from ..typing import Array, RotationLike
 
 __all__ = ["ERPStack", "canonical_positions", "pad_erp", "sample_erp_stack"]
@@ -52,11 +53,11 @@ def _torch() -> Any:
 def _check_maps(maps: Any, name: str = "maps", ndim: int | None = None) -> None:
     torch = _torch()
     if not isinstance(maps, torch.Tensor):
-        raise TypeError(f"{name} must be a torch.Tensor, got {type(maps).__name__}")
+        raise InputTypeError(f"{name} must be a torch.Tensor, got {type(maps).__name__}")
     if ndim is not None and maps.dim() != ndim:
-        raise ValueError(f"{name} must have shape (N, C, H, W), got shape {tuple(maps.shape)}")
+        raise InputError(f"{name} must have shape (N, C, H, W), got shape {tuple(maps.shape)}")
     if maps.dim() < 2 or maps.shape[-1] < 1 or maps.shape[-2] < 1:
-        raise ValueError(f"{name} must have shape (..., H, W) with H, W >= 1, got shape {tuple(maps.shape)}")
+        raise InputError(f"{name} must have shape (..., H, W) with H, W >= 1, got shape {tuple(maps.shape)}")
 
 
 def _pads(pad: Any) -> tuple[int, int, int, int]:
@@ -65,10 +66,10 @@ def _pads(pad: Any) -> tuple[int, int, int, int]:
     elif isinstance(pad, (tuple, list)) and len(pad) == 4:
         pads = tuple(pad)
     else:
-        raise TypeError(f"pad must be an int or a tuple (left, right, top, bottom), got {pad!r}")
+        raise InputTypeError(f"pad must be an int or a tuple (left, right, top, bottom), got {pad!r}")
     for p in pads:
         if isinstance(p, bool) or not isinstance(p, (int, np.integer)) or p < 0:
-            raise ValueError(f"pad must hold non-negative ints, got {pad!r}")
+            raise InputError(f"pad must hold non-negative ints, got {pad!r}")
     return int(pads[0]), int(pads[1]), int(pads[2]), int(pads[3])
 
 
@@ -198,12 +199,12 @@ class ERPStack:
     def __init__(self, maps: Array, *, pad: int = 1) -> None:
         _check_maps(maps, ndim=4)
         if not maps.is_floating_point():
-            raise TypeError(f"maps must be a floating tensor, got dtype {maps.dtype}")
+            raise InputTypeError(f"maps must be a floating tensor, got dtype {maps.dtype}")
         if maps.shape[0] < 1:
-            raise ValueError(f"maps must hold at least one plane, shape (N, C, H, W) with N >= 1, got shape "
+            raise InputError(f"maps must hold at least one plane, shape (N, C, H, W) with N >= 1, got shape "
                              f"{tuple(maps.shape)}")
         if isinstance(pad, bool) or not isinstance(pad, (int, np.integer)) or pad < 1:
-            raise ValueError(f"pad must be an int >= 1, got {pad!r}")
+            raise InputError(f"pad must be an int >= 1, got {pad!r}")
         self.num_planes, self.channels, H, W = (int(s) for s in maps.shape)
         self.size = (H, W)
         self.pad = int(pad)
@@ -229,11 +230,11 @@ class ERPStack:
         torch = _torch()
         for name, v in (("x", x), ("y", y)):
             if not isinstance(v, torch.Tensor):
-                raise TypeError(f"{name} must be a torch.Tensor, got {type(v).__name__}")
+                raise InputTypeError(f"{name} must be a torch.Tensor, got {type(v).__name__}")
             if v.dtype.is_complex or v.dtype == torch.bool:
-                raise TypeError(f"{name} must be a real tensor, got dtype {v.dtype}")
+                raise InputTypeError(f"{name} must be a real tensor, got dtype {v.dtype}")
         if x.shape != y.shape:
-            raise ValueError(f"x and y must have the same shape, got {tuple(x.shape)} and {tuple(y.shape)}")
+            raise InputError(f"x and y must have the same shape, got {tuple(x.shape)} and {tuple(y.shape)}")
         dt = self.dtype
         return x.to(device=self.device, dtype=dt), y.to(device=self.device, dtype=dt)
 
@@ -303,7 +304,7 @@ class ERPStack:
         H, W = self.size
         if plane is None:
             if x.dim() == 0 or x.shape[0] not in (1, self.num_planes):
-                raise ValueError(f"x must have leading dimension N={self.num_planes} (or 1) without `plane`, "
+                raise InputError(f"x must have leading dimension N={self.num_planes} (or 1) without `plane`, "
                                  f"got shape {tuple(x.shape)}")
             if x.shape[0] != self.num_planes:
                 x = x.expand(self.num_planes, *x.shape[1:])
@@ -318,16 +319,16 @@ class ERPStack:
         torch = _torch()
         if not isinstance(plane, torch.Tensor) or plane.is_floating_point() or plane.dtype.is_complex \
                 or plane.dtype == torch.bool:
-            raise TypeError(f"plane must be an integer torch.Tensor, got "
+            raise InputTypeError(f"plane must be an integer torch.Tensor, got "
                             f"{getattr(plane, 'dtype', type(plane).__name__)}")
         plane = plane.to(self.device)
         if plane.numel() and (int(plane.min()) < 0 or int(plane.max()) >= self.num_planes):
-            raise ValueError(f"plane must lie in [0, {self.num_planes - 1}], got values in "
+            raise InputError(f"plane must lie in [0, {self.num_planes - 1}], got values in "
                              f"[{int(plane.min())}, {int(plane.max())}]")
         try:
             shape = torch.broadcast_shapes(x.shape, plane.shape)
         except RuntimeError:
-            raise ValueError(f"plane shape {tuple(plane.shape)} does not broadcast with x shape "
+            raise InputError(f"plane shape {tuple(plane.shape)} does not broadcast with x shape "
                              f"{tuple(x.shape)}") from None
         x, y, plane = x.expand(shape), y.expand(shape), plane.expand(shape)
         H, W = self.size
@@ -366,10 +367,10 @@ class ERPStack:
         """
         torch = _torch()
         if isinstance(radius, bool) or not isinstance(radius, (int, np.integer)) or radius < 0:
-            raise ValueError(f"radius must be an int >= 0, got {radius!r}")
+            raise InputError(f"radius must be an int >= 0, got {radius!r}")
         cx, cy = self._positions(cx, cy)
         if cx.shape != (self.num_planes,):
-            raise ValueError(f"cx must have shape ({self.num_planes},), one centre per plane, got {tuple(cx.shape)}")
+            raise InputError(f"cx must have shape ({self.num_planes},), one centre per plane, got {tuple(cx.shape)}")
         d = torch.arange(-radius, radius + 1, device=self.device, dtype=self.dtype)
         # the window points (cx + dx, cy + dy) that sample NaN: separable, (N, K) per coordinate
         bad_x = ~((cx[:, None] + d).abs() <= MAX_POSITION)
