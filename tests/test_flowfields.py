@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 import spherekit as sk
 from spherekit import strategies as sks
-from spherekit.flowfields import _displacement as _disp
+from spherekit import _displacement as _disp
 from spherekit.flowfields import (
     angular_velocity_to_flow,
     convert_flow,
