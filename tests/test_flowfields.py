@@ -12,8 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import spherekit as sk
-from spherekit import strategies as sks
 from spherekit import _displacement as _disp
+from spherekit import strategies as sks
 from spherekit.flowfields import (
     angular_velocity_to_flow,
     convert_flow,
