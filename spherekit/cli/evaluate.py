@@ -16,9 +16,10 @@ from pathlib import Path
 from typing import Any
 
 from .._files import atomic_write
+from ..data import dataset_spec, list_datasets
 from ..flow.inference import valid_size
 from ..flow.models.registry import model_spec
-from ..flow.training.evaluation import DATASETS, build_dataset, evaluate
+from ..flow.training.evaluation import build_dataset, evaluate
 from ..metrics import PROTOCOLS
 from ._common import CLIError, check_outputs, create_parents, csv_number, int_option, run_command
 from ._flow_args import (
@@ -41,7 +42,7 @@ def build_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                      "  spherekit evaluate --checkpoint ckpt/final.pth --dataset synthetic --size 128 --limit 10 "
                      "--json metrics.json")
     parser.add_argument("--checkpoint", required=True, help="the weights to evaluate (.pth)")
-    parser.add_argument("--dataset", choices=DATASETS, required=True,
+    parser.add_argument("--dataset", choices=list_datasets(), required=True,
                         help="'synthetic': spherekit.data.SyntheticPanoramaDataset (no files needed)")
     parser.add_argument("--root", default=None, help="dataset root folder (mpf, flowscape)")
     parser.add_argument("--size", type=int_option(8), default=256, help="synthetic: ERP height (width 2H)")
@@ -63,7 +64,9 @@ def build_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 def check_dataset_options(args: argparse.Namespace) -> None:
     """`CLIError` for a file dataset without an existing `--root` folder (`spherekit train` and `evaluate`)."""
-    if args.dataset == "synthetic":
+    if not dataset_spec(args.dataset).needs_root:
+        if args.root:
+            raise CLIError(f"--dataset {args.dataset} reads no files, so it takes no --root (got {args.root})")
         return
     if not args.root:
         raise CLIError(f"--root is required for --dataset {args.dataset}")

@@ -27,9 +27,10 @@ from torch.nn.parallel import DistributedDataParallel
 
 from .. import data
 from .._files import claim_folder
+from ..data import list_datasets
 from ..flow.models.registry import model_spec
 from ..flow.training.checkpoint import CheckpointError, load_checkpoint, read_checkpoint
-from ..flow.training.evaluation import DATASETS, build_dataset
+from ..flow.training.evaluation import build_dataset
 from ..flow.training.loop import TrainConfig, resume_step, train
 from ..flow.training.loss import WEIGHTINGS
 from ._common import (
@@ -91,7 +92,7 @@ def build_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                      "SAVE_DIR receives <step>.pth every --save-every steps, final.pth and state.pth; a run that "
                      "would replace\nany of them is refused without --force, except the run's own final.pth and "
                      "state.pth when\n--resume continues SAVE_DIR/state.pth.")
-    parser.add_argument("--dataset", choices=DATASETS, required=True,
+    parser.add_argument("--dataset", choices=list_datasets(), required=True,
                         help="'synthetic': spherekit.data.SyntheticPanoramaDataset (no files needed)")
     parser.add_argument("--root", default=None, help="dataset root (mpf, flowscape)")
     parser.add_argument("--scene", default=None)

@@ -12,6 +12,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from spherekit.cli.evaluate import main
+from spherekit.errors import InputError
 from spherekit.flow import PriorRAFT
 from spherekit.flow.training.evaluation import build_dataset, evaluate
 
@@ -50,3 +51,29 @@ def test_per_image_list_and_errors(capsys) -> None:
         build_dataset("mpf", None, "test", None)
     assert main(["--checkpoint", "x.pth", "--dataset", "mpf"]) == 2
     assert "--root is required for --dataset mpf" in capsys.readouterr().err
+
+
+def test_build_dataset_takes_any_registered_dataset(tmp_path) -> None:
+    """`build_dataset` goes through the dataset registry: a registered file dataset gets root/split/scene."""
+    from spherekit.data import register_dataset
+
+    seen: dict = {}
+
+    @register_dataset("test-build-files", description="a file dataset of the tests")
+    def files(root, split="train", *, image_scale=1.0, scene="default"):
+        seen.update(root=root, split=split, image_scale=image_scale, scene=scene)
+        return [root]
+
+    assert build_dataset("test-build-files", str(tmp_path), "test", None) == [str(tmp_path)]
+    assert seen == {"root": str(tmp_path), "split": "test", "image_scale": 255.0, "scene": "default"}
+    build_dataset("test-build-files", str(tmp_path), "test", "kitchen")
+    assert seen["scene"] == "kitchen"
+    with pytest.raises(InputError, match="takes no orthogonal option"):
+        build_dataset("test-build-files", str(tmp_path), "test", None, orthogonal=True)
+    with pytest.raises(InputError, match="registered datasets: .*synthetic"):
+        build_dataset("no-such-dataset", None, "test", None)
+
+
+def test_a_synthetic_dataset_refuses_a_root(tmp_path, capsys) -> None:
+    assert main(["--checkpoint", "x.pth", "--dataset", "synthetic", "--root", str(tmp_path)]) == 2
+    assert "--dataset synthetic reads no files, so it takes no --root" in capsys.readouterr().err

@@ -18,10 +18,7 @@ from ...errors import InputError, InputTypeError
 from ..inference import estimate_flow
 from ..models.base import FlowModel
 
-__all__ = ["DATASETS", "build_dataset", "evaluate"]
-
-DATASETS = ("mpf", "flowscape", "synthetic")
-"""The datasets of `spherekit train / evaluate --dataset`."""
+__all__ = ["build_dataset", "evaluate"]
 
 
 def _batched(t: Any, dims: int, name: str) -> torch.Tensor:
@@ -129,23 +126,54 @@ def build_dataset(
     length: int = 100,
     seed: int = 0,
 ) -> Any:
-    """A `spherekit.data` dataset by name, images in 0..255.
+    """A registered `spherekit.data` dataset (`get_dataset`) for training and evaluation, images in 0..255.
 
-    `"mpf"`, `"flowscape"` (files under `root`) or `"synthetic"`
-    ([`SyntheticPanoramaDataset`][spherekit.data.dataset.SyntheticPanoramaDataset] of `length` pairs of
-    `size x 2 size`, seed `seed`; `root`, `split` and `scene` unused).
+    A dataset that reads files (`"mpf"`, `"flowscape"` or one added with `register_dataset`) gets
+    `root`, `split`, `scene` (when given; else the dataset's default) and `orthogonal` (when true).
+    One that reads no files gets those of `length`, `size` (`size x 2 size` panoramas) and `seed`
+    its builder accepts; `"synthetic"` ([`SyntheticPanoramaDataset`][spherekit.data.dataset.SyntheticPanoramaDataset])
+    is rendered at 1 sample per pixel with 64-px textures (fast), and `split` and `scene` do not apply to it.
+
+    Returns:
+        The dataset.
+
+    Raises:
+        InputError: an unknown dataset (the message lists the registered ones), a file dataset without
+            `root`, or `scene` / `orthogonal` given to a dataset whose builder does not take them.
     """
-    from spherekit import data
+    from spherekit.data import dataset_spec, get_dataset
 
+    spec = dataset_spec(name)
+    if spec.needs_root:
+        if root is None:
+            raise InputError(f"dataset {name!r} needs a root folder")
+        options: dict[str, Any] = {"split": split, "image_scale": 255.0}
+        if scene is not None:
+            options["scene"] = scene
+        if orthogonal:
+            options["orthogonal"] = True
+        accepted = _keywords(spec.factory)
+        refused = sorted(k for k in ("scene", "orthogonal") if k in options and accepted is not None
+                         and k not in accepted)
+        if refused:
+            raise InputError(f"dataset {name!r} takes no {' or '.join(refused)} option")
+        return get_dataset(name, root, **options)
     if name == "synthetic":
-        return data.SyntheticPanoramaDataset(length, size=(size, 2 * size), image_scale=255.0, seed=seed,
-                                             supersample=1, texture_size=64)
-    if root is None:
-        raise InputError(f"dataset {name!r} needs a root folder")
-    if name == "mpf":
-        return data.MPFDataset(root, split=split, image_scale=255.0, orthogonal=orthogonal, scene=scene or "City")
-    if name == "flowscape":
-        return data.FlowScapeDataset(root, split=split, image_scale=255.0, orthogonal=orthogonal, scene=scene or "all")
-    raise InputError(f"dataset must be one of {DATASETS}, got {name!r}")
+        return get_dataset(name, length=length, size=(size, 2 * size), image_scale=255.0, seed=seed,
+                           supersample=1, texture_size=64)
+    wanted = {"length": length, "size": (size, 2 * size), "seed": seed, "image_scale": 255.0}
+    accepted = _keywords(spec.factory)
+    return get_dataset(name, **{k: v for k, v in wanted.items() if accepted is None or k in accepted})
+
+
+def _keywords(factory: Any) -> set[str] | None:
+    """The keyword names `factory` accepts, or None when it takes `**kwargs` (any name)."""
+    import inspect
+
+    params = inspect.signature(factory).parameters.values()
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+        return None
+    return {p.name for p in params if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD,
+                                                   inspect.Parameter.KEYWORD_ONLY)}
 
 
