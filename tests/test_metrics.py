@@ -791,3 +791,29 @@ def test_torchmetrics_wrapper_matches_accumulator():
     m.reset()
     with pytest.raises(RuntimeError, match="before any update"):
         m.compute_result()
+
+
+@pytest.mark.parametrize("protocol", ["prior", "spherekit", "mpf"])
+def test_per_image_metrics_are_each_images_flow_metrics(protocol):
+    """`FlowMetricAccumulator.per_image()` summarises the kept rows one image at a time: the same numbers as
+    `flow_metrics` of that image alone (valid masks and NaN predictions included)."""
+    from spherekit.metrics import FlowMetricAccumulator, flow_metrics
+
+    rng = np.random.default_rng(3)
+    gt = rng.normal(size=(3, 2, 8, 16)).astype(np.float32)
+    pred = gt + rng.normal(scale=0.3, size=gt.shape).astype(np.float32)
+    pred[2, :, 0, 0] = np.nan  # a NaN prediction in a polar row
+    valid = rng.random((3, 8, 16)) > 0.2
+    acc = FlowMetricAccumulator(protocol)
+    acc.update(pred[:2], gt[:2], valid[:2])
+    acc.update(pred[2:], gt[2:], valid[2:])
+    got = acc.per_image()
+    assert len(got) == 3
+    for i, m in enumerate(got):
+        want = flow_metrics(pred[i], gt[i], valid=valid[i], protocol=protocol)
+        assert m.counts == want.counts
+        for region, values in want.values.items():
+            for name, v in values.items():
+                assert m.values[region][name] == pytest.approx(v, rel=1e-12, nan_ok=True), (i, region, name)
+    with pytest.raises(RuntimeError, match="before any update"):
+        FlowMetricAccumulator(protocol).per_image()

@@ -12,6 +12,7 @@ the functions that need them, so `spherekit --help` starts fast.
 from __future__ import annotations
 
 import argparse
+import csv
 import os
 import sys
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -20,7 +21,7 @@ from typing import Any, TypeVar, get_args
 
 import numpy as np
 
-from spherekit._files import exclusive_outputs
+from spherekit._files import atomic_write, exclusive_outputs
 from spherekit.errors import InputError, SpherekitError
 from spherekit.io.image import IMAGE_EXTENSIONS, png_header
 from spherekit.typing import Mode
@@ -43,6 +44,7 @@ __all__ = [
     "require_dir",
     "check_outputs",
     "check_output_folder",
+    "write_per_image_csv",
     "create_parents",
     "reject_nested_folders",
     "folder_inputs",
@@ -394,6 +396,35 @@ def create_parents(paths: Iterable[PathArg]) -> None:
 
 #: significant digits of the numbers in the commands' CSV files (`csv_number`)
 CSV_DIGITS = 6
+
+
+def write_per_image_csv(path: str | os.PathLike[str], names: Sequence[str], metrics: Sequence[Any]) -> None:
+    """One row per image and region: `image, region, pixels, epe_px, sepe_<unit>, px1, ...` (`spherekit eval --csv`,
+    `spherekit evaluate --csv`).
+
+    Args:
+        path: the CSV file, written atomically (the caller has checked it may be written).
+        names: the image names, one per entry of `metrics`.
+        metrics: one [`FlowMetrics`][spherekit.metrics.accumulator.FlowMetrics] per image (e.g.
+            [`FlowMetricAccumulator.per_image`][spherekit.metrics.accumulator.FlowMetricAccumulator.per_image]),
+            all of one protocol; numbers as `csv_number`.
+
+    Raises:
+        InputError: `names` and `metrics` differ in length, or there is no image.
+    """
+    if len(names) != len(metrics):
+        raise InputError(f"names and metrics must have one entry per image, got {len(names)} and {len(metrics)}")
+    if not metrics:
+        raise InputError("no per-image metrics to write")
+    protocol = metrics[0].protocol
+    units = {"epe": "px", "sepe": protocol.unit}
+    columns = list(next(iter(metrics[0].values.values())))
+    with atomic_write(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["image", "region", "pixels", *(f"{c}_{units[c]}" if c in units else c for c in columns)])
+        for name, m in zip(names, metrics, strict=True):
+            for region, values in m.values.items():
+                w.writerow([name, region, m.counts[region]["pixels"], *(csv_number(values[c]) for c in columns)])
 
 
 def csv_number(value: float) -> str:

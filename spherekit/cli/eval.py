@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -11,17 +10,16 @@ from typing import Any
 
 import numpy as np
 
-from .._files import atomic_write
 from ._common import (
     CLIError,
     HelpFormatter,
     check_outputs,
     common_parent,
     create_parents,
-    csv_number,
     file_kind,
     iter_files,
     progress,
+    write_per_image_csv,
 )
 
 __all__ = ["add_parser", "run", "pair_files", "pair_inputs", "format_table", "metric_units"]
@@ -177,7 +175,7 @@ def _regions(args: argparse.Namespace) -> tuple[str, ...]:
 def run(args: argparse.Namespace) -> int:
     """Handler of `spherekit eval`."""
     from spherekit.io import read_flow
-    from spherekit.metrics import FlowMetricAccumulator, flow_metrics
+    from spherekit.metrics import FlowMetricAccumulator
 
     regions = _regions(args)
     pairs = pair_inputs(Path(args.pred), Path(args.gt))
@@ -186,7 +184,6 @@ def run(args: argparse.Namespace) -> int:
     if csv_path is not None:
         create_parents([csv_path])
     acc = FlowMetricAccumulator(args.protocol, regions=regions)
-    per_image: list[tuple[str, Any]] = []
     for name, pp, gp in progress(pairs, total=len(pairs), desc="eval"):
         pred, gt = read_flow(pp), read_flow(gp)
         if pred.shape != gt.shape:
@@ -196,22 +193,12 @@ def run(args: argparse.Namespace) -> int:
         if bad:
             raise CLIError(f"{name}: the prediction has {bad} non-finite pixel(s) where the ground truth is valid")
         acc.update(pred[None], gt[None])
-        if csv_path is not None:
-            per_image.append((name, flow_metrics(pred, gt, protocol=acc.protocol)))
     result = acc.compute()
     p = result.protocol
     print(f"{len(pairs)} flow(s) of {result.size[0]}x{result.size[1]}, protocol {p.name!r} "
           f"(SEPE in {p.unit}, area weighted: {p.area_weighted}, endpoints: {p.endpoint}):")
     print(format_table(result))
     if csv_path is not None:
-        units = metric_units(p)
-        names = list(units)
-        with atomic_write(csv_path, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(["image", "region", "pixels", *(f"{n}_{units[n]}" if units[n] != "fraction" else n
-                                                      for n in names)])
-            for name, m in per_image:
-                for region, values in m.values.items():
-                    w.writerow([name, region, m.counts[region]["pixels"], *(csv_number(values[n]) for n in names)])
-        print(f"wrote {csv_path} ({len(per_image)} image(s) x {len(p.regions)} region(s))")
+        write_per_image_csv(csv_path, [name for name, _, _ in pairs], acc.per_image())
+        print(f"wrote {csv_path} ({len(pairs)} image(s) x {len(p.regions)} region(s))")
     return 0

@@ -7,7 +7,6 @@ checked (one line naming it, exit code 2) before the checkpoint is loaded.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 import time
@@ -21,7 +20,7 @@ from ..flow.inference import valid_size
 from ..flow.models.registry import model_spec
 from ..flow.training.evaluation import build_dataset, evaluate
 from ..metrics import PROTOCOLS
-from ._common import CLIError, check_outputs, create_parents, csv_number, int_option, run_command
+from ._common import CLIError, check_outputs, create_parents, int_option, run_command, write_per_image_csv
 from ._flow_args import (
     add_device_argument,
     add_model_arguments,
@@ -110,8 +109,10 @@ def run(args: argparse.Namespace) -> int:
             f.write(json.dumps(report, indent=2))
         print(f"wrote {args.json}")
     if args.csv:
-        _write_per_image_csv(Path(args.csv), per_image or [], ds)
-        print(f"wrote {args.csv} ({len(per_image or [])} image(s))")
+        ids = getattr(ds, "sample_names", None)
+        names = [ids[i] if ids is not None and i < len(ids) else str(i) for i in range(len(per_image or []))]
+        write_per_image_csv(args.csv, names, per_image or [])
+        print(f"wrote {args.csv} ({len(names)} image(s))")
     return 0
 
 
@@ -124,24 +125,3 @@ def main(argv: Sequence[str] | None = None) -> int:
         The exit code.
     """
     return run_command("spherekit evaluate", build_parser, run, list(sys.argv[1:] if argv is None else argv))
-
-
-def _write_per_image_csv(path: Path, per_image: list[Any], dataset: Any) -> None:
-    """One row per image and region: `image, region, pixels, <metric>_<unit>...` (as `spherekit eval --csv`)."""
-    if not per_image:
-        raise RuntimeError("no per-image metrics to write (evaluate returned no image)")
-    names = list(next(iter(per_image[0].values.values())))
-    unit = per_image[0].protocol.unit
-    header = [f"{n}_px" if n == "epe" else f"{n}_{unit}" if n == "sepe" else n for n in names]
-    ids = getattr(dataset, "sample_names", None)
-    with atomic_write(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["image", "region", "pixels", *header])
-        for i, m in enumerate(per_image):
-            name = ids[i] if ids is not None and i < len(ids) else str(i)
-            for region, values in m.values.items():
-                w.writerow([name, region, m.counts[region]["pixels"], *(csv_number(values[n]) for n in names)])
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -281,6 +281,32 @@ class FlowMetricAccumulator:
         rows = np.concatenate([to_numpy(r) for r in self._rows], axis=0)
         return self.summarise(rows, self._size)
 
+    def per_image(self) -> list[FlowMetrics]:
+        """The metrics of each accumulated image alone, in the order of the updates (computed once, by `update`).
+
+        Each entry equals `flow_metrics(pred_i, gt_i, valid_i, protocol=...)` of that image: the rows
+        the accumulator keeps are summarised one image at a time (no metric is recomputed).
+
+        Returns:
+            One [`FlowMetrics`][spherekit.metrics.accumulator.FlowMetrics] per image (`counts[...]["images"]`
+            is 1, or 0 for a region without valid pixels).
+
+        Raises:
+            RuntimeError: before any `update()`.
+
+        Examples:
+            >>> import numpy as np
+            >>> acc = FlowMetricAccumulator(unit="px_equator")
+            >>> g = np.zeros((2, 2, 8, 16)); p = g.copy(); p[0, 1] = 0.5; p[1, 0] = 2.0
+            >>> acc.update(p, g)
+            >>> [round(m["all"]["epe"], 6) for m in acc.per_image()]
+            [0.5, 2.0]
+        """
+        if self._size is None or not self._rows:
+            raise RuntimeError("per_image() called before any update()")
+        rows = np.concatenate([to_numpy(r) for r in self._rows], axis=0)
+        return [self.summarise(rows[i:i + 1], self._size) for i in range(rows.shape[0])]
+
     def summarise(self, rows: Any, size: tuple[int, int]) -> FlowMetrics:
         """[`FlowMetrics`][spherekit.metrics.accumulator.FlowMetrics] from stacked per-image rows `(N, R, K + 2)` (see
         [`batch_rows`][spherekit.metrics.accumulator.FlowMetricAccumulator.batch_rows])."""

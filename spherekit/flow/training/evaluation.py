@@ -93,12 +93,6 @@ def evaluate(
         out = estimate_flow(model, im1, im2, iters=iters, orthogonal=orthogonal)
         pred, pred_b = out if isinstance(out, tuple) else (out, None)
         acc.update(pred.cpu(), gt.cpu(), None if valid is None else valid.cpu())
-        if per_image is not None:
-            from spherekit.metrics import flow_metrics
-
-            for i in range(gt.shape[0]):
-                per_image.append(flow_metrics(pred[i].cpu(), gt[i].cpu(), protocol=acc.protocol,
-                                              valid=None if valid is None else valid[i].cpu()))
         if acc_b is not None and pred_b is not None:
             if "flow_orthogonal" in sample:
                 gt_b = _batched(sample["flow_orthogonal"], 3, "flow_orthogonal").float()[: gt.shape[0]]
@@ -113,6 +107,8 @@ def evaluate(
             break
     if seen == 0:
         raise InputError("no samples to evaluate")
+    if per_image is not None:
+        per_image.extend(acc.per_image())
     return (acc.compute(), acc_b.compute()) if acc_b is not None else acc.compute()
 
 
