@@ -17,6 +17,8 @@ Public API:
     * `planar_on_sphere` — any planar flow model (`adapters`: spherekit's networks, torchvision's RAFT) run on
       tangent images, cubemap faces or perspective views and merged on the sphere; registered as
       `"tanimg-raft"` and `"cubemap-raft"` (`TanImgRAFT`, `CubemapRAFT`; see `docs/planar-on-sphere.md`);
+    * `cyclic_flow`, `fuse_cyclic` — PanoFlow's cyclic flow estimation around the seam, for any estimator;
+      `PanoFlowRAFT` (`"panoflow-raft"`) — RAFT with it at inference (see `docs/baselines.md`);
     * `estimate_flow` (any panorama size), `evaluate` (spherekit metrics), `train` / `TrainConfig` (the
       official recipe); their command lines are `spherekit flow` / `evaluate` / `train`
       (`spherekit.cli`), each with `--model NAME`.
@@ -30,6 +32,7 @@ resolver), `blocks/` (encoders, correlation, update blocks, attention, DCCL, ODD
 from .blocks.dccl import DCCL, DCCLPyramids
 from .blocks.oddc import ODDCMotionEncoder
 from .blocks.skflow import SKODDCMotionEncoder
+from .cyclic import cyclic_flow, fuse_cyclic
 from .geometry import GEOMETRIES, resolve_geometry
 from .geometry.base import VIEWS, Geometry, View, resolve_view
 from .geometry.official import OfficialPriorGeometry, OfficialRAFTGeometry
@@ -40,6 +43,7 @@ from .models.base import FlowModel, FlowOutput
 from .models.dual_view import DualViewFlowModel, prior_variant
 from .models.gma import GMA
 from .models.iterative import IterativeFlowModel
+from .models.panoflow import PanoFlowRAFT
 from .models.parts import GlobalMotionParts, PlanarParts, SKFlowParts
 from .models.planar_on_sphere import CubemapRAFT, PlanarOnSphereModel, TanImgRAFT, planar_on_sphere, render_views
 from .models.prior_gma import PriorGMA
@@ -64,4 +68,5 @@ __all__ = [
     "estimate_flow", "evaluate", "train", "TrainConfig",
     "planar_on_sphere", "render_views", "PlanarOnSphereModel", "TanImgRAFT", "CubemapRAFT",
     "FlowModelAdapter", "TorchvisionRAFTAdapter", "as_planar_model", "torchvision_raft",
+    "PanoFlowRAFT", "cyclic_flow", "fuse_cyclic",
 ]
