@@ -13,7 +13,9 @@
 * Augmentations that respect the sphere: [`SphericalAugment`][spherekit.data.augment.SphericalAugment],
   [`roll_yaw`][spherekit.data.augment.roll_yaw],
   [`flip_horizontal`][spherekit.data.augment.flip_horizontal],
-  [`flip_vertical`][spherekit.data.augment.flip_vertical], [`color_jitter`][spherekit.data.augment.color_jitter].
+  [`flip_vertical`][spherekit.data.augment.flip_vertical], [`color_jitter`][spherekit.data.augment.color_jitter];
+  PanoFlow's flow distortion augmentation, planar samples into ERP:
+  [`distort_to_erp`][spherekit.data.distortion.distort_to_erp], [`FlowDistortion`][spherekit.data.distortion.FlowDistortion].
 * [`write_dataset`][spherekit.data.writer.write_dataset] (`spherekit make-dataset` / `python -m spherekit.cli.make_dataset`):
   a synthetic dataset on disk in the FlowScape layout (numpy and pillow, no torch);
   [`sample_motion`][spherekit.data.motion.sample_motion], the random camera motions of the datasets.
@@ -28,6 +30,7 @@ from .augment import (
     flip_vertical,
     roll_yaw,
 )
+from .distortion import FlowDistortion, distort_to_erp
 from .motion import sample_motion
 from .registry import DatasetSpec, dataset_spec, get_dataset, list_datasets, register_dataset
 from .render import camera_flow, render_pair, render_view
@@ -48,6 +51,7 @@ __all__ = [
     "MPF_TEST_PAIRS",
     "SCENE_KINDS",
     "DatasetSpec",
+    "FlowDistortion",
     "FlowScapeDataset",
     "LayoutError",
     "MPFDataset",
@@ -58,6 +62,7 @@ __all__ = [
     "camera_flow",
     "cast_rays",
     "dataset_spec",
+    "distort_to_erp",
     "color_jitter",
     "flip_horizontal",
     "flip_vertical",
