@@ -188,3 +188,17 @@ def test_panoflow_raft_options() -> None:
     model = get_model("panoflow-raft").eval()
     with pytest.raises(ValueError, match="multiple of 16"):
         model(torch.rand(1, 3, 64, 136), torch.rand(1, 3, 64, 136), iters=1, test_mode=True)
+
+
+def test_panoflow_raft_state_dict_matches_manifest() -> None:
+    # the manifest of spherekit's panoflow-raft: RAFT's layers (PanoFlow's code replaces the encoders'
+    # conv1 by a deformable convolution; see docs/baselines.md), so RAFT checkpoints load into it
+    from tests.conftest import fixture_path
+
+    lines = fixture_path("panoflow_raft_state_dict_manifest.tsv").read_text().splitlines()
+    rows = [tuple(line.split("\t")) for line in lines[1:] if line.strip()]
+    for geometry in ("spherical", "official"):
+        sd = get_model("panoflow-raft", geometry=geometry).state_dict()
+        ours = [(k, "x".join(map(str, v.shape)), str(v.dtype).replace("torch.", "")) for k, v in sd.items()]
+        assert ours == rows
+    assert sum(p.numel() for p in get_model("panoflow-raft").parameters()) == 5_257_536
