@@ -23,6 +23,8 @@ from ._common import CLIError, check_memory, progress_bar, require_file
 
 __all__ = [
     "DEFAULT_MODEL",
+    "WEIGHT_FREE_MODEL",
+    "check_weights_option",
     "add_device_argument",
     "add_model_arguments",
     "available_devices",
@@ -35,15 +37,21 @@ __all__ = [
 ]
 
 DEFAULT_MODEL = "prior-raft"
+WEIGHT_FREE_MODEL = "tanimg-dis"
+"""the model of `spherekit flow` without `--model` and `--checkpoint` (weight-free: it works with no weights)"""
 
 
-def add_model_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add `--model` (a registered name; the help lists them all), `--geometry` and `--view`."""
+def add_model_arguments(parser: argparse.ArgumentParser, default: str | None = DEFAULT_MODEL,
+                        default_help: str | None = None) -> None:
+    """Add `--model` (a registered name; the help lists them all), `--geometry` and `--view`.
+
+    `default` is `--model`'s default (`None`: the command picks one, `default_help` says which).
+    """
     models = list_models()
     listed = "; ".join(f"{name}: {model_spec(name).description}" for name in models)
-    parser.add_argument("--model", choices=models, default=DEFAULT_MODEL, metavar="NAME",
+    parser.add_argument("--model", choices=models, default=default, metavar="NAME",
                         help=f"a registered model (spherekit.flow.list_models()) - {listed} "
-                             f"(default: {DEFAULT_MODEL})")
+                             f"(default: {default_help or default})")
     parser.add_argument("--geometry", choices=GEOMETRIES, default="spherical",
                         help="the model's geometry (default: spherical)")
     parser.add_argument("--view", choices=tuple(VIEWS), default=None,
@@ -127,9 +135,22 @@ def _device_memory(device: str) -> tuple[int | None, str]:
 def check_model_memory(option: str, what: str, H: int, W: int, *, model: str, device: str, batch: int = 1,
                        training: bool = False) -> None:
     """`CLIError` naming `option` when `model_memory` exceeds the memory of `device`."""
-    needed = model_memory(H, W, batch=batch, dual_view=model_spec(model).dual_view, training=training)
+    spec = model_spec(model)
+    per_pixel = getattr(spec.cls, "bytes_per_pixel", None)  # a weight-free model's own measured figure
+    needed = (batch * float(per_pixel) * H * W if per_pixel is not None
+              else model_memory(H, W, batch=batch, dual_view=spec.dual_view, training=training))
     available, where = _device_memory(device)
     check_memory(option, what, needed, available, where)
+
+
+def check_weights_option(model: str, option: str, value: Any, *, required: bool) -> None:
+    """`CLIError` for a checkpoint given to a weight-free model, or (`required`) none given to a learned one."""
+    spec = model_spec(model)
+    if not spec.learned and value is not None:
+        raise CLIError(f"{option}: --model {model} is weight-free ({spec.description.split(' (')[0]}), it takes no "
+                       "checkpoint")
+    if spec.learned and value is None and required:
+        raise CLIError(f"{option} is required for --model {model} (a learned model: its weights)")
 
 
 def load_weights(model: Any, path: str | Path, option: str, name: str) -> Any:

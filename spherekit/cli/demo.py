@@ -5,7 +5,10 @@ Renders a synthetic panoramic frame pair with exact ground-truth flow
 codings of the flow in both views, converts the flow between the views and
 back (reporting the errors), evaluates a perturbed flow against the ground
 truth with EPE and SEPE by region, plots the error against latitude and prints
-a short report. Needs numpy, scipy, pillow and matplotlib only (no torch).
+a short report. Needs numpy, scipy, pillow and matplotlib only (no torch). Where torch
+and OpenCV are installed it also estimates the flow with the weight-free `tanimg-dis`
+(OpenCV's DIS on tangent images, the default of `spherekit flow`) and prints its errors
+against the exact flow.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -103,8 +106,9 @@ def run_demo(out: Path, size: int = DEFAULT_SIZE, *, seed: int = 0, force: bool 
 
     Returns:
         A dict with `files` (paths written), `size` `(H, W)`, `conversion`
-        and `round_trip` EPE statistics (px), `metrics` (region → values) and
-        `seconds` (wall time per step).
+        and `round_trip` EPE statistics (px), `metrics` (region → values),
+        `dis` (the region metrics of `tanimg-dis`'s flow, or the reason it did not run)
+        and `seconds` (wall time per step).
     """
     import spherekit as sk
     from spherekit.data import render_pair
@@ -167,15 +171,33 @@ def run_demo(out: Path, size: int = DEFAULT_SIZE, *, seed: int = 0, force: bool 
     seconds["evaluate"] = time.perf_counter() - t
 
     t = time.perf_counter()
+    dis = _dis_metrics(pair, flow)
+    seconds["tanimg-dis"] = time.perf_counter() - t
+
+    t = time.perf_counter()
     plotted = _plot(pred, flow, pair["valid"], paths["error_vs_latitude.png"])
     seconds["plot"] = time.perf_counter() - t
     seconds["total"] = time.perf_counter() - t0
 
     files = [p for name, p in paths.items() if name != "error_vs_latitude.png" or plotted]
     result = {"files": files, "size": (H, W), "conversion": conversion, "round_trip": round_trip,
-              "metrics": metrics, "seconds": seconds, "max_flow_px": radius}
+              "metrics": metrics, "dis": dis, "seconds": seconds, "max_flow_px": radius}
     _report(result, out, plotted, echo)
     return result
+
+
+def _dis_metrics(pair: dict[str, Any], flow: np.ndarray) -> Any:
+    """The region metrics of the weight-free `tanimg-dis` on the rendered pair, or why it could not run (a str)."""
+    try:
+        import cv2  # noqa: F401
+        import torch
+    except ImportError:
+        return 'skipped: it needs torch and OpenCV (pip install "spherekit[torch,dis]")'
+    from spherekit.flow import estimate_flow, get_model
+
+    im1, im2 = (torch.from_numpy(np.ascontiguousarray(pair[k], dtype=np.float32)) * 255.0 for k in ("image1", "image2"))
+    pred = cast(torch.Tensor, estimate_flow(get_model("tanimg-dis"), im1, im2))  # one flow: orthogonal=False
+    return _region_metrics(pred.numpy().astype(np.float64), flow, pair["valid"])
 
 
 def _region_metrics(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> Any:
@@ -224,9 +246,16 @@ def _report(result: dict[str, Any], out: Path, plotted: bool, echo: Any) -> None
     echo(f"round trip primitive -> orthogonal -> primitive: mean EPE {r['mean']:.4f} px, "
          f"99% {r['p99']:.4f} px, max {r['max']:.3f} px")
     echo(_metrics_table(result["metrics"]))
+    if isinstance(result["dis"], str):
+        echo(f"tanimg-dis (weight-free flow estimate, the default of spherekit flow): {result['dis']}")
+    else:
+        from .eval import format_table
+
+        echo("tanimg-dis (OpenCV DIS on 80 tangent images, weight-free; the default of spherekit flow) vs ground "
+             "truth, PriOr-Flow protocol:\n" + format_table(result["dis"]))
     s = result["seconds"]
     echo(f"time: {s['total']:.2f} s (render {s['render']:.2f}, views {s['views']:.2f}, convert {s['convert']:.2f}, "
-         f"evaluate {s['evaluate']:.2f}, plot {s['plot']:.2f})")
+         f"evaluate {s['evaluate']:.2f}, tanimg-dis {s['tanimg-dis']:.2f}, plot {s['plot']:.2f})")
 
 
 def _metrics_table(metrics: Any) -> str:

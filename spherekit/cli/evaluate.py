@@ -27,6 +27,7 @@ from ._flow_args import (
     build_model,
     check_device,
     check_model_memory,
+    check_weights_option,
     load_weights,
 )
 
@@ -40,7 +41,8 @@ def build_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.epilog = ("examples:\n  spherekit evaluate --checkpoint city.pth --dataset mpf --root data/MPF --scene City\n"
                      "  spherekit evaluate --checkpoint ckpt/final.pth --dataset synthetic --size 128 --limit 10 "
                      "--json metrics.json")
-    parser.add_argument("--checkpoint", required=True, help="the weights to evaluate (.pth)")
+    parser.add_argument("--checkpoint", default=None, help="the weights to evaluate (.pth); required for a learned "
+                                                           "--model, refused for a weight-free one (tanimg-dis, ...)")
     parser.add_argument("--dataset", choices=DATASETS, required=True,
                         help="'synthetic': spherekit.data.SyntheticPanoramaDataset (no files needed)")
     parser.add_argument("--root", default=None, help="dataset root folder (mpf, flowscape)")
@@ -74,6 +76,7 @@ def check_dataset_options(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run `spherekit evaluate` from parsed options: every option is checked before the checkpoint is loaded."""
+    check_weights_option(args.model, "--checkpoint", args.checkpoint, required=True)
     check_dataset_options(args)
     if args.orthogonal and not model_spec(args.model).dual_view:
         raise CLIError(f"--orthogonal needs a dual-view model; --model {args.model} has a single view")
@@ -87,7 +90,8 @@ def run(args: argparse.Namespace) -> int:
     model = build_model(args)
     ds = build_dataset(args.dataset, args.root, args.split, args.scene, orthogonal=args.orthogonal,
                        size=args.size, length=args.synthetic_length, seed=args.seed)
-    load_weights(model, args.checkpoint, "--checkpoint", args.model)
+    if args.checkpoint is not None:
+        load_weights(model, args.checkpoint, "--checkpoint", args.model)
     model.to(device)
     per_image: list[Any] | None = [] if args.csv else None
     t0 = time.perf_counter()

@@ -21,11 +21,14 @@ from ..flow.models.registry import model_spec
 from ..io import FLOW_EXTENSIONS, read_image, write_flow
 from ._common import CLIError, check_outputs, create_parents, int_option, require_file, run_command
 from ._flow_args import (
+    DEFAULT_MODEL,
+    WEIGHT_FREE_MODEL,
     add_device_argument,
     add_model_arguments,
     build_model,
     check_device,
     check_model_memory,
+    check_weights_option,
     iteration_progress,
     load_weights,
 )
@@ -57,18 +60,21 @@ def build_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the options of `spherekit flow` to `parser` (a `spherekit.cli` parser; see `run_command`)."""
     parser.description = ("Estimate optical flow between two ERP panoramas with a registered flow model "
                           "(see --model).")
-    parser.epilog = ("examples:\n  spherekit flow frame1.png frame2.png flow.flo --checkpoint prior_raft_city.pth\n"
+    parser.epilog = ("examples:\n  spherekit flow frame1.png frame2.png flow.flo                  # tanimg-dis, no weights\n"
+                     "  spherekit flow frame1.png frame2.png flow.flo --checkpoint prior_raft_city.pth\n"
                      "  spherekit flow frame1.png frame2.png flow.flo --model gma --geometry official "
                      "--checkpoint gma-things.pth --png flow.png")
     parser.add_argument("image1", metavar="IMAGE1", help="first frame (ERP image: .png, .jpg, ...)")
     parser.add_argument("image2", metavar="IMAGE2", help="second frame, same size")
     parser.add_argument("output", metavar="OUT", help=f"flow file ({', '.join(FLOW_EXTENSIONS)})")
-    parser.add_argument("--checkpoint", help="official or spherekit checkpoint (.pth); without one the network has "
-                                             "random weights (a warning says so) - useful only to test a set-up")
+    parser.add_argument("--checkpoint", help="official or spherekit checkpoint (.pth) of a learned --model (default "
+                                             "then: prior-raft); a learned model without one has random weights (a "
+                                             "warning says so) - useful only to test a set-up")
     parser.add_argument("--fit", choices=FITS, default=None,
                         help="bring the images to a valid size by resizing (default, spherical geometry) or by "
                              "padding to multiples of 8 (default for --geometry official)")
-    add_model_arguments(parser)
+    add_model_arguments(parser, default=None,
+                        default_help=f"{WEIGHT_FREE_MODEL} without --checkpoint, {DEFAULT_MODEL} with one")
     parser.add_argument("--iters", type=int_option(1), default=12, help="refinement iterations (default: 12)")
     add_device_argument(parser)
     parser.add_argument("--orthogonal", metavar="OUT_B",
@@ -80,7 +86,15 @@ def build_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run `spherekit flow` from parsed options: every option is checked before the model is built."""
+    """Run `spherekit flow` from parsed options: every option is checked before the model is built.
+
+    Without `--model`: `tanimg-dis` (weight-free) without `--checkpoint`, `prior-raft` with one.
+    """
+    chosen = args.model is None and not args.checkpoint
+    if args.model is None:
+        args.model = DEFAULT_MODEL if args.checkpoint else WEIGHT_FREE_MODEL
+    check_weights_option(args.model, "--checkpoint", args.checkpoint, required=False)
+    learned = model_spec(args.model).learned
     for label, value in (("OUT", args.output), ("--orthogonal", args.orthogonal)):
         if value is not None and Path(value).suffix.lower() not in FLOW_EXTENSIONS:
             raise CLIError(f"{label} must be a flow file ({', '.join(FLOW_EXTENSIONS)}), got {value}")
@@ -102,9 +116,12 @@ def run(args: argparse.Namespace) -> int:
     if aspect is not None:
         print(f"spherekit flow: warning: {aspect}", file=sys.stderr)
     model = build_model(args)
+    if chosen:
+        print(f"spherekit flow: no --model or --checkpoint given: using {args.model} "
+              f"({model_spec(args.model).description.split(' (')[0]})", file=sys.stderr)
     if args.checkpoint:
         load_weights(model, args.checkpoint, "--checkpoint", args.model)
-    else:
+    elif learned:
         print("spherekit flow: warning: no --checkpoint given, the network has random weights and its flow is "
               "meaningless", file=sys.stderr)
     model.to(device)
@@ -117,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
     written = [Path(args.output)] + ([Path(args.orthogonal)] if args.orthogonal else [])
     for p, f in zip(written, flows, strict=True):
         write_flow(p, f.cpu())
-    its = f"{args.iters} iteration{'s' if args.iters != 1 else ''}"
+    its = f"{args.iters} iteration{'s' if args.iters != 1 else ''}" if learned else "weight-free"
     print(f"wrote {written[0]} (flow {H}x{W}, --model {args.model}, {its}, {seconds:.1f} s)")
     if args.orthogonal:
         print(f"wrote {written[1]} (second-branch flow, view-B pixels)")

@@ -178,6 +178,10 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
 
+    spec = model_spec(args.model)
+    if not spec.learned:
+        raise CLIError(f"--model {args.model} is weight-free ({spec.description.split(' (')[0]}): there is nothing to "
+                       "train; run it with spherekit flow or spherekit evaluate")
     check_dataset_options(args)
     if args.dataset == "synthetic" and args.size % 8:
         raise CLIError(f"--size must be a multiple of 8 (and >= 64), got {args.size}")

@@ -17,6 +17,8 @@ Public API:
     * `planar_on_sphere` — any planar flow model (`adapters`: spherekit's networks, torchvision's RAFT) run on
       tangent images, cubemap faces or perspective views and merged on the sphere; registered as
       `"tanimg-raft"` and `"cubemap-raft"` (`TanImgRAFT`, `CubemapRAFT`; see `docs/planar-on-sphere.md`);
+    * `TanImgDIS`, `ERPDIS` — OpenCV's DIS (weight-free) on tangent images and on the wrapped panorama,
+      registered as `"tanimg-dis"` (the default of `spherekit flow`) and `"erp-dis"` (`docs/baselines.md`);
     * `estimate_flow` (any panorama size), `evaluate` (spherekit metrics), `train` / `TrainConfig` (the
       official recipe); their command lines are `spherekit flow` / `evaluate` / `train`
       (`spherekit.cli`), each with `--model NAME`.
@@ -37,6 +39,7 @@ from .geometry.spherical import SphericalGeometry
 from .inference import estimate_flow
 from .models.adapters import FlowModelAdapter, TorchvisionRAFTAdapter, as_planar_model, torchvision_raft
 from .models.base import FlowModel, FlowOutput
+from .models.dis import ERPDIS, DISPlanarModel, TanImgDIS
 from .models.dual_view import DualViewFlowModel, prior_variant
 from .models.gma import GMA
 from .models.iterative import IterativeFlowModel
@@ -64,4 +67,5 @@ __all__ = [
     "estimate_flow", "evaluate", "train", "TrainConfig",
     "planar_on_sphere", "render_views", "PlanarOnSphereModel", "TanImgRAFT", "CubemapRAFT",
     "FlowModelAdapter", "TorchvisionRAFTAdapter", "as_planar_model", "torchvision_raft",
+    "TanImgDIS", "ERPDIS", "DISPlanarModel",
 ]

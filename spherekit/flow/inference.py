@@ -16,6 +16,8 @@ of 8, at least the model's minimum) in one of two ways:
 
 from __future__ import annotations
 
+import itertools
+
 import torch
 
 from ..errors import InputError
@@ -25,7 +27,7 @@ from .geometry.base import Geometry
 from .geometry.official import OfficialRAFTGeometry
 from .models.base import FlowModel
 
-__all__ = ["FITS", "estimate_flow", "pad_erp_to_multiple", "resize_erp", "resize_flow", "valid_size"]
+__all__ = ["FITS", "estimate_flow", "model_device", "pad_erp_to_multiple", "resize_erp", "resize_flow", "valid_size"]
 
 FITS = ("resize", "pad")
 
@@ -78,6 +80,12 @@ def resize_flow(flow: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     return out * scale
 
 
+def model_device(model: torch.nn.Module) -> torch.device:
+    """The device of a model's first parameter or buffer; the CPU for a model with neither (weight-free)."""
+    first = next(itertools.chain(model.parameters(), model.buffers()), None)
+    return torch.device("cpu") if first is None else first.device
+
+
 @torch.no_grad()
 def estimate_flow(
     model: FlowModel,
@@ -110,7 +118,7 @@ def estimate_flow(
                          f"{tuple(image1.shape)} and {tuple(image2.shape)}")
     if orthogonal and not getattr(model, "dual_view", False):
         raise InputError(f"orthogonal=True needs a dual-view model (e.g. prior-raft), got {type(model).__name__}")
-    device = next(model.parameters()).device
+    device = model_device(model)
     image1, image2 = image1.to(device).float(), image2.to(device).float()
     H, W = image1.shape[-2:]
     geometry = model.geometry

@@ -19,6 +19,8 @@ pytestmark = pytest.mark.usefixtures("small_planar_views")  # tanimg-raft and cu
 from spherekit.flow import get_model, list_models, model_spec
 from spherekit.io import read_flow
 
+#: the registered models with weights (the weight-free ones: tests/flow/test_flow_dis.py)
+LEARNED = [name for name in list_models() if model_spec(name).learned]
 H, W = 32, 64
 TINY = ["--device", "cpu", "--iters", "1"]
 SYNTHETIC = ["--dataset", "synthetic", "--size", "64", "--synthetic-length", "2"]
@@ -62,7 +64,7 @@ def test_top_level_help_names_the_registered_models(capsys):
     assert "PriOr-RAFT" not in out
 
 
-@pytest.mark.parametrize("name", list_models())
+@pytest.mark.parametrize("name", LEARNED)
 def test_flow_with_every_registered_model(frames, capsys, name):
     code, out, err = run_cli(capsys, "flow", frames / "a.png", frames / "b.png", frames / "o.flo", "--model", name,
                              "--checkpoint", _checkpoint(frames, name), *TINY)
@@ -72,7 +74,7 @@ def test_flow_with_every_registered_model(frames, capsys, name):
     assert err == ""  # no warning (a checkpoint was given) and no progress bar off a terminal
 
 
-@pytest.mark.parametrize("name", list_models())
+@pytest.mark.parametrize("name", LEARNED)
 def test_evaluate_with_every_registered_model(frames, capsys, name):
     code, out, err = run_cli(capsys, "evaluate", "--checkpoint", _checkpoint(frames, name), *SYNTHETIC,
                              "--model", name, "--limit", "1", "--json", frames / "m.json", *TINY)
@@ -81,7 +83,7 @@ def test_evaluate_with_every_registered_model(frames, capsys, name):
     assert err == ""
 
 
-@pytest.mark.parametrize("name", list_models())
+@pytest.mark.parametrize("name", LEARNED)
 def test_train_with_every_registered_model(frames, capsys, name):
     code, out, err = run_cli(capsys, "train", *SYNTHETIC, "--model", name, "--steps", "1", "--batch-size", "1",
                              "--num-workers", "0", "--save-dir", frames / "run", *TINY)
@@ -132,7 +134,7 @@ def test_train_with_every_registered_model(frames, capsys, name):
      ("--checkpoint garbage.pth is not a PyTorch checkpoint",)),
     (["evaluate", "--checkpoint", "garbage.pth", "--dataset", "synthetic", "--bogus"],
      ("unrecognized arguments: --bogus",)),
-    (["evaluate", "--dataset", "synthetic"], ("the following arguments are required: --checkpoint",)),
+    (["evaluate", "--dataset", "synthetic"], ("--checkpoint is required for --model prior-raft",)),
     (["train", "--dataset", "synthetic", "--save-dir", "run", "--size", "100000"],
      ("--size 100000: training on 100000 x 200000 panoramas (--batch-size 6) needs about", "of memory")),
     (["train", "--dataset", "synthetic", "--save-dir", "run", "--size", "76"], ("--size must be a multiple of 8",)),

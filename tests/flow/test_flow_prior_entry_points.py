@@ -28,6 +28,8 @@ cli_train = importlib.import_module("spherekit.cli.train")
 cli_evaluate = importlib.import_module("spherekit.cli.evaluate")
 cli_flow = importlib.import_module("spherekit.cli.flow")
 
+#: the registered models with weights (the weight-free ones: tests/flow/test_flow_dis.py)
+LEARNED = [name for name in list_models() if model_spec(name).learned]
 DATA = ["--dataset", "synthetic", "--size", "64", "--device", "cpu"]
 
 
@@ -36,7 +38,7 @@ def sample() -> dict:
     return SyntheticPanoramaDataset(1, size=(64, 128), image_scale=255.0, supersample=1, texture_size=32)[0]
 
 
-@pytest.mark.parametrize("name", list_models())
+@pytest.mark.parametrize("name", LEARNED)
 def test_python_entry_points(name: str, sample: dict) -> None:
     torch.manual_seed(0)
     model = get_model(name)
@@ -56,7 +58,7 @@ def test_python_entry_points(name: str, sample: dict) -> None:
     assert any(not torch.equal(before[k], v) for k, v in model.state_dict().items() if v.is_floating_point())
 
 
-@pytest.mark.parametrize("name", list_models())
+@pytest.mark.parametrize("name", LEARNED)
 def test_command_lines(tmp_path, name: str) -> None:
     ckpt = tmp_path / "ck"
     assert cli_train.main([*DATA, "--model", name, "--steps", "1", "--iters", "1", "--batch-size", "1",

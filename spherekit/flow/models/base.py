@@ -97,6 +97,8 @@ class FlowModel(nn.Module, ABC):
     """what `geometry="official"` builds for this model"""
     dual_view: ClassVar[bool] = False
     """whether the model also predicts the flow of a second view (`flows_orthogonal`)"""
+    learned: ClassVar[bool] = True
+    """whether the model has weights to train or load (False: a weight-free method, e.g. `"tanimg-dis"`)"""
     planar_transfer: tuple[str, str, str] | None = None
     """`(model_prefix, checkpoint_prefix, kept)`: a planar checkpoint's `checkpoint_prefix` keys fill
     this model's `model_prefix` keys, except those starting with `kept` (left at initialisation; `""`: none)

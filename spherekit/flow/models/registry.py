@@ -33,6 +33,11 @@ class ModelSpec:
     dual_view: bool
 
     @property
+    def learned(self) -> bool:
+        """Whether the model has weights to train or load (`FlowModel.learned`; False for `"tanimg-dis"`)."""
+        return bool(getattr(self.cls, "learned", True))
+
+    @property
     def options(self) -> tuple[str, ...]:
         """The keyword options of the model's constructor (besides `geometry`)."""
         params = inspect.signature(self.cls).parameters

@@ -192,7 +192,13 @@ def train(
 
     Returns:
         The trained model (checkpoints written under `cfg.save_dir` if set).
+
+    Raises:
+        ValueError: a weight-free model (`learned = False`, e.g. `"tanimg-dis"`): nothing to train.
     """
+    if not _core(model).learned:
+        raise InputError(f"{type(_core(model)).__name__} is a weight-free method (no parameters): there is nothing "
+                         "to train; run it with estimate_flow or evaluate")
     device = next(model.parameters()).device
     optimizer, scheduler = fetch_optimizer(model, cfg)
     scaler = torch.amp.GradScaler("cuda", enabled=cfg.mixed_precision and device.type == "cuda")
