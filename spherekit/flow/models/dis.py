@@ -167,8 +167,9 @@ class _DISModel(FlowModel):
 
     official_geometry = _spherical_only
     learned: ClassVar[bool] = False
-    bytes_per_pixel: ClassVar[float] = 2_000.0
-    """peak memory per panorama pixel of `spherekit flow` with this model, for the CLI's size check"""
+    bytes_per_pixel: ClassVar[float] = 4_000.0
+    """peak memory per panorama pixel of `spherekit flow` with this model, for the CLI's size check (measured:
+    about 3.9 kB for tanimg-dis and 0.6 kB for erp-dis at 512 x 1024, the process's whole peak)"""
 
     def __init__(self, geometry: str | Geometry = "spherical", preset: str = "medium") -> None:
         super().__init__(geometry)
@@ -248,6 +249,8 @@ class ERPDIS(_DISModel):
         if margin is not None and (isinstance(margin, bool) or not isinstance(margin, int) or margin < 0):
             raise InputError(f"margin must be None or an int >= 0, got {margin!r}")
         self.margin = margin
+
+    bytes_per_pixel: ClassVar[float] = 700.0
 
     def _flow(self, image1: torch.Tensor, image2: torch.Tensor) -> torch.Tensor:
         W = image1.shape[-1]
