@@ -132,3 +132,21 @@ def test_demo_pictures_carry_their_legends(tmp_path, capsys):
     assert code == 0, err
     np.testing.assert_array_equal(_bottom_left(read_png(out / "flow.png"), read_png(tmp_path / "f.png")),
                                   read_png(tmp_path / "f.png"))
+
+
+def test_demo_shows_tanimg_dis_on_its_pair(tmp_path):
+    """The demo estimates its pair's flow with the weight-free tanimg-dis and prints its errors by region.
+
+    Bound: the worst per-pair ratio of tanimg-dis's EPE to zero flow's on the ablations' held-out pairs with
+    rotations of 3-8° (docs/baselines.md; the demo turns the camera by 6.7°), by region.
+    """
+    pytest.importorskip("torch")
+    pytest.importorskip("cv2")
+    lines: list[str] = []
+    r = run_demo(tmp_path, 32, echo=lines.append)
+    gt = read_flow(tmp_path / "flow.flo")
+    zero = sk.metrics.flow_metrics(np.zeros_like(gt), gt, protocol="prior")
+    for region, worst in (("equator", 0.364), ("poles", 0.481), ("all", 0.408)):
+        assert r["dis"][region]["epe"] < worst * zero[region]["epe"], region
+    assert any(line.startswith("tanimg-dis (OpenCV DIS on 80 tangent images") for line in lines)
+    assert "tanimg-dis" in r["seconds"]
