@@ -7,6 +7,7 @@ checked (one line naming it, exit code 2) before the model is built.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from collections.abc import Sequence
@@ -126,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
               "meaningless", file=sys.stderr)
     model.to(device)
     t0 = time.perf_counter()
-    with iteration_progress(model, args.iters, "flow"):
+    with iteration_progress(model, args.iters, "flow") if learned else contextlib.nullcontext():
         result = estimate_flow(model, im1, im2, iters=args.iters, orthogonal=bool(args.orthogonal), fit=args.fit)
     seconds = time.perf_counter() - t0
     flows = result if isinstance(result, tuple) else (result,)
