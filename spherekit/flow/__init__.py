@@ -19,6 +19,8 @@ Public API:
       `"tanimg-raft"` and `"cubemap-raft"` (`TanImgRAFT`, `CubemapRAFT`; see `docs/planar-on-sphere.md`);
     * `cyclic_flow`, `fuse_cyclic` — PanoFlow's cyclic flow estimation around the seam, for any estimator;
       `PanoFlowRAFT` (`"panoflow-raft"`) — RAFT with it at inference (see `docs/baselines.md`);
+    * `TanImgDIS`, `ERPDIS` — OpenCV's DIS (weight-free) on tangent images and on the wrapped panorama,
+      registered as `"tanimg-dis"` (the default of `spherekit flow`) and `"erp-dis"` (`docs/baselines.md`);
     * `estimate_flow` (any panorama size), `evaluate` (spherekit metrics), `train` / `TrainConfig` (the
       official recipe); their command lines are `spherekit flow` / `evaluate` / `train`
       (`spherekit.cli`), each with `--model NAME`.
@@ -40,6 +42,7 @@ from .geometry.spherical import SphericalGeometry
 from .inference import estimate_flow
 from .models.adapters import FlowModelAdapter, TorchvisionRAFTAdapter, as_planar_model, torchvision_raft
 from .models.base import FlowModel, FlowOutput
+from .models.dis import ERPDIS, DISPlanarModel, TanImgDIS
 from .models.dual_view import DualViewFlowModel, prior_variant
 from .models.gma import GMA
 from .models.iterative import IterativeFlowModel
@@ -69,4 +72,5 @@ __all__ = [
     "planar_on_sphere", "render_views", "PlanarOnSphereModel", "TanImgRAFT", "CubemapRAFT",
     "FlowModelAdapter", "TorchvisionRAFTAdapter", "as_planar_model", "torchvision_raft",
     "PanoFlowRAFT", "cyclic_flow", "fuse_cyclic",
+    "TanImgDIS", "ERPDIS", "DISPlanarModel",
 ]
