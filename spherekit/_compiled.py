@@ -6,10 +6,12 @@ is missing (a platform without numba wheels) the numpy reference kernels run
 instead, and the first such use warns once how much slower they are.
 
 numba compiles a kernel on its first use and caches it on disk (`cache=True`),
-so this happens once per installation (and per new combination of argument
-types). A compilation that takes longer than `NOTICE_AFTER_S` prints one line on
-stderr, once per process, while it runs; loading a kernel from the disk cache
-prints nothing.
+so this happens once per installation (and per new combination of element
+types: the sampling kernels compile one specialisation per interpolation and
+element types, whatever the layout). A compilation that takes longer than
+`NOTICE_AFTER_S` prints one line on stderr, once per process, while it runs; it
+says that the compilations that follow in the same process are covered by it.
+Loading a kernel from the disk cache prints nothing.
 """
 
 from __future__ import annotations
@@ -135,4 +137,6 @@ def _announce(what: str) -> None:
         if _STATE["announced"]:
             return
         _STATE["announced"] = True
-    print(f"spherekit: compiling {what} once (cached on disk for later runs)...", file=sys.stderr, flush=True)
+    print(f"spherekit: compiling numba kernels for their first use, {what} first (once per process, for every "
+          "kernel and element type this run needs; cached on disk, later runs load them)...", file=sys.stderr,
+          flush=True)

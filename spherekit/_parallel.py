@@ -107,13 +107,18 @@ def select_threading_layer() -> str:
 
 
 def twin_kernels(body: Callable[..., Any], namespace: dict[str, Any], tag: str = "",
-                 **njit_options: Any) -> Callable[..., Any]:
+                 inputs: tuple[int, ...] | None = None, **njit_options: Any) -> Callable[..., Any]:
     """Compile `body` (which uses `prange`) twice and return a caller that picks the build per process.
 
     `namespace` is the module globals the body sees (kernels can be specialised by
     passing different compile-time constants, each with its own `tag`). All builds
     are distinct Python functions, so numba's on-disk cache, keyed by qualified name,
     keeps them apart. The caller's `builds` attribute holds `[parallel, serial]`.
+
+    `inputs` (positions of the read-only array arguments) makes each build compile one
+    specialisation per combination of element types (`one_signature`), whatever the arrays'
+    memory layouts (contiguous, strided, channels last) and writeability, instead of numba's
+    one per layout.
     """
     from numba import njit
 
@@ -125,16 +130,61 @@ def twin_kernels(body: Callable[..., Any], namespace: dict[str, Any], tag: str =
         fn.__qualname__ = name
         builds.append(njit(parallel=parallel, cache=True, **njit_options)(fn))
     parallel_build, serial_build = builds
+    call = _call if inputs is None else _one_signature_caller(frozenset(inputs))
 
     def run(*args: Any) -> Any:
         if parallel_allowed() and _LAUNCH.acquire(blocking=False):
             try:
-                return parallel_build(*args)
+                return call(parallel_build, args)
             finally:
                 _LAUNCH.release()
-        return serial_build(*args)
+        return call(serial_build, args)
 
     run.__name__ = body.__name__
     run.__doc__ = body.__doc__
     run.builds = builds  # type: ignore[attr-defined]
     return run
+
+
+def _call(build: Any, args: tuple[Any, ...]) -> Any:
+    return build(*args)
+
+
+_COMPILE = threading.Lock()
+
+
+def _one_signature_caller(inputs: frozenset[int]) -> Callable[[Any, tuple[Any, ...]], Any]:
+    """`build(*args)` through one explicit signature per element types (`twin_kernels`'s `inputs`).
+
+    The signature types every array as numba's any-layout array (`'A'`), read-only at the
+    positions in `inputs`: numba converts contiguous, strided and read-only arrays to it, so a
+    build compiled for it once serves them all. The build's automatic compilation stays
+    disabled, so numba never adds a per-layout specialisation behind it.
+    """
+    import numba
+    from numba.core import types as nt
+
+    def signature(args: tuple[Any, ...]) -> tuple[Any, ...]:
+        sig = []
+        for k, a in enumerate(args):
+            t = numba.typeof(a)
+            if isinstance(t, nt.Array):
+                t = nt.Array(t.dtype, t.ndim, "A", readonly=k in inputs)
+            sig.append(t)
+        return tuple(sig)
+
+    def call(build: Any, args: tuple[Any, ...]) -> Any:
+        sig = signature(args)
+        done: set[tuple[Any, ...]] = build.__dict__.setdefault("_one_signatures", set())
+        if sig not in done:
+            with _COMPILE:
+                if sig not in done:
+                    build.disable_compile(False)
+                    try:
+                        build.compile(sig)
+                    finally:
+                        build.disable_compile(True)
+                    done.add(sig)
+        return build(*args)
+
+    return call

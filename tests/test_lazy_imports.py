@@ -126,4 +126,27 @@ def test_compile_notice_prints_once_and_only_for_compilations():
     """)
     assert r.returncode == 0, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if ln.startswith("spherekit:")]
-    assert lines == ["spherekit: compiling a kernel once (cached on disk for later runs)..."], r.stderr
+    assert lines == ["spherekit: compiling numba kernels for their first use, a kernel first (once per process, "
+                     "for every kernel and element type this run needs; cached on disk, later runs load them)..."], \
+        r.stderr
+
+
+def test_compile_notice_prints_once_across_kernel_families():
+    """Compilations of the sampling, flow and rendering families in one process: one notice, naming the first."""
+    pytest.importorskip("numba")
+    r = run("""
+        import time
+        from numba import njit
+        from spherekit import _compiled
+        _compiled.NOTICE_AFTER_S = 0.0
+        assert _compiled.kernels("spherekit.sampling._numba") is not None   # installs the listener
+        for module in ("spherekit.flowfields._probe", "spherekit.sampling._probe", "spherekit.data._probe"):
+            ns = {"__name__": module}
+            exec("def probe(x):\\n    return x * 2\\n", ns)
+            njit(cache=False)(ns["probe"])(3)
+            time.sleep(0.3)
+        print("done")
+    """)
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("spherekit:")]
+    assert len(lines) == 1 and "the flow conversion kernels first" in lines[0], r.stderr

@@ -380,8 +380,18 @@ class SamplingGrid(GridSampler):
             return self._positions(("torch", str(image.device)), lambda a: a.to(image.device))
         return self._positions(("torch", str(image.device)), lambda a: torch.from_numpy(a).to(image.device))
 
-    def _plan(self, code: int) -> Any:
-        """The numba kernel's fast-path plan for `mode` (computed once per mode, then cached)."""
+    def _plan(self, code: int, fixed: bool = False) -> Any:
+        """The numba kernel's fast-path plan for `mode` (computed once per mode, then cached).
+
+        `fixed`: with fixed-point weights, for integer images (`_numba.uses_fixed_point`).
+        """
+        if fixed:
+            key = ("plan-fixed", code)
+            if key not in self._copies:
+                to_fixed = _kernels().fixed_weights
+                self._copies[key] = [(b, to_fixed(fx), to_fixed(fy), slow, fast)
+                                     for b, fx, fy, slow, fast in self._plan(code)]
+            return self._copies[key]
         key = ("plan", code)
         if key not in self._copies:
             xs, ys = self._numpy_positions()
@@ -394,11 +404,11 @@ class SamplingGrid(GridSampler):
 
     def _apply_planes(self, image: Any, code: int, bshape: tuple[int, ...], kernel: str, dest: Any = None) -> Any:
         if kernel == "numba":
-            plans = self._plan(code)
             _numba = _kernels()
             flat_index = {idx: k for k, idx in enumerate(np.ndindex(*self.batch_shape))}
 
             def fn(src, xs, ys, code, boundary, out, gidx=()):
+                plans = self._plan(code, _numba.uses_fixed_point(src.dtype, code))
                 return _numba.sample(src, xs, ys, code, boundary, out, plans[flat_index[gidx]])
         else:
             check_nan = self._invalid is not False and self._has_invalid()
