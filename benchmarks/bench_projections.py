@@ -59,6 +59,22 @@ def clear_py360convert() -> None:
                 t.cache_clear()
 
 
+def warm_and_cold(ours, theirs, repeats: int) -> tuple[dict[str, float], dict[str, float]]:
+    """Interleaved medians (ms, keys `sk`, `p3`) of repeated calls, then of calls after clearing both caches."""
+    ours(), theirs()  # compile, warm the caches
+    warm = interleaved_ms({"sk": ours, "p3": theirs}, repeats)
+
+    def ours_cold(f=ours):
+        sk.clear_caches()
+        return f()
+
+    def theirs_cold(f=theirs):
+        clear_py360convert()
+        return f()
+
+    return warm, interleaved_ms({"sk": ours_cold, "p3": theirs_cold}, repeats)
+
+
 def _fmt(ms: float) -> str:
     return f"{ms:.2f}" if ms < 10 else f"{ms:.1f}"
 
@@ -125,18 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     rows, checks = [], []
     for H in args.sizes:
         for name, ours, theirs, checked in cases(H, p3):
-            ours(), theirs()  # compile, warm the caches
-            warm = interleaved_ms({"sk": ours, "p3": theirs}, args.repeats)
-
-            def ours_cold(f=ours):
-                sk.clear_caches()
-                return f()
-
-            def theirs_cold(f=theirs):
-                clear_py360convert()
-                return f()
-
-            cold = interleaved_ms({"sk": ours_cold, "p3": theirs_cold}, args.repeats)
+            warm, cold = warm_and_cold(ours, theirs, args.repeats)
             label = f"{H}x{2 * H} {name}"
             rows.append((label, _fmt(warm["sk"]), _fmt(warm["p3"]), f"{warm['sk'] / warm['p3']:.2f}",
                          _fmt(cold["sk"]), _fmt(cold["p3"]), f"{cold['sk'] / cold['p3']:.2f}",
