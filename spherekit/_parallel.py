@@ -36,7 +36,7 @@ import types
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["parallel_allowed", "select_threading_layer", "twin_kernels", "THREADING_LAYER"]
+__all__ = ["parallel_allowed", "select_threading_layer", "twin_kernels", "twin_kernels_any_layout", "THREADING_LAYER"]
 
 #: the numba threading layer spherekit selects when the user has not chosen one
 THREADING_LAYER = "workqueue"
@@ -107,19 +107,30 @@ def select_threading_layer() -> str:
 
 
 def twin_kernels(body: Callable[..., Any], namespace: dict[str, Any], tag: str = "",
-                 inputs: tuple[int, ...] | None = None, **njit_options: Any) -> Callable[..., Any]:
+                 **njit_options: Any) -> Callable[..., Any]:
     """Compile `body` (which uses `prange`) twice and return a caller that picks the build per process.
 
     `namespace` is the module globals the body sees (kernels can be specialised by
     passing different compile-time constants, each with its own `tag`). All builds
     are distinct Python functions, so numba's on-disk cache, keyed by qualified name,
     keeps them apart. The caller's `builds` attribute holds `[parallel, serial]`.
-
-    `inputs` (positions of the read-only array arguments) makes each build compile one
-    specialisation per combination of element types (`one_signature`), whatever the arrays'
-    memory layouts (contiguous, strided, channels last) and writeability, instead of numba's
-    one per layout.
     """
+    return _twin(body, namespace, tag, None, njit_options)
+
+
+def twin_kernels_any_layout(body: Callable[..., Any], namespace: dict[str, Any], inputs: tuple[int, ...],
+                            **njit_options: Any) -> Callable[..., Any]:
+    """`twin_kernels` whose builds compile one specialisation per combination of element types.
+
+    `inputs` are the positions of the read-only array arguments. Whatever the arrays' memory
+    layouts (contiguous, strided, channels last) and writeability, a build compiles once per
+    element types (`_one_signature_caller`) instead of numba's once per layout.
+    """
+    return _twin(body, namespace, "", frozenset(inputs), njit_options)
+
+
+def _twin(body: Callable[..., Any], namespace: dict[str, Any], tag: str, inputs: frozenset[int] | None,
+          njit_options: dict[str, Any]) -> Callable[..., Any]:
     from numba import njit
 
     select_threading_layer()
@@ -130,7 +141,7 @@ def twin_kernels(body: Callable[..., Any], namespace: dict[str, Any], tag: str =
         fn.__qualname__ = name
         builds.append(njit(parallel=parallel, cache=True, **njit_options)(fn))
     parallel_build, serial_build = builds
-    call = _call if inputs is None else _one_signature_caller(frozenset(inputs))
+    call = _call if inputs is None else _one_signature_caller(inputs)
 
     def run(*args: Any) -> Any:
         if parallel_allowed() and _LAUNCH.acquire(blocking=False):
@@ -154,12 +165,15 @@ _COMPILE = threading.Lock()
 
 
 def _one_signature_caller(inputs: frozenset[int]) -> Callable[[Any, tuple[Any, ...]], Any]:
-    """`build(*args)` through one explicit signature per element types (`twin_kernels`'s `inputs`).
+    """`build(*args)` through one explicit signature per element types (`twin_kernels_any_layout`).
 
     The signature types every array as numba's any-layout array (`'A'`), read-only at the
     positions in `inputs`: numba converts contiguous, strided and read-only arrays to it, so a
     build compiled for it once serves them all. The build's automatic compilation stays
-    disabled, so numba never adds a per-layout specialisation behind it.
+    disabled, so numba never adds a per-layout specialisation behind it. The price: a
+    C-contiguous image's plane reads multiply by a stride, measured 15 % slower for a contiguous
+    float32 rotation on one thread than a build for layout `'C'` (channels-last images were
+    any-layout already).
     """
     import numba
     from numba.core import types as nt

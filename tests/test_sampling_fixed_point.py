@@ -88,3 +88,24 @@ def test_wide_integers_and_other_modes_keep_float_weights():
     assert uses_fixed_point(np.dtype(np.uint8), 1) and uses_fixed_point(np.dtype(np.int16), 1)
     assert not uses_fixed_point(np.dtype(np.int32), 1) and not uses_fixed_point(np.dtype(np.float32), 1)
     assert not uses_fixed_point(np.dtype(np.uint8), 0) and not uses_fixed_point(np.dtype(np.uint8), 2)
+
+
+def test_strided_channels_last_and_read_only_images_share_one_specialisation():
+    """Channels-last, strided and read-only images run the same compiled specialisation."""
+    from spherekit._parallel import parallel_allowed
+    from spherekit.sampling import _numba
+
+    rng = np.random.default_rng(3)
+    H, W = 12, 24
+    hwc = (rng.random((H, W, 3)) * 255).astype(np.uint8)
+    grid = SamplingGrid.from_rotation(sk.random_rotation(seed=6), H, W)
+    want = grid(hwc, "bilinear", kernel="numba", channel_axis=-1)
+    build = _numba._BILINEAR_FIXED.builds[0 if parallel_allowed() else 1]
+    n = len(build.signatures)
+    frozen = hwc.copy()
+    frozen.flags.writeable = False
+    wide = np.zeros((H, 2 * W, 3), np.uint8)
+    wide[:, ::2] = hwc
+    np.testing.assert_array_equal(grid(frozen, "bilinear", kernel="numba", channel_axis=-1), want)
+    np.testing.assert_array_equal(grid(wide[:, ::2], "bilinear", kernel="numba", channel_axis=-1), want)
+    assert len(build.signatures) == n

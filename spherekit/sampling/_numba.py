@@ -10,9 +10,9 @@ time, with no per-pixel branches and no signed indices.
 One kernel per interpolation (`nearest`, `bilinear`, `bilinear_fixed`, `bicubic`), each
 compiled once per combination of element types, whatever the layout (channels first or last,
 strided, read-only): the arrays are typed as numba's any-layout arrays (see
-`spherekit._parallel.twin_kernels`). Integer images are sampled bilinearly in fixed point
-(`FIXED_BITS`-bit weights, `fixed_weights`, int64 sums; 8- and 16-bit types), other images with float weights of
-the positions' dtype; integer outputs are rounded half up and clipped.
+`spherekit._parallel.twin_kernels_any_layout`). 8- and 16-bit images are sampled bilinearly in
+fixed point (`FIXED_BITS`-bit weights, `fixed_weights`, int64 sums), other images with float
+weights of the positions' dtype; integer outputs are rounded half up and clipped.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .._parallel import twin_kernels
+from .._parallel import twin_kernels_any_layout
 from .._rules import CUBIC_A
 
 #: bits of the fixed-point bilinear weights for integer images: a weight `w ∈ [0, 1]` is stored as
@@ -300,10 +300,10 @@ def _bicubic_body(src, base, fx, fy, xs, ys, slow, out, boundary, H, W, is_int, 
 # parallel, and a serial twin for processes forked after the thread pool started (see spherekit._parallel);
 # every array argument before `out` is read only
 _READ = (0, 1, 2, 3, 4, 5, 6)
-_NEAREST = twin_kernels(_nearest_body, globals(), inputs=_READ[:5], boundscheck=False)
-_BILINEAR = twin_kernels(_bilinear_body, globals(), inputs=_READ, boundscheck=False)
-_BILINEAR_FIXED = twin_kernels(_bilinear_fixed_body, globals(), inputs=_READ, boundscheck=False)
-_BICUBIC = twin_kernels(_bicubic_body, globals(), inputs=_READ, boundscheck=False)
+_NEAREST = twin_kernels_any_layout(_nearest_body, globals(), _READ[:5], boundscheck=False)
+_BILINEAR = twin_kernels_any_layout(_bilinear_body, globals(), _READ, boundscheck=False)
+_BILINEAR_FIXED = twin_kernels_any_layout(_bilinear_fixed_body, globals(), _READ, boundscheck=False)
+_BICUBIC = twin_kernels_any_layout(_bicubic_body, globals(), _READ, boundscheck=False)
 
 
 def plan(xs: np.ndarray, ys: np.ndarray, mode: int, H: int, W: int) -> tuple[np.ndarray, ...]:
