@@ -36,7 +36,7 @@ import types
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["parallel_allowed", "select_threading_layer", "twin_kernels", "THREADING_LAYER"]
+__all__ = ["parallel_allowed", "select_threading_layer", "twin_kernels", "twin_kernels_any_layout", "THREADING_LAYER"]
 
 #: the numba threading layer spherekit selects when the user has not chosen one
 THREADING_LAYER = "workqueue"
@@ -115,6 +115,22 @@ def twin_kernels(body: Callable[..., Any], namespace: dict[str, Any], tag: str =
     are distinct Python functions, so numba's on-disk cache, keyed by qualified name,
     keeps them apart. The caller's `builds` attribute holds `[parallel, serial]`.
     """
+    return _twin(body, namespace, tag, None, njit_options)
+
+
+def twin_kernels_any_layout(body: Callable[..., Any], namespace: dict[str, Any], inputs: tuple[int, ...],
+                            **njit_options: Any) -> Callable[..., Any]:
+    """`twin_kernels` whose builds compile one specialisation per combination of element types.
+
+    `inputs` are the positions of the read-only array arguments. Whatever the arrays' memory
+    layouts (contiguous, strided, channels last) and writeability, a build compiles once per
+    element types (`_one_signature_caller`) instead of numba's once per layout.
+    """
+    return _twin(body, namespace, "", frozenset(inputs), njit_options)
+
+
+def _twin(body: Callable[..., Any], namespace: dict[str, Any], tag: str, inputs: frozenset[int] | None,
+          njit_options: dict[str, Any]) -> Callable[..., Any]:
     from numba import njit
 
     select_threading_layer()
@@ -125,16 +141,64 @@ def twin_kernels(body: Callable[..., Any], namespace: dict[str, Any], tag: str =
         fn.__qualname__ = name
         builds.append(njit(parallel=parallel, cache=True, **njit_options)(fn))
     parallel_build, serial_build = builds
+    call = _call if inputs is None else _one_signature_caller(inputs)
 
     def run(*args: Any) -> Any:
         if parallel_allowed() and _LAUNCH.acquire(blocking=False):
             try:
-                return parallel_build(*args)
+                return call(parallel_build, args)
             finally:
                 _LAUNCH.release()
-        return serial_build(*args)
+        return call(serial_build, args)
 
     run.__name__ = body.__name__
     run.__doc__ = body.__doc__
     run.builds = builds  # type: ignore[attr-defined]
     return run
+
+
+def _call(build: Any, args: tuple[Any, ...]) -> Any:
+    return build(*args)
+
+
+_COMPILE = threading.Lock()
+
+
+def _one_signature_caller(inputs: frozenset[int]) -> Callable[[Any, tuple[Any, ...]], Any]:
+    """`build(*args)` through one explicit signature per element types (`twin_kernels_any_layout`).
+
+    The signature types every array as numba's any-layout array (`'A'`), read-only at the
+    positions in `inputs`: numba converts contiguous, strided and read-only arrays to it, so a
+    build compiled for it once serves them all. The build's automatic compilation stays
+    disabled, so numba never adds a per-layout specialisation behind it. The price: a
+    C-contiguous image's plane reads multiply by a stride, measured 15 % slower for a contiguous
+    float32 rotation on one thread than a build for layout `'C'` (channels-last images were
+    any-layout already).
+    """
+    import numba
+    from numba.core import types as nt
+
+    def signature(args: tuple[Any, ...]) -> tuple[Any, ...]:
+        sig = []
+        for k, a in enumerate(args):
+            t = numba.typeof(a)
+            if isinstance(t, nt.Array):
+                t = nt.Array(t.dtype, t.ndim, "A", readonly=k in inputs)
+            sig.append(t)
+        return tuple(sig)
+
+    def call(build: Any, args: tuple[Any, ...]) -> Any:
+        sig = signature(args)
+        done: set[tuple[Any, ...]] = build.__dict__.setdefault("_one_signatures", set())
+        if sig not in done:
+            with _COMPILE:
+                if sig not in done:
+                    build.disable_compile(False)
+                    try:
+                        build.compile(sig)
+                    finally:
+                        build.disable_compile(True)
+                    done.add(sig)
+        return build(*args)
+
+    return call
