@@ -17,6 +17,8 @@ Public API:
     * `planar_on_sphere` — any planar flow model (`adapters`: spherekit's networks, torchvision's RAFT) run on
       tangent images, cubemap faces or perspective views and merged on the sphere; registered as
       `"tanimg-raft"` and `"cubemap-raft"` (`TanImgRAFT`, `CubemapRAFT`; see `docs/planar-on-sphere.md`);
+    * `SphereNetRAFT` (`"spherenet-raft"`: `SphereConv2d` encoders) and `SLOFRAFT` (`"slof-raft"`:
+      `SLOFRecipe` training) — two of the paper's comparison methods (see `docs/baselines.md`);
     * `estimate_flow` (any panorama size), `evaluate` (spherekit metrics), `train` / `TrainConfig` (the
       official recipe); their command lines are `spherekit flow` / `evaluate` / `train`
       (`spherekit.cli`), each with `--model NAME`.
@@ -48,6 +50,10 @@ from .models.prior_skflow import PriorSKFlow
 from .models.raft import RAFT
 from .models.registry import ModelSpec, get_model, list_models, model_spec, register_model
 from .models.skflow import SKFlow
+from .models.slof_raft import SLOFRAFT
+from .models.spherenet_raft import SphereNetParts, SphereNetRAFT
+from .blocks.sphere_conv import SphereConv2d, to_sphere_conv
+from .training.slof import SLOFRecipe
 from .training.checkpoint import LoadReport, load_checkpoint
 from .training.evaluation import evaluate
 from .training.loop import TrainConfig, train
@@ -64,4 +70,5 @@ __all__ = [
     "estimate_flow", "evaluate", "train", "TrainConfig",
     "planar_on_sphere", "render_views", "PlanarOnSphereModel", "TanImgRAFT", "CubemapRAFT",
     "FlowModelAdapter", "TorchvisionRAFTAdapter", "as_planar_model", "torchvision_raft",
+    "SphereNetRAFT", "SphereNetParts", "SphereConv2d", "to_sphere_conv", "SLOFRAFT", "SLOFRecipe",
 ]

@@ -34,6 +34,7 @@ from ...errors import InputError, InputTypeError
 from ..models.base import FlowModel
 from .checkpoint import read_checkpoint
 from .loss import WEIGHTINGS
+from .slof import SLOFRecipe
 
 __all__ = ["TrainConfig", "fetch_optimizer", "resume_step", "train", "train_step"]
 
@@ -78,7 +79,10 @@ class TrainConfig:
         save_every: checkpoint period in steps.
         snapshots: write `<step>.pth` every `save_every` steps (`False`: only `state.pth` is
             refreshed then, and `final.pth` written at the end).
-        seed: seed of the noise generator.
+        seed: seed of the noise generator (and of the rotations of `slof`).
+        slof: SLOF's rotational augmentation and siamese rotation-consistency loss
+            ([`SLOFRecipe`][spherekit.flow.training.slof.SLOFRecipe]); `None`: the model's
+            `training_recipe` if it declares one (`slof-raft`), `False`: never.
     """
 
     steps: int = 100_000
@@ -99,6 +103,7 @@ class TrainConfig:
     save_every: int = 5000
     snapshots: bool = True
     seed: int = 1234
+    slof: SLOFRecipe | bool | None = None
 
     def __post_init__(self) -> None:
         if self.weighting not in WEIGHTINGS:
@@ -110,6 +115,8 @@ class TrainConfig:
             raise InputError(f"schedule_tail must be >= 0, got {self.schedule_tail}")
         if not 0.0 < float(self.warmup) < 1.0:
             raise InputError(f"warmup must be a fraction in (0, 1), got {self.warmup}")
+        if not (self.slof is None or isinstance(self.slof, (bool, SLOFRecipe))):
+            raise InputTypeError(f"slof must be a SLOFRecipe, True, False or None, got {self.slof!r}")
 
 
 def fetch_optimizer(model: nn.Module, cfg: TrainConfig) -> tuple[torch.optim.Optimizer, Any]:
@@ -150,10 +157,18 @@ def train_step(
         im2 = (im2 + std * torch.randn_like(im2)).clamp(0.0, 255.0)
     gt_b = _batch(batch["flow_orthogonal"], 3, device).float() if "flow_orthogonal" in batch else None
     vb = _batch(batch["valid_orthogonal"], 2, device).float() if "valid_orthogonal" in batch else None
+    slof = SLOFRecipe() if cfg.slof is True else cfg.slof if cfg.slof is not None else getattr(core, "training_recipe", None)
+    if slof:
+        im1, im2, gt, valid, siamese = slof.prepare(im1, im2, gt, valid, rng)
+        if slof.augment:  # the batch's second-view truth is that of the unrotated pair
+            gt_b = vb = None
     optimizer.zero_grad(set_to_none=True)
     outputs = model(im1, im2, iters=cfg.iters)  # through the DDP wrapper, if any
     loss, metrics = core.loss(outputs, gt, valid, gamma=cfg.gamma, weighting=cfg.weighting,
                               flow_gt_orthogonal=gt_b, valid_orthogonal=vb)
+    if slof:
+        extra, more = slof.consistency(model, outputs, siamese, cfg.iters, core.dual_view)
+        loss, metrics = loss + extra, {**metrics, **more}
     if not torch.isfinite(loss):
         raise FloatingPointError(f"non-finite training loss {loss.item()}")
     scaler.scale(loss).backward()
