@@ -32,6 +32,7 @@ resolver), `blocks/` (encoders, correlation, update blocks, attention, DCCL, ODD
 from .blocks.dccl import DCCL, DCCLPyramids
 from .blocks.oddc import ODDCMotionEncoder
 from .blocks.skflow import SKODDCMotionEncoder
+from .blocks.sphere_conv import SphereConv2d, to_sphere_conv
 from .geometry import GEOMETRIES, resolve_geometry
 from .geometry.base import VIEWS, Geometry, View, resolve_view
 from .geometry.official import OfficialPriorGeometry, OfficialRAFTGeometry
@@ -52,12 +53,11 @@ from .models.registry import ModelSpec, get_model, list_models, model_spec, regi
 from .models.skflow import SKFlow
 from .models.slof_raft import SLOFRAFT
 from .models.spherenet_raft import SphereNetParts, SphereNetRAFT
-from .blocks.sphere_conv import SphereConv2d, to_sphere_conv
-from .training.slof import SLOFRecipe
 from .training.checkpoint import LoadReport, load_checkpoint
 from .training.evaluation import evaluate
 from .training.loop import TrainConfig, train
 from .training.loss import orthogonal_ground_truth, prior_sequence_loss, sequence_loss
+from .training.slof import SLOFRecipe
 
 __all__ = [
     "get_model", "list_models", "register_model", "model_spec", "ModelSpec",

@@ -87,8 +87,9 @@ def sphere_kernel_positions(H: int, W: int, kernel_size: int, *, stride: int = 1
     c = (k - 1) // 2
     dtheta, dphi = 2.0 * math.pi / W * d, math.pi / H * d
     if c * max(dtheta, dphi) >= math.pi / 2:
-        raise InputError(f"a {k}x{k} kernel of dilation {d} on a {H}x{W} ERP reaches {math.degrees(c * max(dtheta, dphi)):.1f}"
-                         " degrees from its centre; the tangent plane holds less than 90 degrees")
+        reach = math.degrees(c * max(dtheta, dphi))
+        raise InputError(f"a {k}x{k} kernel of dilation {d} on a {H}x{W} ERP reaches {reach:.1f} degrees from its "
+                         "centre; the tangent plane holds less than 90 degrees")
     steps = np.arange(-c, c + 1, dtype=np.float64)
     alpha = (steps * dtheta)[None, :]          # local longitude of column b (east positive)
     beta = (-steps * dphi)[:, None]            # local latitude of row a (north positive)

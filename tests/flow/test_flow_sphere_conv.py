@@ -15,14 +15,14 @@ EPS32 = float(torch.finfo(torch.float32).eps)
 def test_equator_row_equals_nn_conv2d_with_the_seam_wrapped(k, s, d):
     """H = 9: row 4 is the equator, where the kernel's taps are the pixel grid (output row 4 / s)."""
     torch.manual_seed(0)
-    H, W, C, O = 9, 18, 4, 5
-    conv = SphereConv2d(C, O, k, stride=s, padding=d * (k - 1) // 2, dilation=d)
+    H, W, C, Co = 9, 18, 4, 5
+    conv = SphereConv2d(C, Co, k, stride=s, padding=d * (k - 1) // 2, dilation=d)
     x = torch.randn(2, C, H, W)
     with torch.no_grad():
         got = conv(x)[:, :, 4 // s]
         p = d * (k - 1) // 2
         want = F.conv2d(F.pad(x, (p, p, 0, 0), mode="circular"), conv.weight, conv.bias, s, (p, 0), d)[:, :, 4 // s]
-    assert got.shape == want.shape == (2, O, -(-W // s))
+    assert got.shape == want.shape == (2, Co, -(-W // s))
     # tap positions reach grid_sample rounded to float32 in normalised units and scaled back by (W + 1) / 2: a few
     # eps (W + 1) pixels; bilinear moves a value by that times a neighbour difference (<= 2 max|x|), plus its own
     # rounding; the convolution then sums C k^2 products (accumulation <= C k^2 eps sum|w||x|)

@@ -9,7 +9,6 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from spherekit.flow import RAFT, SLOFRAFT, SphereConv2d, SphereNetRAFT, get_model  # noqa: E402
-
 from tests.conftest import fixture_path  # noqa: E402
 from tests.flow.conftest import image_pair  # noqa: E402
 

@@ -1,4 +1,4 @@
-"""SphereNet's kernel positions: the regular grid at the equator, the same kernel (rigidly rotated) at every latitude, the seam."""
+"""SphereNet's kernel positions: the pixel grid at the equator, one kernel rigidly rotated at every latitude, the seam."""
 
 import math
 

@@ -83,7 +83,8 @@ class SphereConv2d(nn.Conv2d):
         torch.Size([1, 8, 8, 16])
     """
 
-    def __init__(self, in_channels: int, out_channels: int, kernel_size: int | tuple[int, int], stride: int | tuple[int, int] = 1,
+    def __init__(self, in_channels: int, out_channels: int, kernel_size: int | tuple[int, int],
+                 stride: int | tuple[int, int] = 1,
                  padding: int | tuple[int, int] | None = None, dilation: int | tuple[int, int] = 1, groups: int = 1,
                  bias: bool = True) -> None:
         k, s, d = _square(kernel_size, "kernel_size"), _square(stride, "stride"), _square(dilation, "dilation")

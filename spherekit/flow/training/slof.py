@@ -34,13 +34,13 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ...coords import erp_rays
+from ..._displacement import displacement
 from ...errors import InputError, InputTypeError
-from ...flowfields import convert_flow, endpoint_rays
+from ...flowfields import convert_flow
 from ...rotations import euler_to_matrix
 from ...views import rotate_erp
 
-__all__ = ["SLOFRecipe", "displacement_field", "random_view_rotations", "rotate_pair", "rotation_consistency_loss"]
+__all__ = ["SLOFRecipe", "random_view_rotations", "rotate_pair", "rotation_consistency_loss"]
 
 
 def random_view_rotations(n: int, max_angle_deg: float, rng: np.random.Generator) -> np.ndarray:
@@ -79,13 +79,6 @@ def rotate_pair(image1: torch.Tensor, image2: torch.Tensor, flow: torch.Tensor, 
     return im1, im2, new_flow, (cover >= 1.0 - 1e-4).to(flow.dtype)
 
 
-def displacement_field(flow: torch.Tensor) -> torch.Tensor:
-    """The 3D displacement `(B, 3, H, W)`: each pixel's endpoint ray minus its own ray (SLOF's `get3DFlow`)."""
-    H, W = flow.shape[-2:]
-    rays = erp_rays(H, W, like=flow, dtype=flow.dtype).permute(2, 0, 1)
-    return endpoint_rays(flow) - rays
-
-
 def rotation_consistency_loss(flow: torch.Tensor, flow_rotated: torch.Tensor, R: Any) -> torch.Tensor:
     """SLOF's siamese loss between a flow and the flow estimated on the pair rotated by `R`.
 
@@ -102,8 +95,9 @@ def rotation_consistency_loss(flow: torch.Tensor, flow_rotated: torch.Tensor, R:
     """
     Rt = torch.as_tensor(np.asarray(R) if not isinstance(R, torch.Tensor) else R, device=flow.device)
     back = convert_flow(flow_rotated, Rt.to(flow_rotated.dtype).transpose(-1, -2))
-    a = displacement_field(flow).flatten(1)
-    b = displacement_field(back).flatten(1)
+    eye = torch.eye(3, dtype=flow.dtype, device=flow.device)
+    a = displacement(flow, eye).flatten(1)  # endpoint ray minus pixel ray (SLOF's get3DFlow, without cancellation)
+    b = displacement(back, eye.to(back.dtype)).flatten(1)
     sim = F.cosine_similarity(a, b.detach(), dim=1) + F.cosine_similarity(b, a.detach(), dim=1)
     return -0.5 * sim.mean()
 
