@@ -8,7 +8,7 @@ pixel grid; towards the poles the same kernel, rotated on the sphere, spreads ov
 columns, so every tap sees the same solid angle at every latitude.
 
 Conventions (those of the public SphereNet code, ChiWeiHsiao/SphereNet-pytorch, in
-spherekit's pixel and ray conventions, `docs/conventions.md`):
+spherekit's pixel and ray conventions: pixel centres at integers, rays as in `spherekit.coords`):
 
 * the angular steps are one pixel of the ERP grid, `Δθ = 2π/W` horizontally and
   `Δφ = π/H` vertically (the same for a 2:1 image), times `dilation`;

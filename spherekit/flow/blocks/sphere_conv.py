@@ -63,7 +63,8 @@ class SphereConv2d(nn.Conv2d):
     """A `k×k` convolution whose kernel is laid on the sphere at every output pixel (SphereNet).
 
     Args:
-        in_channels, out_channels, groups, bias: as `nn.Conv2d`.
+        in_channels: input channels (as `nn.Conv2d`).
+        out_channels: output channels.
         kernel_size: odd `k` (square).
         stride: output pixel `(i, j)` is centred on input pixel `(stride·j, stride·i)`; the output
             is `ceil(H/stride) × ceil(W/stride)`.
@@ -71,6 +72,8 @@ class SphereConv2d(nn.Conv2d):
             and continue over the poles); accepted for `nn.Conv2d` compatibility only as `None` or
             `dilation (k − 1)/2`, the padding whose planar output grid this is (`ValueError` otherwise).
         dilation: the taps' angular step in ERP pixels (one pixel: `2π/W` east, `π/H` north).
+        groups: as `nn.Conv2d`.
+        bias: as `nn.Conv2d`.
 
     `forward(x)`: `x (N, in_channels, H, W)` floating ERP maps → `(N, out_channels, ceil(H/s), ceil(W/s))`.
     A `1×1` kernel reads the pixel itself (it is `nn.Conv2d`). Differentiable in the input and the

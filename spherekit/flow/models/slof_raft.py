@@ -3,8 +3,9 @@
 The network is RAFT's, parameter for parameter (planar RAFT checkpoints load unchanged); what
 differs is how it trains: `training_recipe` makes
 [`SLOFRecipe`][spherekit.flow.training.slof.SLOFRecipe] its default in
-[`train`][spherekit.flow.training.loop.train] (`TrainConfig(slof=False)` turns it off, and any other
-model takes it with `TrainConfig(slof=SLOFRecipe())`).
+[`train`][spherekit.flow.training.loop.train] (`slof=False` in
+[`TrainConfig`][spherekit.flow.training.loop.TrainConfig] turns it off, and any other model takes it
+with `slof=SLOFRecipe()`).
 """
 
 from __future__ import annotations
@@ -24,4 +25,4 @@ class SLOFRAFT(RAFT):
     """RAFT whose default training recipe is SLOF's (`training_recipe`); same arguments as `RAFT`."""
 
     training_recipe: ClassVar[SLOFRecipe] = SLOFRecipe()
-    """the recipe `train` applies unless `TrainConfig.slof` says otherwise"""
+    """the recipe `train` applies unless the configuration's `slof` says otherwise"""

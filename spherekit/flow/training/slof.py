@@ -17,10 +17,11 @@ public code `Siam360`) trains a planar network on panoramas with two ideas, both
 
 Rotations are drawn like SLOF's `getRandomRotationConfig`: yaw, pitch and roll each uniform in
 `[0, max_angle_deg]` (intrinsic `zyx`). Differences from the public code are listed in the
-baselines page (`docs/baselines.md`, section SLOF).
+baselines page (section SLOF).
 
-`TrainConfig(slof=SLOFRecipe())` trains any registered model this way; a model class may
-declare `training_recipe = SLOFRecipe()` to make it its default (`slof-raft`).
+`slof=SLOFRecipe()` in [`TrainConfig`][spherekit.flow.training.loop.TrainConfig] trains any registered
+model this way; a model class may declare `training_recipe = SLOFRecipe()` to make it its default
+(`slof-raft`).
 """
 
 from __future__ import annotations
@@ -58,7 +59,8 @@ def rotate_pair(image1: torch.Tensor, image2: torch.Tensor, flow: torch.Tensor, 
     """The training pair seen by the camera rotated by `R`: both frames, the flow and its validity.
 
     Args:
-        image1, image2: `(B, C, H, W)` frames.
+        image1: `(B, C, H, W)` frame 1.
+        image2: `(B, C, H, W)` frame 2.
         flow: `(B, 2, H, W)` ground-truth flow of frame 1 (pixels).
         valid: `(B, H, W)` mask (`>= 0.5` valid) or `None` (all valid).
         R: `(3, 3)` or `(B, 3, 3)` rotations (`rotate_erp`'s convention: the new view shows `I(R d)`).
@@ -104,7 +106,7 @@ def rotation_consistency_loss(flow: torch.Tensor, flow_rotated: torch.Tensor, R:
 
 @dataclass(frozen=True)
 class SLOFRecipe:
-    """SLOF's recipe as a training option (`TrainConfig(slof=...)`; module docstring).
+    """SLOF's recipe as a training option (`slof=` of [`TrainConfig`][spherekit.flow.training.loop.TrainConfig]).
 
     Attributes:
         weight: weight of the rotation-consistency loss added to the supervised loss (1 in SLOF).
