@@ -21,6 +21,8 @@ Public API:
       `PanoFlowRAFT` (`"panoflow-raft"`) — RAFT with it at inference (see `docs/baselines.md`);
     * `TanImgDIS`, `ERPDIS` — OpenCV's DIS (weight-free) on tangent images and on the wrapped panorama,
       registered as `"tanimg-dis"` (the default of `spherekit flow`) and `"erp-dis"` (`docs/baselines.md`);
+    * `SphereNetRAFT` (`"spherenet-raft"`: `SphereConv2d` encoders) and `SLOFRAFT` (`"slof-raft"`:
+      `SLOFRecipe` training) — two of the paper's comparison methods (see `docs/baselines.md`);
     * `estimate_flow` (any panorama size), `evaluate` (spherekit metrics), `train` / `TrainConfig` (the
       official recipe); their command lines are `spherekit flow` / `evaluate` / `train`
       (`spherekit.cli`), each with `--model NAME`.
@@ -34,6 +36,7 @@ resolver), `blocks/` (encoders, correlation, update blocks, attention, DCCL, ODD
 from .blocks.dccl import DCCL, DCCLPyramids
 from .blocks.oddc import ODDCMotionEncoder
 from .blocks.skflow import SKODDCMotionEncoder
+from .blocks.sphere_conv import SphereConv2d, to_sphere_conv
 from .cyclic import cyclic_flow, fuse_cyclic
 from .geometry import GEOMETRIES, resolve_geometry
 from .geometry.base import VIEWS, Geometry, View, resolve_view
@@ -55,10 +58,13 @@ from .models.prior_skflow import PriorSKFlow
 from .models.raft import RAFT
 from .models.registry import ModelSpec, get_model, list_models, model_spec, register_model
 from .models.skflow import SKFlow
+from .models.slof_raft import SLOFRAFT
+from .models.spherenet_raft import SphereNetParts, SphereNetRAFT
 from .training.checkpoint import LoadReport, load_checkpoint
 from .training.evaluation import evaluate
 from .training.loop import TrainConfig, train
 from .training.loss import orthogonal_ground_truth, prior_sequence_loss, sequence_loss
+from .training.slof import SLOFRecipe
 
 __all__ = [
     "get_model", "list_models", "register_model", "model_spec", "ModelSpec",
@@ -73,4 +79,5 @@ __all__ = [
     "FlowModelAdapter", "TorchvisionRAFTAdapter", "as_planar_model", "torchvision_raft",
     "PanoFlowRAFT", "cyclic_flow", "fuse_cyclic",
     "TanImgDIS", "ERPDIS", "DISPlanarModel",
+    "SphereNetRAFT", "SphereNetParts", "SphereConv2d", "to_sphere_conv", "SLOFRAFT", "SLOFRecipe",
 ]
