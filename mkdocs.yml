@@ -19,7 +19,8 @@ nav:
   - Flow models:
       - Flow models: models.md
       - PriOr-RAFT: prior-raft.md
-      - GMA and SKFlow: baselines.md
+      - GMA and SKFlow: gma-skflow.md
+      - Comparison methods: baselines.md
       - Planar models on panoramas: planar-on-sphere.md
       - Official checkpoints: checkpoints.md
       - Ablations: ablations.md

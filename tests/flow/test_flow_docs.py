@@ -14,7 +14,7 @@ pytest.importorskip("torch")
 DOCS = Path(__file__).resolve().parents[2] / "docs"
 
 
-@pytest.mark.parametrize("page", ["models.md", "prior-raft.md", "baselines.md"])
+@pytest.mark.parametrize("page", ["models.md", "prior-raft.md", "gma-skflow.md", "baselines.md"])
 def test_python_blocks_run(page: str, tmp_path) -> None:
     blocks = re.findall(r"```python\n(.*?)```", (DOCS / page).read_text(), re.S)
     assert blocks
