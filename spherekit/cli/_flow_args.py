@@ -1,6 +1,6 @@
 """The options and checks shared by the flow entry points (`spherekit flow`, `train`, `evaluate`).
 
-`--model NAME` (any registered model), `--geometry`, `--view`, `--device`, the checkpoint
+`--model NAME` (any registered model), `--geometry`, `--view`, `--corr`, `--device`, the checkpoint
 options and the size check, each reported as one line naming the option
 (`spherekit.cli.CLIError`, exit code 2) before any heavy work.
 """
@@ -15,6 +15,7 @@ from typing import Any
 
 import torch
 
+from ..flow.blocks.ondemand import CORR_BUDGET, CORR_MODES, check_corr_mode
 from ..flow.geometry import GEOMETRIES
 from ..flow.geometry.base import VIEWS
 from ..flow.models.registry import get_model, list_models, model_spec
@@ -48,6 +49,10 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the model's geometry (default: spherical)")
     parser.add_argument("--view", choices=tuple(VIEWS), default=None,
                         help="second view of a dual-view model (default: the model's, x90)")
+    parser.add_argument("--corr", choices=CORR_MODES, default=None,
+                        help="cost lookups: all-pairs volumes, on-demand (RAFT's alternate correlation: less "
+                             "memory, more time) or auto (default: all-pairs while the volumes fit "
+                             f"{CORR_BUDGET // 2**20} MiB, the finest levels on demand beyond)")
 
 
 def build_model(args: argparse.Namespace, **options: Any) -> Any:
@@ -56,6 +61,11 @@ def build_model(args: argparse.Namespace, **options: Any) -> Any:
         if not model_spec(args.model).dual_view:
             raise CLIError(f"--view needs a dual-view model; --model {args.model} has a single view")
         options["view"] = args.view
+    corr = getattr(args, "corr", None)
+    if corr is not None:
+        if "corr" not in model_spec(args.model).options:
+            raise CLIError(f"--corr: --model {args.model} has no choice of cost lookup")
+        options["corr"] = corr
     return get_model(args.model, geometry=args.geometry, **options)
 
 
@@ -104,16 +114,24 @@ def check_device(value: str | None, option: str = "--device") -> str:
     raise CLIError(f"{option} {value}: {why}; available: {', '.join(devices)}")
 
 
-def model_memory(H: int, W: int, *, batch: int = 1, dual_view: bool = True, training: bool = False) -> float:
+def model_memory(H: int, W: int, *, batch: int = 1, dual_view: bool = True, training: bool = False,
+                 corr: str = "auto") -> float:
     """Estimated peak memory in bytes of a RAFT-like model on `batch` pairs of `H x W` panoramas.
 
     The all-pairs cost volume grows with the square of the pixels (`(H W / 64)^2` entries of 4 bytes,
     plus its pyramid); the activations grow with the pixels (about 1.5 kB a pixel in inference, 15 kB
-    in training with 12 iterations, measured on RAFT). A dual-view model holds two of each.
+    in training with 12 iterations, measured on RAFT). A dual-view model holds two of each. With
+    `corr="on-demand"` there is no volume; with `"auto"` (the models' default) the volumes take at
+    most `spherekit.flow.blocks.ondemand.CORR_BUDGET`.
     """
     pixels = float(H) * float(W)
-    per_sample = (15_000.0 if training else 1_500.0) * pixels + 6.0 * (pixels / 64.0) ** 2
-    return batch * per_sample * (2 if dual_view else 1)
+    views = 2 if dual_view else 1
+    volumes = batch * views * 6.0 * (pixels / 64.0) ** 2
+    if check_corr_mode(corr) == "on-demand":
+        volumes = 0.0
+    elif corr == "auto":
+        volumes = min(volumes, float(CORR_BUDGET))
+    return batch * views * (15_000.0 if training else 1_500.0) * pixels + volumes
 
 
 def _device_memory(device: str) -> tuple[int | None, str]:
@@ -125,9 +143,10 @@ def _device_memory(device: str) -> tuple[int | None, str]:
 
 
 def check_model_memory(option: str, what: str, H: int, W: int, *, model: str, device: str, batch: int = 1,
-                       training: bool = False) -> None:
-    """`CLIError` naming `option` when `model_memory` exceeds the memory of `device`."""
-    needed = model_memory(H, W, batch=batch, dual_view=model_spec(model).dual_view, training=training)
+                       training: bool = False, corr: str | None = None) -> None:
+    """`CLIError` naming `option` when `model_memory` exceeds the memory of `device` (`corr`: `--corr`, None = auto)."""
+    needed = model_memory(H, W, batch=batch, dual_view=model_spec(model).dual_view, training=training,
+                          corr=corr or "auto")
     available, where = _device_memory(device)
     check_memory(option, what, needed, available, where)
 

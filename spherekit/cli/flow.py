@@ -97,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     H, W = shape1[1:]
     Hm, Wm = valid_size(H, W, args.geometry)
     check_model_memory("IMAGE1", f"estimating the flow of {H} x {W} panoramas (run at {Hm} x {Wm})", Hm, Wm,
-                       model=args.model, device=device)
+                       model=args.model, device=device, corr=args.corr)
     aspect = erp_aspect_warning(H, W)
     if aspect is not None:
         print(f"spherekit flow: warning: {aspect}", file=sys.stderr)

@@ -353,28 +353,30 @@ class ERPStack:
         """Bilinear samples of a `(2r+1) x (2r+1)` window of integer offsets around one centre per plane.
 
         Args:
-            cx: `(N,)` centre columns, one per plane (continuous pixel coordinates).
-            cy: `(N,)` centre rows.
+            cx: `(N,)` centre columns, one per plane (continuous pixel coordinates), or `(N, P)`:
+                `P` centres per plane (`cx[n]`), each with its own window.
+            cy: centre rows, the shape of `cx`.
             radius: `r`; offsets `-r .. r` in both directions.
             R: optional `(3, 3)` rotation: the centres and the window are positions in another
                 ERP grid of the same size, and the point with ray `d` there is read here at the
                 ray `R · d` (every window point mapped exactly, not only the centre).
 
         Returns:
-            `(N, C, 2r+1, 2r+1)`: entry `[n, :, i, j]` is the sample at offset `(dx, dy) = (i - r, j - r)`
-            (x offset first, the RAFT layout); NaN at window points that are NaN, infinite or
-            beyond `±2**24` px. Differentiable with respect to the maps.
+            `(N, C, 2r+1, 2r+1)` (`(N, C, P, 2r+1, 2r+1)` for `P` centres per plane): entry `[n, :, i, j]`
+            is the sample at offset `(dx, dy) = (i - r, j - r)` (x offset first, the RAFT layout); NaN at
+            window points that are NaN, infinite or beyond `±2**24` px. Differentiable with respect to the maps.
         """
         torch = _torch()
         if isinstance(radius, bool) or not isinstance(radius, (int, np.integer)) or radius < 0:
             raise InputError(f"radius must be an int >= 0, got {radius!r}")
         cx, cy = self._positions(cx, cy)
-        if cx.shape != (self.num_planes,):
-            raise InputError(f"cx must have shape ({self.num_planes},), one centre per plane, got {tuple(cx.shape)}")
+        if cx.dim() not in (1, 2) or cx.shape[0] != self.num_planes:
+            raise InputError(f"cx must have shape ({self.num_planes},), one centre per plane, or "
+                             f"({self.num_planes}, P), P centres per plane, got {tuple(cx.shape)}")
         d = torch.arange(-radius, radius + 1, device=self.device, dtype=self.dtype)
         # the window points (cx + dx, cy + dy) that sample NaN: separable, (N, K) per coordinate
-        bad_x = ~((cx[:, None] + d).abs() <= MAX_POSITION)
-        bad_y = ~((cy[:, None] + d).abs() <= MAX_POSITION)
+        bad_x = ~((cx[..., None] + d).abs() <= MAX_POSITION)
+        bad_y = ~((cy[..., None] + d).abs() <= MAX_POSITION)
         zero = torch.zeros((), dtype=cx.dtype, device=cx.device)
         cx = torch.where(torch.isfinite(cx), cx, zero)                  # finite far centres: sampled, then NaN
         cy = torch.where(torch.isfinite(cy), cy, zero)
@@ -382,10 +384,10 @@ class ERPStack:
         out = self._sample_normalised(*window)
         if self.device.type == "cpu" and not bool(bad_x.any() | bad_y.any()):
             return out
-        return self._nan_where(out, (bad_x[:, :, None] | bad_y[:, None, :])[:, None])  # (N, 1, K, K), x first
+        return self._nan_where(out, (bad_x[..., :, None] | bad_y[..., None, :]).unsqueeze(1))  # (N, 1, [P,] K, K)
 
     def _window(self, cx: Any, cy: Any, d: Any) -> tuple[Any, Any]:
-        """Normalised grid coordinates of the windows, `(N, K, K)` and `(N, 1, K)`.
+        """Normalised grid coordinates of the windows, `(N, [P,] K, K)` and `(N, [P,] 1, K)`.
 
         Canonicalised separably: whether a point is folded across a pole depends on its row
         only, so the rows `cy + dy` are folded once per centre, and each column `cx + dx` is
@@ -395,17 +397,17 @@ class ERPStack:
         torch = _torch()
         H, W = self.size
         sx, bx, sy, by = self._grid_coefficients()
-        t = torch.remainder(cy[:, None] + d + 0.5, 2.0 * H)  # (N, K) over dy
+        t = torch.remainder(cy[..., None] + d + 0.5, 2.0 * H)  # (N, [P,] K) over dy
         flip = t > H
         gy = (torch.where(flip, 2.0 * H - t, t) - 0.5) * sy + by
-        xs = cx[:, None] + d  # (N, K) over dx
+        xs = cx[..., None] + d  # (N, [P,] K) over dx
         gx_plain = torch.remainder(xs, float(W)) * sx + bx
         gx_moved = torch.remainder(xs + W / 2.0, float(W)) * sx + bx
-        gx = torch.where(flip[:, None, :], gx_moved[:, :, None], gx_plain[:, :, None])
-        return gx, gy[:, None, :]
+        gx = torch.where(flip[..., None, :], gx_moved[..., :, None], gx_plain[..., :, None])
+        return gx, gy[..., None, :]
 
     def _rotated_window(self, cx: Any, cy: Any, d: Any, R: Any) -> tuple[Any, Any]:
-        """Normalised grid coordinates here of the rays `R · ray(c + (dx, dy))`, `(N, K, K)` each.
+        """Normalised grid coordinates here of the rays `R · ray(c + (dx, dy))`, `(N, [P,] K, K)` each.
 
         Separable: with `θ = θ_c + dx·2π/W` and `φ = φ_c - dy·π/H`, component `k` of `R · ray`
         is `(R_k0 cos θ + R_k1 sin θ) · cos φ + R_k2 · sin φ`: one fused multiply-add per point and
@@ -418,14 +420,15 @@ class ERPStack:
         H, W = self.size
         k = _window_constants(R, self, d)
         lon, lat = pixel_to_lonlat(cx, cy, H, W)
-        ct, st = torch.cos(lon)[:, None], torch.sin(lon)[:, None]
-        cp, sp = torch.cos(lat)[:, None], torch.sin(lat)[:, None]
+        ct, st = torch.cos(lon)[..., None], torch.sin(lon)[..., None]
+        cp, sp = torch.cos(lat)[..., None], torch.sin(lat)[..., None]
         cos_t, sin_t = ct * k.cdx - st * k.sdx, st * k.cdx + ct * k.sdx   # (N, K) over dx
         cos_p, sin_p = cp * k.cdy + sp * k.sdy, sp * k.cdy - cp * k.sdy   # (N, K) over dy
         r = k.rows
         # component j at (dx, dy): (R_j0 cos θ + R_j1 sin θ)[dx] * cos φ[dy] + R_j2 sin φ[dy], one fused pass each
-        e0, e1, e2 = (torch.addcmul((r[j][2] * sin_p)[:, None, :], (r[j][0] * cos_t + r[j][1] * sin_t)[:, :, None],
-                                    cos_p[:, None, :]) for j in range(3))
+        e0, e1, e2 = (torch.addcmul((r[j][2] * sin_p)[..., None, :],
+                                    (r[j][0] * cos_t + r[j][1] * sin_t)[..., :, None],
+                                    cos_p[..., None, :]) for j in range(3))
         lon2 = torch.atan2(e1, e0)
         lat2 = torch.atan2(e2, torch.hypot(e0, e1))
         return lon2 * k.ax + k.bx, lat2 * k.ay + k.by

@@ -17,13 +17,15 @@ __all__ = ["all_pairs_correlation", "build_pyramid", "window_offsets", "groupwis
 
 
 def all_pairs_correlation(fmap1: torch.Tensor, fmap2: torch.Tensor) -> torch.Tensor:
-    """Dot products of all feature pairs: `(B, C, h, w) x 2` → `(B, h, w, h, w)` divided by `sqrt(C)`.
+    """Dot products of all feature pairs: `(B, C, h, w)`, `(B, C, h2, w2)` → `(B, h, w, h2, w2)` divided by `sqrt(C)`.
 
     The division is in place (the official operation order and values, without a second copy of the volume).
+    `fmap2` may be smaller (a pooled level of the second frame's features).
     """
     B, C, h, w = fmap1.shape
-    corr = torch.matmul(fmap1.reshape(B, C, h * w).transpose(1, 2), fmap2.reshape(B, C, h * w))
-    return corr.view(B, h, w, h, w).div_(torch.sqrt(torch.tensor(C).float()))
+    h2, w2 = fmap2.shape[-2:]
+    corr = torch.matmul(fmap1.reshape(B, C, h * w).transpose(1, 2), fmap2.reshape(B, C, h2 * w2))
+    return corr.view(B, h, w, h2, w2).div_(torch.sqrt(torch.tensor(C).float()))
 
 
 def build_pyramid(cost_volume: torch.Tensor, num_levels: int = 4) -> list[torch.Tensor]:

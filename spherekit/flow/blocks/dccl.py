@@ -27,6 +27,7 @@ from ...errors import InputError, InputTypeError
 from ..geometry import resolve_geometry
 from ..geometry.base import Geometry, View
 from ..geometry.official import OfficialPriorGeometry
+from .ondemand import CorrMode, on_demand_levels
 
 __all__ = ["DCCL", "DCCLPyramids"]
 
@@ -69,11 +70,17 @@ class DCCL(nn.Module):
         self.view: View = self.geometry.check_view(view)
 
     def pyramids(self, fmap1_a: torch.Tensor, fmap2_a: torch.Tensor, fmap1_b: torch.Tensor,
-                 fmap2_b: torch.Tensor) -> DCCLPyramids:
-        """The pyramids of both views' cost volumes and what each branch reads of the other's (`(B, C, h, w)` features)."""
+                 fmap2_b: torch.Tensor, corr: CorrMode = "all-pairs") -> DCCLPyramids:
+        """The pyramids of both views' cost volumes and what each branch reads of the other's (`(B, C, h, w)` features).
+
+        `corr`: `"all-pairs"` (default), `"on-demand"` or `"auto"` (`spherekit.flow.blocks.ondemand.on_demand_levels`,
+        counting every volume of both branches).
+        """
         g, L = self.geometry, self.num_levels
-        own_a, own_b = g.cost_pyramid(fmap1_a, fmap2_a, L), g.cost_pyramid(fmap1_b, fmap2_b, L)
-        cross_a, cross_b = g.cross_pyramids((fmap1_a, fmap2_a, fmap1_b, fmap2_b), (own_a, own_b), L, self.view)
+        B, _, h, w = fmap1_a.shape
+        lazy = on_demand_levels(corr, B, h, w, L, volumes=2 + g.cross_volumes)
+        own_a, own_b = g.cost_pyramid(fmap1_a, fmap2_a, L, lazy), g.cost_pyramid(fmap1_b, fmap2_b, L, lazy)
+        cross_a, cross_b = g.cross_pyramids((fmap1_a, fmap2_a, fmap1_b, fmap2_b), (own_a, own_b), L, self.view, lazy)
         return DCCLPyramids(own_a, own_b, cross_a, cross_b)
 
     def forward(self, coords: torch.Tensor, pyramids: DCCLPyramids,

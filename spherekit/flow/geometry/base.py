@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, cast
 
@@ -132,6 +133,8 @@ class Geometry(ABC):
     name: ClassVar[str]
     circular: ClassVar[bool]
     min_size: ClassVar[int]
+    cross_volumes: ClassVar[int] = 0
+    """all-pairs volumes `cross_pyramids` builds besides the two views' own (sizes `corr="auto"`'s choice)"""
 
     # ------------------------------------------------------------------ identity
     def __eq__(self, other: object) -> bool:
@@ -172,8 +175,13 @@ class Geometry(ABC):
 
     # ------------------------------------------------------------------ planar models
     @abstractmethod
-    def cost_pyramid(self, fmap1: torch.Tensor, fmap2: torch.Tensor, num_levels: int) -> Any:
-        """The all-pairs cost volume of `fmap1`, `fmap2` `(B, C, h, w)` and its pooled levels, ready for `lookup`."""
+    def cost_pyramid(self, fmap1: torch.Tensor, fmap2: torch.Tensor, num_levels: int,
+                     on_demand: Sequence[bool] | None = None) -> Any:
+        """The cost volume of `fmap1`, `fmap2` `(B, C, h, w)` and its pooled levels, ready for `lookup`.
+
+        `on_demand[i]` (default all `False`): level `i` is an `OnDemandLevel`
+        (`spherekit.flow.blocks.ondemand`), looked up without its all-pairs volume.
+        """
 
     @abstractmethod
     def lookup(self, pyramid: Any, coords: torch.Tensor, radius: int) -> torch.Tensor:
@@ -212,7 +220,8 @@ class Geometry(ABC):
         return self._no_second_view()
 
     def cross_pyramids(self, fmaps: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor],
-                       pyramids: tuple[Any, Any], num_levels: int, view: View) -> tuple[Any, Any]:
+                       pyramids: tuple[Any, Any], num_levels: int, view: View,
+                       on_demand: Sequence[bool] | None = None) -> tuple[Any, Any]:
         """What `cross_lookup` reads for each branch, from the features `(f1_A, f2_A, f1_B, f2_B)` and own pyramids."""
         return self._no_second_view()
 

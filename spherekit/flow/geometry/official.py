@@ -24,6 +24,7 @@ geometry is `spherekit.flow.geometry.spherical.SphericalGeometry`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -34,6 +35,7 @@ from ..._cache import LRUCache
 from ...errors import InputError
 from ..blocks.corr import all_pairs_correlation, build_pyramid, window_offsets
 from ..blocks.layers import convex_upsample
+from ..blocks.ondemand import OnDemandLevel, pooled_features, window_dot
 from .base import VIEWS, Geometry, View, resolve_view
 
 __all__ = [
@@ -261,7 +263,8 @@ def official_lookup(pyramid: list[torch.Tensor], coords: torch.Tensor, radius: i
     """RAFT's `CorrBlock.__call__` (and the own-view half of PriOr's `DCCL`) with the given pixel `sampler`.
 
     Args:
-        pyramid: levels `(B*h*w, 1, h_i, w_i)` (`spherekit.flow.blocks.corr.build_pyramid`).
+        pyramid: levels `(B*h*w, 1, h_i, w_i)` (`spherekit.flow.blocks.corr.build_pyramid`) or
+            `OnDemandLevel`s (`spherekit.flow.blocks.ondemand`; the same samples, computed on demand).
         coords: `(B, 2, h, w)` end points (1/8-resolution pixels); level `i` reads `coords / 2**i`.
         radius: window radius `r`.
         sampler: `raft_bilinear_sampler` (RAFT) or `seam_gap_sampler` (PriOr-RAFT).
@@ -276,8 +279,17 @@ def official_lookup(pyramid: list[torch.Tensor], coords: torch.Tensor, radius: i
     out = []
     for i, level in enumerate(pyramid):
         pts = (c.view(n, 1, 1, 2) / 2**i) + window_offsets(radius, coords.device).view(1, k, k, 2)
-        out.append(sampler(level, pts).reshape(B, h, w, k * k))
+        if isinstance(level, OnDemandLevel):
+            out.append(_on_demand_samples(level, pts.view(B, h * w, k * k, 2), sampler).view(B, h, w, k * k))
+        else:
+            out.append(sampler(level, pts).reshape(B, h, w, k * k))
     return torch.cat(out, dim=-1).permute(0, 3, 1, 2).contiguous().float()
+
+
+def _on_demand_samples(level: OnDemandLevel, pts: torch.Tensor, sampler: Any) -> torch.Tensor:
+    """What `sampler(volume_level, pts)` reads, from an on-demand level: `pts (B, h*w, K, 2)` → `(B, h*w, K)`."""
+    K = pts.shape[2]
+    return window_dot(level.query, lambda a, b: sampler(level.target, pts[:, a:b]), K)
 
 
 def official_cross_lookup(
@@ -297,7 +309,7 @@ def official_cross_lookup(
 
     Args:
         coords: `(B, 2, h, w)` current end points (this view, 1/8 resolution).
-        pyramid_other: the other view's cost-volume pyramid `(B*h*w, 1, h_i, w_i)`.
+        pyramid_other: the other view's cost-volume pyramid `(B*h*w, 1, h_i, w_i)` (or `OnDemandLevel`s).
         grid_self_to_other: `(B, 2, h, w)` this-view pixel → other-view position.
         grid_resample: `(B, 2, h, w)` this-view pixel → other-view position (the final resampling).
         radius: window radius.
@@ -315,7 +327,12 @@ def official_cross_lookup(
         pts = (c.reshape(batch * h1 * w1, 1, 1, 2) / 2**i + delta).reshape(batch, h1 * w1, k * k, 2)
         pts_other = seam_gap_sampler(grid_self_to_other, pts).reshape(batch, 2, h1 * w1, k * k)
         pts_other = pts_other.permute(0, 2, 3, 1).reshape(batch * h1 * w1, k, k, 2)
-        corr = seam_gap_sampler(pyramid_other[i], pts_other).view(batch, h1, w1, -1).permute(0, 3, 1, 2)
+        level = pyramid_other[i]
+        if isinstance(level, OnDemandLevel):  # row k of the other view's volume: its pixel k's features
+            sampled = _on_demand_samples(level, pts_other.view(batch, h1 * w1, k * k, 2), seam_gap_sampler)
+        else:
+            sampled = seam_gap_sampler(level, pts_other)
+        corr = sampled.view(batch, h1, w1, -1).permute(0, 3, 1, 2)
         corr = official_img_rotate(corr, grid_resample)
         out.append(corr.permute(0, 2, 3, 1).reshape(batch, h1, w1, -1))
     return torch.cat(out, dim=-1).permute(0, 3, 1, 2).contiguous().float()
@@ -332,8 +349,18 @@ class OfficialRAFTGeometry(Geometry):
     circular = False
     min_size = 128
 
-    def cost_pyramid(self, fmap1: torch.Tensor, fmap2: torch.Tensor, num_levels: int) -> list[torch.Tensor]:
-        return build_pyramid(all_pairs_correlation(fmap1, fmap2), num_levels)
+    def cost_pyramid(self, fmap1: torch.Tensor, fmap2: torch.Tensor, num_levels: int,
+                     on_demand: Sequence[bool] | None = None) -> list[torch.Tensor | OnDemandLevel]:
+        if on_demand is not None and any(on_demand):
+            B, _, h, w = fmap1.shape
+            levels: list[torch.Tensor | OnDemandLevel] = []
+            for f, lazy in zip(pooled_features(fmap2, num_levels), on_demand, strict=True):
+                size = (int(f.shape[-2]), int(f.shape[-1]))
+                levels.append(OnDemandLevel(fmap1, f, size) if lazy else
+                              all_pairs_correlation(fmap1, f).reshape(B * h * w, 1, *size))
+            return levels
+        pyramid: list[torch.Tensor | OnDemandLevel] = [*build_pyramid(all_pairs_correlation(fmap1, fmap2), num_levels)]
+        return pyramid
 
     def lookup(self, pyramid: list[torch.Tensor], coords: torch.Tensor, radius: int) -> torch.Tensor:
         return official_lookup(pyramid, coords, radius, raft_bilinear_sampler)
@@ -388,7 +415,8 @@ class OfficialPriorGeometry(OfficialRAFTGeometry):
         return seam_gap_sampler(source, coords.permute(0, 2, 3, 1))
 
     def cross_pyramids(self, fmaps: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor],
-                       pyramids: tuple[Any, Any], num_levels: int, view: View) -> tuple[Any, Any]:
+                       pyramids: tuple[Any, Any], num_levels: int, view: View,
+                       on_demand: Sequence[bool] | None = None) -> tuple[Any, Any]:
         return pyramids[1], pyramids[0]  # each branch reads the other view's own pyramid
 
     def cross_lookup(self, coords: torch.Tensor, cross: Any, radius: int, view: View,

@@ -19,6 +19,9 @@ columns wrap, the row beyond a pole is the row on its other side shifted by
   (`cross_pyramids`), so a lookup costs what an own-view lookup costs.
 * **Flows between the views**: `spherekit.convert_flow` (exact for rotations up to
   interpolation, zero flow stays zero).
+* **On-demand levels** (`spherekit.flow.blocks.ondemand`): the pooled second-frame features
+  as an `ERPStack` `(B, C, h_i, w_i)`, read at the same window points (own or rotated),
+  dotted with the query pixel's features.
 * **Convex upsampling**: the 3x3 neighbourhoods padded across the seam and the
   poles with the vector rule (`pad_erp(..., vector=True)`).
 * **Convolutions**: circular horizontal padding (`circular = True`).
@@ -29,6 +32,7 @@ and `pad_erp` keep their own).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -41,6 +45,7 @@ from ...sampling import ERPStack, SamplingGrid, pad_erp
 from ...views import rotation_grid
 from ..blocks.corr import all_pairs_correlation
 from ..blocks.layers import convex_upsample
+from ..blocks.ondemand import OnDemandLevel, pooled_features, window_dot
 from .base import Geometry, View
 
 __all__ = ["SphericalGeometry"]
@@ -60,39 +65,68 @@ def _rotate(R: np.ndarray, maps: torch.Tensor) -> torch.Tensor:
     return _GRIDS.get(key, lambda: rotation_grid(R, H, W, dtype=dtype))(maps, kernel="torch")
 
 
+def _on_demand_windows(level: OnDemandLevel, x: torch.Tensor, y: torch.Tensor, radius: int, R: Any) -> torch.Tensor:
+    """`ERPStack.sample_windows` of an on-demand level at the centres `x`, `y` `(B, h*w)` → `(B, h*w, (2r+1)^2)`."""
+    stack: ERPStack = level.target
+    k2 = (2 * radius + 1) ** 2
+    B, C = stack.num_planes, stack.channels
+
+    def sample(a: int, b: int) -> torch.Tensor:
+        return stack.sample_windows(x[:, a:b], y[:, a:b], radius, R=R).reshape(B, C, b - a, k2)
+
+    return window_dot(level.query, sample, k2)
+
+
 class SphericalGeometry(Geometry):
     """spherekit's exact, seamless geometry (see the module docstring). Needs `H`, `W >= 64`."""
 
     name = "spherical"
     circular = True
     min_size = 64
+    cross_volumes = 2
 
     # ------------------------------------------------------------------ planar models
-    def cost_pyramid(self, fmap1: torch.Tensor, fmap2: torch.Tensor, num_levels: int) -> list[ERPStack]:
-        """The cost volume's levels as `ERPStack`s `(B*h*w, 1, h_i, w_i)` (2x2 average pooling, sizes floored)."""
+    def cost_pyramid(self, fmap1: torch.Tensor, fmap2: torch.Tensor, num_levels: int,
+                     on_demand: Sequence[bool] | None = None) -> list[ERPStack | OnDemandLevel]:
+        """The cost volume's levels as `ERPStack`s `(B*h*w, 1, h_i, w_i)` (2x2 average pooling, sizes floored).
+
+        A level `on_demand` is an `OnDemandLevel` of `fmap1` and the pooled `fmap2` as an `ERPStack`
+        `(B, C, h_i, w_i)` (padded by the same rule, so that its lookups read the same positions).
+        """
         B, _, h, w = fmap1.shape
+        if on_demand is not None and any(on_demand):
+            levels: list[ERPStack | OnDemandLevel] = []
+            for f, lazy in zip(pooled_features(fmap2, num_levels), on_demand, strict=True):
+                size = (int(f.shape[-2]), int(f.shape[-1]))
+                levels.append(OnDemandLevel(fmap1, ERPStack(f), size) if lazy else
+                              ERPStack(all_pairs_correlation(fmap1, f).reshape(B * h * w, 1, *size)))
+            return levels
         level = all_pairs_correlation(fmap1, fmap2).reshape(B * h * w, 1, h, w)
-        stacks = []
+        stacks: list[ERPStack | OnDemandLevel] = []
         for i in range(num_levels):
             stacks.append(ERPStack(level))
             if i + 1 < num_levels:
                 level = F.avg_pool2d(level, 2, stride=2)
         return stacks
 
-    def lookup(self, pyramid: list[ERPStack], coords: torch.Tensor, radius: int) -> torch.Tensor:
+    def lookup(self, pyramid: list[ERPStack | OnDemandLevel], coords: torch.Tensor, radius: int) -> torch.Tensor:
         return self._windows(pyramid, coords, radius, None)
 
-    def _windows(self, pyramid: list[ERPStack], coords: torch.Tensor, radius: int, R: Any) -> torch.Tensor:
+    def _windows(self, pyramid: list[ERPStack | OnDemandLevel], coords: torch.Tensor, radius: int,
+                 R: Any) -> torch.Tensor:
         B, _, h, w = coords.shape
         n = B * h * w
         k2 = (2 * radius + 1) ** 2
         cx, cy = coords[:, 0].reshape(n), coords[:, 1].reshape(n)
         out = []
-        for stack in pyramid:
-            hi, wi = stack.size
+        for level in pyramid:
+            hi, wi = level.size
             x = (cx + 0.5) * (wi / w) - 0.5
             y = (cy + 0.5) * (hi / h) - 0.5
-            out.append(stack.sample_windows(x, y, radius, R=R).view(B, h, w, k2))
+            if isinstance(level, OnDemandLevel):
+                out.append(_on_demand_windows(level, x.view(B, h * w), y.view(B, h * w), radius, R).view(B, h, w, k2))
+            else:
+                out.append(level.sample_windows(x, y, radius, R=R).view(B, h, w, k2))
         return torch.cat(out, dim=-1).permute(0, 3, 1, 2).contiguous().float()
 
     def upsample(self, flow: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -117,7 +151,8 @@ class SphericalGeometry(Geometry):
         return out.view(B, source.channels, h, w)
 
     def cross_pyramids(self, fmaps: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor],
-                       pyramids: tuple[Any, Any], num_levels: int, view: View) -> tuple[Any, Any]:
+                       pyramids: tuple[Any, Any], num_levels: int, view: View,
+                       on_demand: Sequence[bool] | None = None) -> tuple[Any, Any]:
         """Each branch's view of the other's cost volume: first-frame features rotated into its own grid.
 
         Branch A reads `corr(f1_B seen in view A, f2_B)`, branch B `corr(f1_A seen in view B, f2_A)`:
@@ -126,8 +161,8 @@ class SphericalGeometry(Geometry):
         """
         f1a, f2a, f1b, f2b = fmaps
         R = view.matrix
-        cross_a = self.cost_pyramid(_rotate(R.T, f1b), f2b, num_levels)  # A pixel d shows B's ray R^T d
-        cross_b = self.cost_pyramid(_rotate(R, f1a), f2a, num_levels)    # B pixel d shows A's ray R d
+        cross_a = self.cost_pyramid(_rotate(R.T, f1b), f2b, num_levels, on_demand)  # A pixel d shows B's ray R^T d
+        cross_b = self.cost_pyramid(_rotate(R, f1a), f2a, num_levels, on_demand)    # B pixel d shows A's ray R d
         return cross_a, cross_b
 
     def cross_lookup(self, coords: torch.Tensor, cross: Any, radius: int, view: View,

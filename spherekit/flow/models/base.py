@@ -31,6 +31,7 @@ import torch.nn as nn
 
 from ...errors import InputError, InputTypeError
 from ..blocks.layers import set_circular
+from ..blocks.ondemand import CorrMode, check_corr_mode
 from ..geometry import resolve_geometry
 from ..geometry.base import Geometry
 from ..geometry.official import OfficialRAFTGeometry
@@ -88,6 +89,10 @@ class FlowModel(nn.Module, ABC):
             published code) or a `Geometry` instance.
         mixed_precision: run encoders and update blocks under CUDA autocast (geometry and
             cost volumes stay float32); ignored on CPU.
+        corr: the cost lookups: `"auto"` (default: all-pairs volumes while they fit
+            `spherekit.flow.blocks.ondemand.CORR_BUDGET`, the finest levels on demand beyond),
+            `"all-pairs"` (the published code) or `"on-demand"` (no volume; RAFT's alternate
+            correlation). The flows agree to float32 rounding.
 
     Subclasses register their modules, then call `set_geometry(self.geometry)` so that every
     `ERPConv2d` gets the geometry's padding.
@@ -108,11 +113,13 @@ class FlowModel(nn.Module, ABC):
     corr_levels: int = 4
     corr_radius: int = 4
 
-    def __init__(self, geometry: str | Geometry = "spherical", mixed_precision: bool = False) -> None:
+    def __init__(self, geometry: str | Geometry = "spherical", mixed_precision: bool = False,
+                 corr: CorrMode = "auto") -> None:
         super().__init__()
         if not isinstance(mixed_precision, bool):
             raise InputTypeError(f"mixed_precision must be True or False, got {mixed_precision!r}")
         self.mixed_precision = bool(mixed_precision)
+        self.corr: CorrMode = check_corr_mode(corr)
         self.geometry = resolve_geometry(geometry, official=type(self).official_geometry)
 
     # ------------------------------------------------------------------ geometry

@@ -40,6 +40,7 @@ import torch.nn as nn
 from ...errors import InputError, InputTypeError
 from ..blocks.corr import groupwise_correlation
 from ..blocks.dccl import DCCL
+from ..blocks.ondemand import CorrMode
 from ..blocks.update import UpdateBlock
 from ..geometry.base import Geometry, View
 from ..geometry.official import OfficialPriorGeometry
@@ -71,6 +72,8 @@ class DualViewFlowModel(FlowModel):
             on the DCCL-summed costs; the branches then exchange evidence only through DCCL.
         confidence: ODDC's confidence inputs, one of `CONFIDENCES` (the paper's Table 2):
             `"warp"` (default), `"distortion"` or `"none"`; only with `oddc=True`.
+        corr: the cost lookups (both branches' own and DCCL's), `"auto"` (default), `"all-pairs"`
+            or `"on-demand"` (`FlowModel`).
 
     The constructor builds the parts `parts` declares (`fnet`, `cnet`, `ODDC` or
     `primitive_update`, `update_block`, the context modules), in the state-dict order.
@@ -101,8 +104,9 @@ class DualViewFlowModel(FlowModel):
     """the second view's branch: the base update block (`parts.update_block`)"""
 
     def __init__(self, geometry: str | Geometry = "spherical", view: Any = "x90", mixed_precision: bool = False,
-                 dropout: float = 0.0, *, oddc: bool = True, confidence: Confidence = "warp") -> None:
-        super().__init__(geometry, mixed_precision)
+                 dropout: float = 0.0, *, oddc: bool = True, confidence: Confidence = "warp",
+                 corr: CorrMode = "auto") -> None:
+        super().__init__(geometry, mixed_precision, corr)
         if not isinstance(oddc, bool):
             raise InputTypeError(f"oddc must be True or False, got {oddc!r}")
         if confidence not in CONFIDENCES:
@@ -207,7 +211,7 @@ class DualViewFlowModel(FlowModel):
         for j, f in enumerate((f1a, f2a, f1b, f2b)):
             rec(f"fnet_out{j}", f)
         with no_autocast(dev):
-            pyramids = self.dccl.pyramids(f1a, f2a, f1b, f2b)
+            pyramids = self.dccl.pyramids(f1a, f2a, f1b, f2b, self.corr)
             warp_conf = self.oddc and self.confidence == "warp"
             warp_a = g.warp_source(f2a) if warp_conf else None
             if self.oddc and not warp_conf:

@@ -23,6 +23,7 @@ from typing import ClassVar
 import torch
 import torch.nn as nn
 
+from ..blocks.ondemand import CorrMode, on_demand_levels
 from ..blocks.update import UpdateBlock
 from ..geometry.base import Geometry
 from .base import FlowModel, FlowOutput, autocast_if, coords_grid, no_autocast
@@ -38,6 +39,7 @@ class IterativeFlowModel(FlowModel):
         geometry: `"spherical"` (default), `"official"` (the published code) or a `Geometry`.
         mixed_precision: run encoders and the update block under CUDA autocast.
         dropout: encoder output dropout in training mode.
+        corr: the cost lookups, `"auto"` (default), `"all-pairs"` or `"on-demand"` (`FlowModel`).
 
     `forward(image1, image2, iters=12, init_flow=None, test_mode=False)`: images `(B, 3, H, W)`
     in 0..255; returns the list of `iters` upsampled flows `(B, 2, H, W)` (pixels), or, with
@@ -56,8 +58,8 @@ class IterativeFlowModel(FlowModel):
     """the update block (`parts.update_block`)"""
 
     def __init__(self, geometry: str | Geometry = "spherical", mixed_precision: bool = False,
-                 dropout: float = 0.0) -> None:
-        super().__init__(geometry, mixed_precision)
+                 dropout: float = 0.0, corr: CorrMode = "auto") -> None:
+        super().__init__(geometry, mixed_precision, corr)
         self.fnet, self.cnet = self.parts.encoders(self, dropout)
         self.update_block = self.parts.update_block(self)
         for name, module in self.parts.context_modules(self).items():
@@ -80,7 +82,9 @@ class IterativeFlowModel(FlowModel):
         with autocast_if(amp, dev):
             fmap1, fmap2 = self.fnet([image1, image2])
         with no_autocast(dev):
-            pyramid = g.cost_pyramid(fmap1.float(), fmap2.float(), self.corr_levels)
+            B, _, h, w = fmap1.shape
+            lazy = on_demand_levels(self.corr, B, h, w, self.corr_levels)
+            pyramid = g.cost_pyramid(fmap1.float(), fmap2.float(), self.corr_levels, lazy)
         with autocast_if(amp, dev):
             net, inp = self._split_context(self.cnet(image1))
             attention = self.context_attention(inp)

@@ -27,6 +27,7 @@ from ..._tiles import TiledProjection
 from ...errors import InputError, InputTypeError
 from ...projections import ERP, Cubemap, TangentImages, resample
 from ...projections.merge import check_merge, merge_plan, merge_view_flows, view_tiles
+from ..blocks.ondemand import CorrMode, check_corr_mode
 from ..geometry import resolve_geometry
 from ..geometry.base import Geometry
 from .adapters import FlowModelAdapter, as_planar_model
@@ -203,6 +204,8 @@ class PlanarOnSphereModel(FlowModel):
         merge: `"hann"`, `"uniform"` or `"nearest"` (`spherekit.projections.merge`).
         mixed_precision: CUDA autocast in the planar network.
         dropout: the planar network's encoder dropout in training mode.
+        corr: the planar network's cost lookups, `"auto"` (default), `"all-pairs"` or `"on-demand"`
+            (`FlowModel`; `"auto"` counts the volumes of all views at once, one batch).
     """
 
     official_geometry = _no_official_geometry
@@ -212,12 +215,12 @@ class PlanarOnSphereModel(FlowModel):
     """a planar checkpoint's keys fill `planar.*` (no key of the model starts with `planar.planar.`: none is kept)"""
 
     def __init__(self, geometry: str | Geometry = "spherical", projection: Any = None, merge: str = "hann",
-                 mixed_precision: bool = False, dropout: float = 0.0) -> None:
-        super().__init__(self._spherical(geometry), mixed_precision)
+                 mixed_precision: bool = False, dropout: float = 0.0, corr: CorrMode = "auto") -> None:
+        super().__init__(self._spherical(geometry), mixed_precision, corr)
         self.views = view_tiles(self.default_projection() if projection is None else projection)
         self.merge = check_merge(merge)
         self.planar = get_model(self.planar_name, geometry="official", mixed_precision=mixed_precision,
-                                dropout=dropout)
+                                dropout=dropout, corr=corr)
         S = self.views.S
         FlowModelAdapter(self.planar).check_size(S, S)
         v = self.views
@@ -247,6 +250,18 @@ class PlanarOnSphereModel(FlowModel):
         planar = self._modules.get("planar")
         if isinstance(planar, FlowModel):
             planar.mixed_precision = bool(value)
+
+    @property
+    def corr(self) -> CorrMode:
+        """The planar network's cost lookups (set on both)."""
+        return self.__dict__.get("_corr", "auto")
+
+    @corr.setter
+    def corr(self, value: CorrMode) -> None:
+        self.__dict__["_corr"] = check_corr_mode(value)
+        planar = self._modules.get("planar")
+        if isinstance(planar, FlowModel):
+            planar.corr = self.__dict__["_corr"]
 
     def set_geometry(self, geometry: str | Geometry) -> None:
         """Only `"spherical"` (or a spherical instance): the planar network keeps its planar geometry."""
