@@ -166,6 +166,18 @@ class FlowModel(nn.Module, ABC):
         net, inp = torch.split(cnet_out, [self.hidden_dim, self.context_dim], dim=1)
         return torch.tanh(net), torch.relu(inp)
 
+    def _encode(self, encoder: nn.Module, images: list[torch.Tensor], one_by_one: bool) -> tuple[torch.Tensor, ...]:
+        """`encoder(images)` as one batch, or (`one_by_one`, in eval mode) one image at a time.
+
+        One at a time bounds the encoders' activations, the largest tensors of a forward once the
+        cost volumes are on demand (64 channels at half resolution): the same results, since
+        instance norm and eval-mode batch norm act on each image alone. In training mode the batch
+        norm's statistics span the batch, so the images always go together.
+        """
+        if one_by_one and not self.training:
+            return tuple(encoder(im) for im in images)
+        return tuple(encoder(images))
+
     # ------------------------------------------------------------------ the interface
     @abstractmethod
     def forward_all(self, image1: torch.Tensor, image2: torch.Tensor, iters: int = 12,

@@ -40,7 +40,7 @@ import torch.nn as nn
 from ...errors import InputError, InputTypeError
 from ..blocks.corr import groupwise_correlation
 from ..blocks.dccl import DCCL
-from ..blocks.ondemand import CorrMode
+from ..blocks.ondemand import CorrMode, on_demand_levels
 from ..blocks.update import UpdateBlock
 from ..geometry.base import Geometry, View
 from ..geometry.official import OfficialPriorGeometry
@@ -199,14 +199,15 @@ class DualViewFlowModel(FlowModel):
             both_b = g.rotate_images(torch.cat([image1, image2], dim=1), view)
         image1_b, image2_b = (t.contiguous() for t in both_b.split([3, 3], dim=1))
 
+        lazy = any(on_demand_levels(self.corr, B, H // 8, W // 8, self.corr_levels, 2 + g.cross_volumes))
         with autocast_if(amp, dev):
-            cnet_a, cnet_b = self.cnet([image1, image1_b])
+            cnet_a, cnet_b = self._encode(self.cnet, [image1, image1_b], lazy)
             rec("cnet_out0", cnet_a)
             rec("cnet_out1", cnet_b)
             net_a, inp_a = self._split_context(cnet_a)
             net_b, inp_b = self._split_context(cnet_b)
             att_a, att_b = self.context_attention(inp_a), self.context_attention(inp_b)
-            fmaps = self.fnet([image1, image2, image1_b, image2_b])
+            fmaps = self._encode(self.fnet, [image1, image2, image1_b, image2_b], lazy)
         f1a, f2a, f1b, f2b = (f.float() for f in fmaps)
         for j, f in enumerate((f1a, f2a, f1b, f2b)):
             rec(f"fnet_out{j}", f)

@@ -79,16 +79,15 @@ class IterativeFlowModel(FlowModel):
         dev = image1.device
         amp = self.mixed_precision
         image1, image2 = self._normalize(image1), self._normalize(image2)
+        B, _, H, W = image1.shape
+        lazy = on_demand_levels(self.corr, B, H // 8, W // 8, self.corr_levels)
         with autocast_if(amp, dev):
-            fmap1, fmap2 = self.fnet([image1, image2])
+            fmap1, fmap2 = self._encode(self.fnet, [image1, image2], any(lazy))
         with no_autocast(dev):
-            B, _, h, w = fmap1.shape
-            lazy = on_demand_levels(self.corr, B, h, w, self.corr_levels)
             pyramid = g.cost_pyramid(fmap1.float(), fmap2.float(), self.corr_levels, lazy)
         with autocast_if(amp, dev):
             net, inp = self._split_context(self.cnet(image1))
             attention = self.context_attention(inp)
-        B, _, H, W = image1.shape
         coords0 = coords_grid(B, H // 8, W // 8, dev)
         coords1 = coords0.clone()
         if init_flow is not None:
