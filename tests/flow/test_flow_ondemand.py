@@ -197,3 +197,31 @@ def test_on_demand_level_holds_no_volume() -> None:
     assert all(isinstance(lv, OnDemandLevel) for lv in lazy)
     held = sum(lv.target.padded.numel() for lv in lazy)
     assert held < 2 * f2.numel()  # the pooled, padded features: no (h w)^2 volume
+
+
+@pytest.mark.parametrize("chunk", [None, 1])
+def test_on_demand_attention_aggregates_like_the_matrix(monkeypatch, chunk) -> None:
+    """GMA's attention as its factors, applied in blocks of rows (one row at a time with chunk=1)."""
+    from spherekit.flow.blocks.gma import GMAAttention, MotionAggregator, OnDemandAttention
+
+    if chunk is not None:
+        monkeypatch.setattr(ondemand, "CHUNK_BYTES", chunk)
+    torch.manual_seed(0)
+    att, agg = GMAAttention(dim=16, heads=2, dim_head=8), MotionAggregator(dim=16, heads=2, dim_head=8)
+    agg.gamma.data.fill_(1.0)
+    ctx, motion = torch.randn(1, 16, 6, 10), torch.randn(1, 16, 6, 10)
+    lazy = att(ctx, on_demand=True)
+    assert isinstance(lazy, OnDemandAttention)
+    # softmax rows sum to 1: each output is a convex blend of v, rounded over h*w terms of the same order
+    v_max = float(agg.to_v(motion).detach().abs().max())
+    torch.testing.assert_close(agg(lazy, motion), agg(att(ctx), motion), rtol=0,
+                               atol=4 * 60 * EPS32 * v_max * 16)
+
+
+def test_auto_puts_large_attention_on_demand() -> None:
+    from spherekit.flow.blocks.ondemand import on_demand_square
+
+    # 1024 x 512: one 8192^2 float32 map is exactly 256 MiB (kept), the two of a dual-view model are not
+    assert not on_demand_square("auto", 1, 64 * 128) and on_demand_square("auto", 2, 64 * 128)
+    assert not on_demand_square("auto", 2, 32 * 64)
+    assert on_demand_square("on-demand", 1, 4) and not on_demand_square("all-pairs", 1, 10**5)

@@ -16,15 +16,17 @@ neither part needs anything ERP-specific.
 from __future__ import annotations
 
 from abc import abstractmethod
+from typing import Any, NamedTuple
 
 import torch
 import torch.nn as nn
 
 from ...errors import InputError
+from . import ondemand
 from .layers import ERPConv2d
 from .update import BasicMotionEncoder, FlowHead, SepConvGRU, UpdateBlock, mask_head
 
-__all__ = ["RelativePositionEmbedding", "GMAAttention", "MotionAggregator", "GMAUpdateBlock"]
+__all__ = ["RelativePositionEmbedding", "GMAAttention", "OnDemandAttention", "MotionAggregator", "GMAUpdateBlock"]
 
 
 class RelativePositionEmbedding(nn.Module):
@@ -75,11 +77,35 @@ class GMAAttention(nn.Module):
         self.to_qk = ERPConv2d(dim, 2 * heads * dim_head, 1, bias=False)
         self.pos_emb = RelativePositionEmbedding(max_pos_size, dim_head)
 
-    def forward(self, fmap: torch.Tensor) -> torch.Tensor:  # noqa: D102
+    def forward(self, fmap: torch.Tensor, on_demand: bool = False) -> torch.Tensor | OnDemandAttention:  # noqa: D102
         B, _, h, w = fmap.shape
         q, k = self.to_qk(fmap).view(B, 2, self.heads, self.dim_head, h * w).unbind(1)
+        if on_demand:
+            return OnDemandAttention((self.scale * q).transpose(-1, -2), k)
         sim = torch.matmul((self.scale * q).transpose(-1, -2), k)  # (B, heads, hw, hw)
         return sim.softmax(dim=-1)
+
+
+class OnDemandAttention(NamedTuple):
+    """The attention of `GMAAttention(fmap, on_demand=True)`, kept as its factors (no `(h w)^2` matrix).
+
+    `MotionAggregator` computes `softmax(q k) @ v` from them a block of query rows at a time
+    (`spherekit.flow.blocks.ondemand.CHUNK_BYTES` of attention rows): the same rows, since the
+    softmax is per row. Attributes: `q` `(B, heads, h*w, dim_head)` (scaled), `k` `(B, heads, dim_head, h*w)`.
+    """
+
+    q: torch.Tensor
+    k: torch.Tensor
+
+    def apply(self, v: torch.Tensor) -> torch.Tensor:
+        """`softmax(q k, dim=-1) @ v` for `v (B, heads, h*w, dim_head)`, in blocks of rows."""
+        B, heads, n, _ = self.q.shape
+        step = max(1, ondemand.CHUNK_BYTES // max(1, B * heads * n * self.q.element_size()))
+        out = torch.empty(B, heads, n, v.shape[-1], dtype=v.dtype, device=v.device)
+        for start in range(0, n, step):
+            rows = torch.matmul(self.q[:, :, start:start + step], self.k).softmax(dim=-1)
+            out[:, :, start:start + step] = torch.matmul(rows, v)
+        return out
 
 
 class MotionAggregator(nn.Module):
@@ -101,13 +127,19 @@ class MotionAggregator(nn.Module):
         self.gamma = nn.Parameter(torch.zeros(1))
         self.project: nn.Module | None = ERPConv2d(inner, dim, 1, bias=False) if inner != dim else None
 
-    def forward(self, attention: torch.Tensor, fmap: torch.Tensor) -> torch.Tensor:  # noqa: D102
+    def forward(self, attention: torch.Tensor | OnDemandAttention, fmap: torch.Tensor) -> torch.Tensor:  # noqa: D102
         B, _, h, w = fmap.shape
+        if isinstance(attention, OnDemandAttention):
+            v = self.to_v(fmap).view(B, self.heads, self.dim_head, h * w)
+            return self._finish(attention.apply(v.transpose(-1, -2)), fmap)
         if attention.shape != (B, self.heads, h * w, h * w):
             raise InputError(f"attention must have shape {(B, self.heads, h * w, h * w)} for features "
                              f"{tuple(fmap.shape)}, got {tuple(attention.shape)}")
         v = self.to_v(fmap).view(B, self.heads, self.dim_head, h * w)
-        out = torch.matmul(attention, v.transpose(-1, -2))  # (B, heads, hw, dim_head)
+        return self._finish(torch.matmul(attention, v.transpose(-1, -2)), fmap)  # (B, heads, hw, dim_head)
+
+    def _finish(self, out: torch.Tensor, fmap: torch.Tensor) -> torch.Tensor:
+        B, _, h, w = fmap.shape
         out = out.transpose(-1, -2).reshape(B, self.heads * self.dim_head, h, w)
         if self.project is not None:
             out = self.project(out)
@@ -132,7 +164,7 @@ class GlobalMotionUpdateBlock(UpdateBlock):
         """The new hidden state from `net (B, hidden_dim, h, w)` and the GRU input `features`."""
 
     def update(
-        self, net: torch.Tensor, inp: torch.Tensor, motion: torch.Tensor, attention: torch.Tensor | None = None
+        self, net: torch.Tensor, inp: torch.Tensor, motion: torch.Tensor, attention: Any = None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         if attention is None:
             raise InputError(f"{type(self).__name__} needs the attention map of the context features")

@@ -49,6 +49,7 @@ __all__ = [
     "check_corr_mode",
     "level_kinds",
     "on_demand_levels",
+    "on_demand_square",
     "pooled_features",
     "window_dot",
 ]
@@ -131,6 +132,15 @@ def on_demand_levels(corr: str, batch: int, h: int, w: int, num_levels: int, vol
             break
         flags[i] = False
     return flags
+
+
+def on_demand_square(corr: str, batch: int, rows: int, budget: int = CORR_BUDGET) -> bool:
+    """Whether a `(batch, rows, rows)` float32 matrix (GMA's attention) is computed on demand.
+
+    `"on-demand"`: always; `"all-pairs"`: never; `"auto"`: when its `4 batch rows^2` bytes exceed `budget`.
+    """
+    mode = check_corr_mode(corr)
+    return mode == "on-demand" or (mode == "auto" and 4 * batch * rows * rows > budget)
 
 
 def pooled_features(fmap2: torch.Tensor, num_levels: int) -> list[torch.Tensor]:

@@ -17,6 +17,7 @@ computed once from the context features (GMA, SKFlow) read it from `attention`.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import Any
 
 import torch
 import torch.nn as nn
@@ -120,14 +121,14 @@ class UpdateBlock(nn.Module, ABC):
 
     def forward(
         self, net: torch.Tensor, inp: torch.Tensor, corr: torch.Tensor, flow: torch.Tensor,
-        attention: torch.Tensor | None = None,
+        attention: Any = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """`(net, mask, delta_flow)` from the hidden state, the context, the cost lookup and the current flow."""
         return self.update(net, inp, self.encoder(flow, corr), attention)
 
     @abstractmethod
     def update(
-        self, net: torch.Tensor, inp: torch.Tensor, motion: torch.Tensor, attention: torch.Tensor | None = None
+        self, net: torch.Tensor, inp: torch.Tensor, motion: torch.Tensor, attention: Any = None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Everything after the motion encoder: new hidden state, mask logits (x0.25) and flow update."""
 
@@ -158,7 +159,7 @@ class BasicUpdateBlock(UpdateBlock):
         self.mask = mask_head(hidden_dim)
 
     def update(
-        self, net: torch.Tensor, inp: torch.Tensor, motion: torch.Tensor, attention: torch.Tensor | None = None
+        self, net: torch.Tensor, inp: torch.Tensor, motion: torch.Tensor, attention: Any = None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         if attention is not None:
             raise InputError("BasicUpdateBlock takes no attention map (a GMA-style block does)")

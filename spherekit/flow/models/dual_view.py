@@ -40,6 +40,7 @@ import torch.nn as nn
 from ...errors import InputError, InputTypeError
 from ..blocks.corr import groupwise_correlation
 from ..blocks.dccl import DCCL
+from ..blocks.gma import OnDemandAttention
 from ..blocks.ondemand import CorrMode, on_demand_levels
 from ..blocks.update import UpdateBlock
 from ..geometry.base import Geometry, View
@@ -150,7 +151,7 @@ class DualViewFlowModel(FlowModel):
         self.view = self.geometry.check_view(self.view)
         self.dccl = DCCL(self.corr_levels, self.corr_radius, self.geometry, self.view)
 
-    def context_attention(self, inp: torch.Tensor) -> torch.Tensor | None:
+    def context_attention(self, inp: torch.Tensor) -> torch.Tensor | OnDemandAttention | None:
         """The base model's extra computed once from a branch's context features (`parts.context_attention`)."""
         return self.parts.context_attention(self, inp)
 

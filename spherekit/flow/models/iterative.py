@@ -23,6 +23,7 @@ from typing import ClassVar
 import torch
 import torch.nn as nn
 
+from ..blocks.gma import OnDemandAttention
 from ..blocks.ondemand import CorrMode, on_demand_levels
 from ..blocks.update import UpdateBlock
 from ..geometry.base import Geometry
@@ -66,7 +67,7 @@ class IterativeFlowModel(FlowModel):
             self.add_module(name, module)
         self.set_geometry(self.geometry)
 
-    def context_attention(self, inp: torch.Tensor) -> torch.Tensor | None:
+    def context_attention(self, inp: torch.Tensor) -> torch.Tensor | OnDemandAttention | None:
         """The extra computed once from the context features `inp (B, context_dim, h, w)` (`parts.context_attention`)."""
         return self.parts.context_attention(self, inp)
 

@@ -24,8 +24,9 @@ import torch
 from torch import nn
 
 from ..blocks.encoders import BasicEncoder
-from ..blocks.gma import GMAAttention, GMAUpdateBlock
+from ..blocks.gma import GMAAttention, GMAUpdateBlock, OnDemandAttention
 from ..blocks.oddc import ODDCMotionEncoder
+from ..blocks.ondemand import on_demand_square
 from ..blocks.skflow import SKODDCMotionEncoder, SKUpdateBlock
 from ..blocks.update import BasicUpdateBlock, UpdateBlock
 
@@ -57,7 +58,7 @@ class PlanarParts:
         """Modules computed once from the context features, by attribute name (none for RAFT)."""
         return {}
 
-    def context_attention(self, model: FlowModel, inp: torch.Tensor) -> torch.Tensor | None:
+    def context_attention(self, model: FlowModel, inp: torch.Tensor) -> torch.Tensor | OnDemandAttention | None:
         """The extra handed to every update, from the context features `inp (B, context_dim, h, w)` (none for RAFT)."""
         return None
 
@@ -83,9 +84,16 @@ class GlobalMotionParts(PlanarParts):
     def context_modules(self, model: FlowModel) -> dict[str, nn.Module]:
         return {"att": GMAAttention(dim=model.context_dim, heads=self.heads, dim_head=model.context_dim)}
 
-    def context_attention(self, model: FlowModel, inp: torch.Tensor) -> torch.Tensor:
-        """GMA's attention map `(B, heads, h*w, h*w)` of the context features, by the model's `att`."""
-        return model.get_submodule("att")(inp)
+    def context_attention(self, model: FlowModel, inp: torch.Tensor) -> torch.Tensor | OnDemandAttention:
+        """GMA's attention map `(B, heads, h*w, h*w)` of the context features, by the model's `att`.
+
+        An `OnDemandAttention` (its factors) when the model's `corr` puts it on demand
+        (`spherekit.flow.blocks.ondemand.on_demand_square`: under `"auto"`, when the maps of one
+        forward, both branches' for a dual-view model, exceed the budget).
+        """
+        B, _, h, w = inp.shape
+        maps = B * self.heads * (2 if model.dual_view else 1)  # a dual-view model holds one per branch
+        return model.get_submodule("att")(inp, on_demand_square(model.corr, maps, h * w))
 
 
 class SKFlowParts(GlobalMotionParts):
