@@ -40,6 +40,8 @@ import torch.nn as nn
 from ...errors import InputError, InputTypeError
 from ..blocks.corr import groupwise_correlation
 from ..blocks.dccl import DCCL
+from ..blocks.gma import OnDemandAttention
+from ..blocks.ondemand import CorrMode, on_demand_levels
 from ..blocks.update import UpdateBlock
 from ..geometry.base import Geometry, View
 from ..geometry.official import OfficialPriorGeometry
@@ -71,6 +73,8 @@ class DualViewFlowModel(FlowModel):
             on the DCCL-summed costs; the branches then exchange evidence only through DCCL.
         confidence: ODDC's confidence inputs, one of `CONFIDENCES` (the paper's Table 2):
             `"warp"` (default), `"distortion"` or `"none"`; only with `oddc=True`.
+        corr: the cost lookups (both branches' own and DCCL's), `"auto"` (default), `"all-pairs"`
+            or `"on-demand"` (`FlowModel`).
 
     The constructor builds the parts `parts` declares (`fnet`, `cnet`, `ODDC` or
     `primitive_update`, `update_block`, the context modules), in the state-dict order.
@@ -101,8 +105,9 @@ class DualViewFlowModel(FlowModel):
     """the second view's branch: the base update block (`parts.update_block`)"""
 
     def __init__(self, geometry: str | Geometry = "spherical", view: Any = "x90", mixed_precision: bool = False,
-                 dropout: float = 0.0, *, oddc: bool = True, confidence: Confidence = "warp") -> None:
-        super().__init__(geometry, mixed_precision)
+                 dropout: float = 0.0, *, oddc: bool = True, confidence: Confidence = "warp",
+                 corr: CorrMode = "auto") -> None:
+        super().__init__(geometry, mixed_precision, corr)
         if not isinstance(oddc, bool):
             raise InputTypeError(f"oddc must be True or False, got {oddc!r}")
         if confidence not in CONFIDENCES:
@@ -146,7 +151,7 @@ class DualViewFlowModel(FlowModel):
         self.view = self.geometry.check_view(self.view)
         self.dccl = DCCL(self.corr_levels, self.corr_radius, self.geometry, self.view)
 
-    def context_attention(self, inp: torch.Tensor) -> torch.Tensor | None:
+    def context_attention(self, inp: torch.Tensor) -> torch.Tensor | OnDemandAttention | None:
         """The base model's extra computed once from a branch's context features (`parts.context_attention`)."""
         return self.parts.context_attention(self, inp)
 
@@ -195,19 +200,20 @@ class DualViewFlowModel(FlowModel):
             both_b = g.rotate_images(torch.cat([image1, image2], dim=1), view)
         image1_b, image2_b = (t.contiguous() for t in both_b.split([3, 3], dim=1))
 
+        lazy = any(on_demand_levels(self.corr, B, H // 8, W // 8, self.corr_levels, 2 + g.cross_volumes))
         with autocast_if(amp, dev):
-            cnet_a, cnet_b = self.cnet([image1, image1_b])
+            cnet_a, cnet_b = self._encode(self.cnet, [image1, image1_b], lazy)
             rec("cnet_out0", cnet_a)
             rec("cnet_out1", cnet_b)
             net_a, inp_a = self._split_context(cnet_a)
             net_b, inp_b = self._split_context(cnet_b)
             att_a, att_b = self.context_attention(inp_a), self.context_attention(inp_b)
-            fmaps = self.fnet([image1, image2, image1_b, image2_b])
+            fmaps = self._encode(self.fnet, [image1, image2, image1_b, image2_b], lazy)
         f1a, f2a, f1b, f2b = (f.float() for f in fmaps)
         for j, f in enumerate((f1a, f2a, f1b, f2b)):
             rec(f"fnet_out{j}", f)
         with no_autocast(dev):
-            pyramids = self.dccl.pyramids(f1a, f2a, f1b, f2b)
+            pyramids = self.dccl.pyramids(f1a, f2a, f1b, f2b, self.corr)
             warp_conf = self.oddc and self.confidence == "warp"
             warp_a = g.warp_source(f2a) if warp_conf else None
             if self.oddc and not warp_conf:
