@@ -79,7 +79,8 @@ run 'spherekit COMMAND --help' for the options of a command."""
 
 
 MODEL_NAMES: tuple[str, ...] = (
-    "cubemap-raft", "gma", "prior-gma", "prior-raft", "prior-skflow", "raft", "skflow", "tanimg-raft",
+    "cubemap-raft", "gma", "mpf-pwc", "prior-gma", "prior-raft", "prior-skflow", "pwc", "raft", "skflow",
+    "tanimg-raft",
 )
 """The registered flow models, `spherekit.flow.list_models()`, named without importing torch (for `--help`)."""
 

@@ -40,11 +40,13 @@ from .models.base import FlowModel, FlowOutput
 from .models.dual_view import DualViewFlowModel, prior_variant
 from .models.gma import GMA
 from .models.iterative import IterativeFlowModel
+from .models.mpf import MPFPWC
 from .models.parts import GlobalMotionParts, PlanarParts, SKFlowParts
 from .models.planar_on_sphere import CubemapRAFT, PlanarOnSphereModel, TanImgRAFT, planar_on_sphere, render_views
 from .models.prior_gma import PriorGMA
 from .models.prior_raft import PriorRAFT, PriorRAFTOutput
 from .models.prior_skflow import PriorSKFlow
+from .models.pwc import PWCNet
 from .models.raft import RAFT
 from .models.registry import ModelSpec, get_model, list_models, model_spec, register_model
 from .models.skflow import SKFlow
@@ -64,4 +66,5 @@ __all__ = [
     "estimate_flow", "evaluate", "train", "TrainConfig",
     "planar_on_sphere", "render_views", "PlanarOnSphereModel", "TanImgRAFT", "CubemapRAFT",
     "FlowModelAdapter", "TorchvisionRAFTAdapter", "as_planar_model", "torchvision_raft",
+    "PWCNet", "MPFPWC",
 ]

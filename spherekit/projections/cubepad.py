@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from .._array import array_namespace, check_flow, check_number, check_size, const_like
+from ..coords import pixel_grid
 from ..errors import InputError, InputTypeError
 from ..typing import Array
 from .base import Projection
@@ -214,6 +215,12 @@ class CubePadding(Projection):
         y = rc[:, 0] * S + ly
         shape = tuple(ray.shape[:-1])
         return xp.reshape(x, shape), xp.reshape(y, shape), xp.reshape(good, shape)
+
+    def valid_mask(self, *, like: Array = None) -> Any:
+        """All True: every pixel images a ray."""
+        x, _ = pixel_grid(4 * self.S, 4 * self.S, like=like)
+        xp = array_namespace(x)
+        return xp.ones_like(x, dtype=xp.bool)
 
     def __repr__(self) -> str:
         return f"CubePadding(face_size={self.S})"

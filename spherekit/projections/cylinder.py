@@ -197,6 +197,12 @@ class TriCylinder(Projection):
             x, y, valid = xp.where(sel, xk, x), xp.where(sel, yk + k * self.h, y), xp.where(sel, vk, valid)
         return x, y, valid
 
+    def valid_mask(self, *, like: Array = None) -> Any:
+        """All True: every pixel images a ray."""
+        x, _ = pixel_grid(3 * self.h, self.W, like=like)
+        xp = array_namespace(x)
+        return xp.ones_like(x, dtype=xp.bool)
+
     def __repr__(self) -> str:
         return f"TriCylinder(band_height={self.h}, width={self.W}, max_lat_deg={self.max_lat_deg})"
 
