@@ -8,7 +8,8 @@ import pytest
 from tests.conftest import REPO, fixture_path
 
 SMALL = ["geometry_vectors.npz", "prior_raft_state_dict_manifest.tsv", "gma_state_dict_manifest.tsv",
-         "skflow_state_dict_manifest.tsv", "official_measurements.txt"]
+         "skflow_state_dict_manifest.tsv", "official_measurements.txt", "pwc_state_dict_manifest.tsv",
+         "mpf_fusion_state_dict_manifest.tsv"]
 
 
 @pytest.mark.parametrize("name", SMALL)
@@ -20,7 +21,9 @@ def test_small_fixtures_travel_with_the_repository(name):
 
 @pytest.mark.parametrize("name, entries", [("prior_raft_state_dict_manifest.tsv", 217),
                                            ("gma_state_dict_manifest.tsv", 185),
-                                           ("skflow_state_dict_manifest.tsv", 245)])
+                                           ("skflow_state_dict_manifest.tsv", 245),
+                                           ("pwc_state_dict_manifest.tsv", 128),
+                                           ("mpf_fusion_state_dict_manifest.tsv", 118)])
 def test_manifests_are_complete(name, entries):
     lines = fixture_path(name).read_text().splitlines()
     rows = [line.split("\t") for line in lines if line.strip() and not line.startswith("#")][1:]

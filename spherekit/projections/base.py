@@ -89,6 +89,15 @@ class Projection(ABC):
         pixels, e.g. the empty cells of a dice cubemap) and is never valid.
         """
 
+    def endpoint_rays(self, x: Array, y: Array, u: Array, v: Array) -> Any:
+        """Rays `(..., 3)` of the endpoints of flow vectors `(u, v)` that start at pixel positions `(x, y)`.
+
+        The default is `pixel_to_ray(x + u, y + v)`. A layout of several images in one array (e.g.
+        [`TriCylinder`][spherekit.projections.cylinder.TriCylinder]'s stacked bands) overrides it to
+        follow each endpoint on its start pixel's own image.
+        """
+        return self.pixel_to_ray(x + u, y + v)
+
     def pixel_rays(self, *, like: Array = None, dtype: DType = None) -> Any:
         """Rays of every pixel centre, `(H, W, 3)`."""
         from ..coords import pixel_grid

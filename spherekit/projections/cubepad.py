@@ -26,8 +26,8 @@ row, which wraps: `R`'s right edge meets `B`'s left edge), which is what makes a
 it meaningful up to and beyond a face's border.
 
 A ray is imaged by its face in the cross ([`ray_to_pixel`][spherekit.projections.cubepad.CubePadding.ray_to_pixel]);
-[`cube_padding_flow_to_erp`][spherekit.projections.cubepad.cube_padding_flow_to_erp] brings a
-flow on the canvas to an ERP flow, its endpoints followed across the padding.
+[`resample_flow`][spherekit.projections.flow.resample_flow]`(flow, CubePadding(S), ERP(H, W))` brings
+a flow on the canvas to an ERP flow, its endpoints followed across the padding.
 """
 
 from __future__ import annotations
@@ -36,16 +36,14 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, check_flow, check_number, check_size, const_like
+from .._array import array_namespace, check_number, const_like
 from ..coords import pixel_grid
-from ..errors import InputError, InputTypeError
+from ..errors import InputError
 from ..typing import Array
 from .base import Projection
 from .cubemap import FACE_ROTATIONS
-from .erp import ERP
-from .flow import _check_valid, _prepare, _sample_and_project, ray_fields
 
-__all__ = ["CROSS_CELLS", "CubePadding", "cube_padding_flow_to_erp", "unfold"]
+__all__ = ["CROSS_CELLS", "CubePadding", "unfold"]
 
 CROSS_CELLS: dict[tuple[int, int], int] = {(2, 2): 0, (2, 3): 1, (2, 0): 2, (2, 1): 3, (1, 2): 4, (3, 2): 5}
 """`(row, column)` canvas cell → the `Cubemap` face index (`F R B L U D`) it shows unrotated."""
@@ -224,36 +222,3 @@ class CubePadding(Projection):
 
     def __repr__(self) -> str:
         return f"CubePadding(face_size={self.S})"
-
-
-def cube_padding_flow_to_erp(flow: Array, proj: CubePadding, H: int, W: int, *, valid: Array = None
-                             ) -> tuple[Any, Any]:
-    """A flow on the cube-padding canvas → the same motion as an `H × W` ERP flow.
-
-    Each ERP pixel reads the flow at its ray's place in the cross; the flow's endpoints are
-    followed on the canvas, across the padding (a motion leaving a face continues on its
-    neighbour), and brought to ERP pixels as
-    [`resample_flow`][spherekit.projections.flow.resample_flow] does.
-
-    Args:
-        flow: `(..., 2, 4S, 4S)` in canvas pixels (numpy or torch; torch keeps autograd).
-        proj: the `CubePadding` the flow is on.
-        H: ERP height.
-        W: ERP width.
-        valid: optional `(..., 4S, 4S)` bool mask of valid canvas flow.
-
-    Returns:
-        `(flow (..., 2, H, W), valid (..., H, W))` in ERP pixels (`du` wrapped into `[-W/2, W/2)`).
-
-    Raises:
-        TypeError: `proj` is not a `CubePadding`, or bad arrays.
-        ValueError: a flow of another size.
-    """
-    if not isinstance(proj, CubePadding):
-        raise InputTypeError(f"proj must be a CubePadding, got {type(proj).__name__}")
-    H, W = check_size(H, W)
-    check_flow(flow, size=proj.size)
-    if valid is not None:
-        _check_valid(valid, proj.size)
-    flow, like = _prepare(flow)
-    return _sample_and_project(ray_fields(flow, proj), proj, ERP(H, W), None, valid, like)

@@ -13,8 +13,9 @@ bands of [`TriCylinder`][spherekit.projections.cylinder.TriCylinder] have the ax
 equator), `x` and `y`, stacked top to bottom; a ray is imaged by the band it is nearest the
 centre circle of (the smallest `|ray · axis|`, as MPF-net assigns them), which keeps every
 ray within `asin(1/√3) ≈ 35.3°` of its band's centre: far from the band's edges.
-[`tri_cylinder_flow_to_erp`][spherekit.projections.cylinder.tri_cylinder_flow_to_erp] brings a
-flow on the stack to an ERP flow, following each endpoint on the cylinder of its start pixel.
+[`resample_flow`][spherekit.projections.flow.resample_flow]`(flow, TriCylinder(h, W), ERP(H, W))`
+brings a flow on the stack to an ERP flow, each endpoint followed on the cylinder of its start pixel
+([`endpoint_rays`][spherekit.projections.cylinder.TriCylinder.endpoint_rays]).
 """
 
 from __future__ import annotations
@@ -24,16 +25,14 @@ from typing import Any
 
 import numpy as np
 
-from .._array import array_namespace, check_flow, check_number, check_size, const_like
+from .._array import array_namespace, check_number, const_like
 from ..coords import lonlat_to_pixel, lonlat_to_ray, pixel_grid, pixel_to_lonlat, ray_to_lonlat
-from ..errors import InputError, InputTypeError
+from ..errors import InputError
 from ..sampling import GridSampler, SamplingGrid
 from ..typing import Array
 from .base import Projection
-from .erp import ERP
-from .flow import _check_valid, _prepare, _sample_and_project
 
-__all__ = ["Cylinder", "TRI_CYLINDER_AXES", "TriCylinder", "tri_cylinder_flow_to_erp"]
+__all__ = ["Cylinder", "TRI_CYLINDER_AXES", "TriCylinder"]
 
 TRI_CYLINDER_AXES: np.ndarray = np.array([
     [[1, 0, 0], [0, 1, 0], [0, 0, 1]],    # axis z: the band about the ERP equator
@@ -187,6 +186,16 @@ class TriCylinder(Projection):
         band = xp.clip(xp.floor((y + 0.5) / self.h), 0, 2)
         return self.band_ray(band, x, y - band * self.h)
 
+    def endpoint_rays(self, x: Array, y: Array, u: Array, v: Array) -> Any:
+        """The endpoint rays of flow vectors `(u, v)` from `(x, y)`, on the start pixel's own cylinder.
+
+        A motion that leaves its band continues on the same cylinder (Mercator rows extend beyond
+        the band), not in the next band of the stack.
+        """
+        xp = array_namespace(x)
+        band = xp.clip(xp.floor((y + 0.5) / self.h), 0, 2)
+        return self.band_ray(band, x + u, y - band * self.h + v)
+
     def ray_to_pixel(self, ray: Array) -> tuple[Any, Any, Any]:
         xp = array_namespace(ray)
         band = self.band_of(ray)
@@ -205,44 +214,3 @@ class TriCylinder(Projection):
 
     def __repr__(self) -> str:
         return f"TriCylinder(band_height={self.h}, width={self.W}, max_lat_deg={self.max_lat_deg})"
-
-
-def tri_cylinder_flow_to_erp(flow: Array, proj: TriCylinder, H: int, W: int, *, valid: Array = None
-                             ) -> tuple[Any, Any]:
-    """A flow on the tri-cylinder stack → the same motion as an `H × W` ERP flow.
-
-    Each ERP pixel reads the flow of the band imaging its ray; a flow's endpoint is taken on the
-    cylinder of its start pixel (a motion leaving the band continues on the same cylinder, not
-    in the next band of the stack), then brought to ERP pixels as
-    [`resample_flow`][spherekit.projections.flow.resample_flow] does.
-
-    Args:
-        flow: `(..., 2, 3h, W)` in stack pixels (numpy or torch; torch keeps autograd).
-        proj: the `TriCylinder` the flow is on.
-        H: ERP height.
-        W: ERP width.
-        valid: optional `(..., 3h, W)` bool mask of valid stack flow.
-
-    Returns:
-        `(flow (..., 2, H, W), valid (..., H, W))` in ERP pixels (`du` wrapped into `[-W/2, W/2)`).
-
-    Raises:
-        TypeError: `proj` is not a `TriCylinder`, or bad arrays.
-        ValueError: a flow of another size.
-    """
-    if not isinstance(proj, TriCylinder):
-        raise InputTypeError(f"proj must be a TriCylinder, got {type(proj).__name__}")
-    H, W = check_size(H, W)
-    check_flow(flow, size=proj.size)
-    if valid is not None:
-        _check_valid(valid, proj.size)
-    flow, like = _prepare(flow)
-    xp = array_namespace(flow)
-    x, y = pixel_grid(*proj.size, like=flow, dtype=flow.dtype)
-    band = xp.floor(y / proj.h)
-    yl = y - band * proj.h
-    d = proj.band_ray(band, x, yl)
-    e = proj.band_ray(band, x + flow[..., 0, :, :], yl + flow[..., 1, :, :])
-    delta = xp.moveaxis(e - d, -1, -3)
-    start = xp.broadcast_to(xp.moveaxis(d, -1, -3), tuple(delta.shape))
-    return _sample_and_project(xp.concat([delta, start], axis=-3), proj, ERP(H, W), None, valid, like)

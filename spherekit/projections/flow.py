@@ -65,7 +65,7 @@ def ray_fields(flow: Any, proj: Projection) -> Any:
         eye = xp.eye(3, dtype=flow.dtype, **({"device": flow.device} if is_torch(flow) else {}))
         delta = displacement(flow, eye)  # (..., 3, H, W), without cancellation
     else:
-        e = proj.pixel_to_ray(x + flow[..., 0, :, :], y + flow[..., 1, :, :])
+        e = proj.endpoint_rays(x, y, flow[..., 0, :, :], flow[..., 1, :, :])
         delta = xp.moveaxis(e - d, -1, -3)
     start = xp.broadcast_to(xp.moveaxis(d, -1, -3), tuple(delta.shape))
     return xp.concat([delta, start], axis=-3)
@@ -119,9 +119,12 @@ def resample_flow(flow: Array, src: Projection, dst: Projection, R: RotationLike
 
     Args:
         flow: `(..., 2, H, W)` in `src` pixels (numpy or torch; torch keeps autograd).
-        src: [`ERP`][spherekit.projections.erp.ERP] or
-        dst: [`ERP`][spherekit.projections.erp.ERP] or
-            [`Perspective`][spherekit.projections.perspective.Perspective] (for tiled layouts use
+        src: [`ERP`][spherekit.projections.erp.ERP],
+            [`Perspective`][spherekit.projections.perspective.Perspective] or another projection of one image
+            ([`CubePadding`][spherekit.projections.cubepad.CubePadding],
+            [`TriCylinder`][spherekit.projections.cylinder.TriCylinder], ...; its flow's endpoints are
+            followed by its `endpoint_rays`).
+        dst: the same kinds of projection (for tiled layouts use
             [`erp_flow_to_tiles`][spherekit.projections.flow.erp_flow_to_tiles] /
             [`tiles_flow_to_erp`][spherekit.projections.flow.tiles_flow_to_erp]).
         R: optional rotation `(3, 3)`: target ray `d` is the source ray `R · d`.
@@ -142,8 +145,9 @@ def resample_flow(flow: Array, src: Projection, dst: Projection, R: RotationLike
         (True, 0.788, False)
     """
     for p, n in ((src, "src"), (dst, "dst")):
-        if not isinstance(p, (ERP, Perspective)):
-            raise InputTypeError(f"{n} must be an ERP or Perspective projection, got {type(p).__name__}"
+        if isinstance(p, TiledProjection) or not isinstance(p, Projection):
+            raise InputTypeError(f"{n} must be a Projection of one image (ERP, Perspective, CubePadding, Cylinder, "
+                                 f"TriCylinder, ...), got {type(p).__name__}"
                                  + ("; use erp_flow_to_tiles / tiles_flow_to_erp" if isinstance(p, TiledProjection) else ""))
     check_flow(flow, size=src.size)
     if valid is not None:

@@ -9,9 +9,9 @@ from hypothesis import strategies as st
 
 from spherekit import strategies as sks
 from spherekit.coords import pixel_grid
-from spherekit.projections import ERP, Cubemap, resample
+from spherekit.projections import ERP, Cubemap, resample, resample_flow
 from spherekit.projections.cubemap import FACE_ROTATIONS
-from spherekit.projections.cubepad import CROSS_CELLS, CubePadding, cube_padding_flow_to_erp, unfold
+from spherekit.projections.cubepad import CROSS_CELLS, CubePadding, unfold
 
 EPS = np.finfo(np.float64).eps
 
@@ -110,7 +110,7 @@ def test_a_rotation_flow_on_the_canvas_comes_back_as_the_erp_rotation_flow(R):
     x, y = pixel_grid(*p.size)
     e = p.pixel_to_ray(x, y) @ R.T
     ex, ey = _nearest_position(p, x, y, e)
-    got, valid = cube_padding_flow_to_erp(np.stack([ex - x, ey - y]), p, H, W)
+    got, valid = resample_flow(np.stack([ex - x, ey - y]), p, ERP(H, W))
     xe, ye = pixel_grid(H, W)
     qx, qy, _ = ERP(H, W).ray_to_pixel(ERP(H, W).pixel_to_ray(xe, ye) @ R.T)
     want = np.stack([(qx - xe + W / 2) % W - W / 2, qy - ye])
@@ -153,9 +153,9 @@ def test_bad_input():
         CubePadding(1)
     with pytest.raises(TypeError, match="face_size"):
         CubePadding(4.5)
-    with pytest.raises(TypeError, match="CubePadding"):
-        cube_padding_flow_to_erp(np.zeros((2, 16, 16)), Cubemap(4), 8, 16)
+    with pytest.raises(TypeError, match="erp_flow_to_tiles"):
+        resample_flow(np.zeros((2, 4, 24)), Cubemap(4), ERP(8, 16))
     with pytest.raises(ValueError, match="flow"):
-        cube_padding_flow_to_erp(np.zeros((2, 15, 16)), CubePadding(4), 8, 16)
+        resample_flow(np.zeros((2, 15, 16)), CubePadding(4), ERP(8, 16))
     with pytest.raises(ValueError, match="edge"):
         unfold(np.eye(3), "diagonal")

@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 
 from spherekit import strategies as sks
 from spherekit.coords import pixel_grid
-from spherekit.projections import ERP, resample
-from spherekit.projections.cylinder import TRI_CYLINDER_AXES, Cylinder, TriCylinder, tri_cylinder_flow_to_erp
+from spherekit.projections import ERP, resample, resample_flow
+from spherekit.projections.cylinder import TRI_CYLINDER_AXES, Cylinder, TriCylinder
 
 EPS = np.finfo(np.float64).eps
 
@@ -99,7 +99,7 @@ def test_a_rotation_flow_on_the_stack_comes_back_as_the_erp_rotation_flow(R):
         sel = band == k
         ex[sel], ey[sel] = bx[sel], by[sel]
     du = (ex - x + W / 2) % W - W / 2  # the endpoint on the start's own cylinder, nearest around the axis
-    got, valid = tri_cylinder_flow_to_erp(np.stack([du, ey - yl]), t, H, W)
+    got, valid = resample_flow(np.stack([du, ey - yl]), t, ERP(H, W))
     xe, ye = pixel_grid(H, W)
     qx, qy, _ = ERP(H, W).ray_to_pixel(ERP(H, W).pixel_to_ray(xe, ye) @ R.T)
     want = np.stack([(qx - xe + W / 2) % W - W / 2, qy - ye])
@@ -121,7 +121,7 @@ def test_bad_input():
         Cylinder(8, 32, max_lat_deg=90.0)
     with pytest.raises(ValueError, match="rotation"):
         Cylinder(8, 32, np.diag([1.0, 1.0, -1.0]))
-    with pytest.raises(TypeError, match="TriCylinder"):
-        tri_cylinder_flow_to_erp(np.zeros((2, 24, 32)), Cylinder(24, 32), 16, 32)
+    with pytest.raises(TypeError, match="Projection"):
+        resample_flow(np.zeros((2, 24, 32)), "tricylinder", ERP(16, 32))
     with pytest.raises(ValueError, match="flow"):
-        tri_cylinder_flow_to_erp(np.zeros((2, 23, 32)), TriCylinder(8, 32), 16, 32)
+        resample_flow(np.zeros((2, 23, 32)), TriCylinder(8, 32), ERP(16, 32))

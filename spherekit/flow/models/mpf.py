@@ -5,7 +5,7 @@
 faces of `H/2` px, a `2H × 2H` canvas) and the tri-cylinder (`"tricylinder"`,
 `spherekit.projections.cylinder.TriCylinder`, bands of `W/4` rows: a `3W/4 × W` stack) — runs a PWC-Net
 (`spherekit.flow.models.pwc.PWCNet`, official geometry) on each, brings each flow to ERP pixels
-(`cube_padding_flow_to_erp`, `tri_cylinder_flow_to_erp`) and fuses the two with MPF-net's fusion
+(`spherekit.projections.resample_flow`) and fuses the two with MPF-net's fusion
 network (`spherekit.flow.blocks.fusion.FusionNet`): `t · flow_a + (1 − t) · flow_b`, `t` per pixel
 from the first frame and the first frame warped by each flow.
 """
@@ -20,8 +20,9 @@ import torch.nn.functional as F
 
 from ...errors import InputError, InputTypeError
 from ...projections import ERP, resample
-from ...projections.cubepad import CubePadding, cube_padding_flow_to_erp
-from ...projections.cylinder import TriCylinder, tri_cylinder_flow_to_erp
+from ...projections.cubepad import CubePadding
+from ...projections.cylinder import TriCylinder
+from ...projections.flow import resample_flow
 from ..blocks.fusion import FusionNet
 from ..geometry import resolve_geometry
 from ..geometry.base import Geometry
@@ -120,9 +121,7 @@ class MPFPWC(FlowModel):
             return net.forward_all(image1, image2, upsample="last").flows_primitive[-1]
         a, b = resample(image1, ERP(H, W), proj), resample(image2, ERP(H, W), proj)
         flow = net.forward_all(a, b, upsample="last").flows_primitive[-1]
-        if isinstance(proj, CubePadding):
-            return cube_padding_flow_to_erp(flow, proj, H, W)[0]
-        return tri_cylinder_flow_to_erp(flow, proj, H, W)[0]
+        return resample_flow(flow, proj, ERP(H, W))[0]
 
     def forward_all(self, image1: torch.Tensor, image2: torch.Tensor, iters: int = 1,
                     init_flow: torch.Tensor | None = None, *, upsample: str = "all") -> FlowOutput:

@@ -64,7 +64,7 @@ class PWCNet(FlowModel):
     level (the final one at 1/4 resolution).
 
     Training (`loss`): the official multi-scale loss, weights 0.32, 0.08, 0.02, 0.01, 0.005 on
-    levels 6 … 2 (`spherekit.flow.training.multiscale.multiscale_loss`).
+    levels 6 … 2 (`spherekit.flow.training.loss.multiscale_loss`).
 
     Examples:
         >>> import torch
@@ -195,6 +195,6 @@ class PWCNet(FlowModel):
     def loss(self, outputs: Any, flow_gt: torch.Tensor, valid: torch.Tensor | None = None, *, gamma: float = 0.8,
              max_flow: float = 400.0, weighting: str = "area", **_: Any) -> tuple[torch.Tensor, dict[str, float]]:
         """The official multi-scale loss of the five flows of `outputs = model(image1, image2)` (`gamma` unused)."""
-        from ..training.multiscale import multiscale_loss
+        from ..training.loss import multiscale_loss
 
         return multiscale_loss(outputs, flow_gt, valid, max_flow=max_flow, weighting=weighting)
