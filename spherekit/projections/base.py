@@ -93,8 +93,8 @@ class Projection(ABC):
         """Rays `(..., 3)` of the endpoints of flow vectors `(u, v)` that start at pixel positions `(x, y)`.
 
         The default is `pixel_to_ray(x + u, y + v)`. A layout of several images in one array (e.g.
-        [`TriCylinder`][spherekit.projections.cylinder.TriCylinder]'s stacked bands) overrides it to
-        follow each endpoint on its start pixel's own image.
+        the stacked bands of `spherekit.projections.cylinder.TriCylinder`) overrides it to follow each
+        endpoint on its start pixel's own image.
         """
         return self.pixel_to_ray(x + u, y + v)
 

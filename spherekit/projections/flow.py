@@ -121,9 +121,8 @@ def resample_flow(flow: Array, src: Projection, dst: Projection, R: RotationLike
         flow: `(..., 2, H, W)` in `src` pixels (numpy or torch; torch keeps autograd).
         src: [`ERP`][spherekit.projections.erp.ERP],
             [`Perspective`][spherekit.projections.perspective.Perspective] or another projection of one image
-            ([`CubePadding`][spherekit.projections.cubepad.CubePadding],
-            [`TriCylinder`][spherekit.projections.cylinder.TriCylinder], ...; its flow's endpoints are
-            followed by its `endpoint_rays`).
+            (`spherekit.projections.cubepad.CubePadding`, `spherekit.projections.cylinder.TriCylinder`, ...;
+            its flow's endpoints are followed by its `endpoint_rays`).
         dst: the same kinds of projection (for tiled layouts use
             [`erp_flow_to_tiles`][spherekit.projections.flow.erp_flow_to_tiles] /
             [`tiles_flow_to_erp`][spherekit.projections.flow.tiles_flow_to_erp]).
