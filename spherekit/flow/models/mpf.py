@@ -3,7 +3,8 @@
 `MPFPWC` renders both frames into two of the projections MPF-net uses — the ERP itself
 (`"erp"`), the cube-padding canvas (`"cubepad"`, `spherekit.projections.cubepad.CubePadding` with
 faces of `H/2` px, a `2H × 2H` canvas) and the tri-cylinder (`"tricylinder"`,
-`spherekit.projections.cylinder.TriCylinder`, bands of `W/4` rows: a `3W/4 × W` stack) — runs a PWC-Net
+`spherekit.projections.cylinder.TriCylinder`, bands of `W/4` rows rounded to a multiple of 8, at least
+24: a `3W/4 × W` stack) — runs a PWC-Net
 (`spherekit.flow.models.pwc.PWCNet`, official geometry) on each, brings each flow to ERP pixels
 (`spherekit.projections.resample_flow`) and fuses the two with MPF-net's fusion
 network (`spherekit.flow.blocks.fusion.FusionNet`): `t · flow_a + (1 − t) · flow_b`, `t` per pixel
@@ -105,11 +106,15 @@ class MPFPWC(FlowModel):
 
     @staticmethod
     def projection(name: str, H: int, W: int) -> Any:
-        """The projection a branch renders an `H × W` panorama into (`None` for `"erp"`)."""
+        """The projection a branch renders an `H × W` panorama into (`None` for `"erp"`).
+
+        Sizes are multiples of 8 and at least 64 px (what `PWCNet` takes): cube faces of `H/2` px
+        (a `2H × 2H` canvas), tri-cylinder bands of `W/4` rows rounded to a multiple of 8, at least 24.
+        """
         if name == "cubepad":
             return CubePadding(max(2, H // 2))
         if name == "tricylinder":
-            return TriCylinder(max(8, round(W / 4)), W)
+            return TriCylinder(max(24, 8 * round(W / 32)), W)
         return None
 
     def branch_flow(self, name: str, image1: torch.Tensor, image2: torch.Tensor) -> torch.Tensor:
