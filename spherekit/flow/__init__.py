@@ -49,12 +49,14 @@ from .models.dis import ERPDIS, DISPlanarModel, TanImgDIS
 from .models.dual_view import DualViewFlowModel, prior_variant
 from .models.gma import GMA
 from .models.iterative import IterativeFlowModel
+from .models.mpf import MPFPWC
 from .models.panoflow import PanoFlowRAFT
 from .models.parts import GlobalMotionParts, PlanarParts, SKFlowParts
 from .models.planar_on_sphere import CubemapRAFT, PlanarOnSphereModel, TanImgRAFT, planar_on_sphere, render_views
 from .models.prior_gma import PriorGMA
 from .models.prior_raft import PriorRAFT, PriorRAFTOutput
 from .models.prior_skflow import PriorSKFlow
+from .models.pwc import PWCNet
 from .models.raft import RAFT
 from .models.registry import ModelSpec, get_model, list_models, model_spec, register_model
 from .models.skflow import SKFlow
@@ -80,4 +82,5 @@ __all__ = [
     "PanoFlowRAFT", "cyclic_flow", "fuse_cyclic",
     "TanImgDIS", "ERPDIS", "DISPlanarModel",
     "SphereNetRAFT", "SphereNetParts", "SphereConv2d", "to_sphere_conv", "SLOFRAFT", "SLOFRecipe",
+    "PWCNet", "MPFPWC",
 ]
