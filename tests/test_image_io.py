@@ -281,7 +281,7 @@ def test_dtypes_and_bits_are_checked(tmp_path: Path):
 def test_the_flow_command_reads_rgb_like_pillow_and_16_bit_files_in_full(tmp_path: Path):
     pytest.importorskip("torch")
     from spherekit.cli import CLIError
-    from spherekit.cli.flow import _read_rgb
+    from spherekit.cli._flow_run import _read_rgb
 
     rgba = (_smooth(4) * 255).round().astype(np.uint8)
     pim = Image.fromarray(np.ascontiguousarray(rgba.transpose(1, 2, 0)))

@@ -45,6 +45,7 @@ from ._common import (
     run_command,
     run_handler,
 )
+from ._flow_options import MODEL_NAMES
 
 __all__ = [
     "main", "build_parser", "MODEL_COMMANDS", "MODEL_NAMES",
@@ -78,12 +79,6 @@ _EPILOG = """examples:
 run 'spherekit COMMAND --help' for the options of a command."""
 
 
-MODEL_NAMES: tuple[str, ...] = (
-    "cubemap-raft", "erp-dis", "gma", "mpf-pwc", "panoflow-raft", "prior-gma", "prior-raft", "prior-skflow", "pwc",
-    "raft", "skflow", "slof-raft", "spherenet-raft", "tanimg-dis",
-    "tanimg-raft",
-)
-"""The registered flow models, `spherekit.flow.list_models()`, named without importing torch (for `--help`)."""
 
 
 def _command_help(name: str, models: list[str] | None) -> str:

@@ -15,19 +15,13 @@ from typing import Any
 
 import torch
 
-from ..flow.blocks.ondemand import CORR_BUDGET, CORR_MODES, check_corr_mode
-from ..flow.geometry import GEOMETRIES
-from ..flow.geometry.base import VIEWS
-from ..flow.models.registry import get_model, list_models, model_spec
+from ..flow.blocks.ondemand import CORR_BUDGET, check_corr_mode
+from ..flow.models.registry import get_model, model_spec
 from ..flow.training.checkpoint import CheckpointError, load_checkpoint
 from ._common import CLIError, check_memory, progress_bar, require_file
 
 __all__ = [
-    "DEFAULT_MODEL",
-    "WEIGHT_FREE_MODEL",
     "check_weights_option",
-    "add_device_argument",
-    "add_model_arguments",
     "available_devices",
     "build_model",
     "check_device",
@@ -36,32 +30,6 @@ __all__ = [
     "load_weights",
     "model_memory",
 ]
-
-DEFAULT_MODEL = "prior-raft"
-WEIGHT_FREE_MODEL = "tanimg-dis"
-"""the model of `spherekit flow` without `--model` and `--checkpoint` (weight-free: it works with no weights)"""
-
-
-def add_model_arguments(parser: argparse.ArgumentParser, default: str | None = DEFAULT_MODEL,
-                        default_help: str | None = None) -> None:
-    """Add `--model` (a registered name; the help lists them all), `--geometry` and `--view`.
-
-    `default` is `--model`'s default (`None`: the command picks one, `default_help` says which).
-    """
-    models = list_models()
-    listed = "; ".join(f"{name}: {model_spec(name).description}" for name in models)
-    parser.add_argument("--model", choices=models, default=default, metavar="NAME",
-                        help=f"a registered model (spherekit.flow.list_models()) - {listed} "
-                             f"(default: {default_help or default})")
-    parser.add_argument("--geometry", choices=GEOMETRIES, default="spherical",
-                        help="the model's geometry (default: spherical)")
-    parser.add_argument("--view", choices=tuple(VIEWS), default=None,
-                        help="second view of a dual-view model (default: the model's, x90)")
-    parser.add_argument("--corr", choices=CORR_MODES, default=None,
-                        help="cost lookups: all-pairs volumes, on-demand (RAFT's alternate correlation: less "
-                             "memory, more time) or auto (default: all-pairs while the volumes fit "
-                             f"{CORR_BUDGET // 2**20} MiB, the finest levels on demand beyond)")
-
 
 def build_model(args: argparse.Namespace, **options: Any) -> Any:
     """The model named by `add_model_arguments`' options (`CLIError` for a view given to a single-view model)."""
@@ -86,12 +54,6 @@ def available_devices() -> list[str]:
     if mps is not None and mps.is_available():
         devices.append("mps")
     return devices
-
-
-def add_device_argument(parser: argparse.ArgumentParser) -> None:
-    """Add `--device` (default: `cuda` when available, else `cpu`); `check_device` validates it."""
-    parser.add_argument("--device", default=None,
-                        help="torch device, e.g. cpu, cuda, cuda:1 (default: cuda when available, else cpu)")
 
 
 def check_device(value: str | None, option: str = "--device") -> str:

@@ -22,14 +22,13 @@ from ..flow.training.evaluation import build_dataset, evaluate
 from ..metrics import PROTOCOLS
 from ._common import CLIError, check_outputs, create_parents, int_option, run_command, write_per_image_csv
 from ._flow_args import (
-    add_device_argument,
-    add_model_arguments,
     build_model,
     check_device,
     check_model_memory,
     check_weights_option,
     load_weights,
 )
+from ._flow_options import add_device_argument, add_model_arguments
 
 __all__ = ["build_parser", "check_dataset_options", "main", "run"]
 

@@ -44,13 +44,12 @@ from ._common import (
     run_command,
 )
 from ._flow_args import (
-    add_device_argument,
-    add_model_arguments,
     build_model,
     check_device,
     check_model_memory,
     load_weights,
 )
+from ._flow_options import add_device_argument, add_model_arguments
 from .evaluate import check_dataset_options
 
 __all__ = ["build_parser", "main", "run"]

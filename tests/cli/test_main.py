@@ -206,6 +206,36 @@ def test_model_names_are_the_registered_models():
     assert list(cli.MODEL_NAMES) == list_models()
 
 
+def test_the_flow_options_static_names_are_the_librarys():
+    """`spherekit flow --help` names geometries, views, fits and lookup modes without importing torch:
+    each static tuple must be the library's."""
+    pytest.importorskip("torch")
+    from spherekit.cli import _flow_options as opts
+    from spherekit.flow import GEOMETRIES, VIEWS
+    from spherekit.flow.blocks.ondemand import CORR_BUDGET, CORR_MODES
+    from spherekit.flow.inference import FITS
+
+    assert opts.GEOMETRY_NAMES == tuple(GEOMETRIES)
+    assert opts.VIEW_NAMES == tuple(VIEWS)
+    assert opts.FIT_NAMES == tuple(FITS)
+    assert opts.CORR_MODE_NAMES == tuple(CORR_MODES)
+    assert opts.CORR_BUDGET_MIB * 2**20 == CORR_BUDGET
+
+
+def test_flow_help_does_not_import_torch():
+    """`python -m spherekit flow --help` prints its options without importing torch (seconds); the options
+    are declared by `spherekit.cli._flow_options`."""
+    pytest.importorskip("torch")
+    code = ("import runpy, sys\nsys.argv = ['spherekit', 'flow', '--help']\n"
+            "try:\n    runpy.run_module('spherekit', run_name='__main__')\nexcept SystemExit as exc:\n"
+            "    code = exc.code\nprint('torch imported:', 'torch' in sys.modules, file=sys.stderr)\n"
+            "raise SystemExit(code)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert "--model" in res.stdout and "tanimg-dis" in res.stdout
+    assert "torch imported: False" in res.stderr
+
+
 def test_top_level_help_does_not_import_torch():
     """`spherekit --help` names the models from `MODEL_NAMES`: importing torch would take seconds."""
     pytest.importorskip("torch")
