@@ -21,6 +21,10 @@ from spherekit.io import read_flow
 
 #: the registered models with weights (the weight-free ones: tests/flow/test_flow_dis.py)
 LEARNED = [name for name in list_models() if model_spec(name).learned]
+#: one learned model per way a model is built and trained (planar, dual-view with attention, planar on the
+#: sphere, PWC-net's pyramid, a training recipe of its own): `evaluate` and `train` share their code paths
+#: across the models of a family; tests/flow covers every model through the library
+FAMILIES = ["raft", "prior-gma", "cubemap-raft", "pwc", "slof-raft"]
 H, W = 32, 64
 TINY = ["--device", "cpu", "--iters", "1"]
 SYNTHETIC = ["--dataset", "synthetic", "--size", "64", "--synthetic-length", "2"]
@@ -49,8 +53,8 @@ def _checkpoint(tmp_path, name):
 def test_help_lists_every_registered_model(capsys, command):
     code, out, _ = run_cli(capsys, command, "--help")
     assert code == 0 and "examples:" in out
-    for name in list_models():
-        assert name in out and model_spec(name).description.split()[0] in out
+    text = " ".join(out.split()).replace("- ", "-")  # argparse wraps lines, also after hyphens
+    assert f"a registered model: {', '.join(list_models())} " in text
 
 
 def test_top_level_help_names_the_registered_models(capsys):
@@ -74,8 +78,8 @@ def test_flow_with_every_registered_model(frames, capsys, name):
     assert err == ""  # no warning (a checkpoint was given) and no progress bar off a terminal
 
 
-@pytest.mark.parametrize("name", LEARNED)
-def test_evaluate_with_every_registered_model(frames, capsys, name):
+@pytest.mark.parametrize("name", FAMILIES)
+def test_evaluate_with_a_model_of_each_family(frames, capsys, name):
     code, out, err = run_cli(capsys, "evaluate", "--checkpoint", _checkpoint(frames, name), *SYNTHETIC,
                              "--model", name, "--limit", "1", "--json", frames / "m.json", *TINY)
     assert code == 0, err
@@ -83,8 +87,8 @@ def test_evaluate_with_every_registered_model(frames, capsys, name):
     assert err == ""
 
 
-@pytest.mark.parametrize("name", LEARNED)
-def test_train_with_every_registered_model(frames, capsys, name):
+@pytest.mark.parametrize("name", FAMILIES)
+def test_train_with_a_model_of_each_family(frames, capsys, name):
     code, out, err = run_cli(capsys, "train", *SYNTHETIC, "--model", name, "--steps", "1", "--batch-size", "1",
                              "--num-workers", "0", "--save-dir", frames / "run", *TINY)
     assert code == 0, err
