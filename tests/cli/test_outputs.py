@@ -81,7 +81,7 @@ COLLISIONS: dict[str, tuple[list[str], tuple[str, ...]]] = {
     "viz OUT = FLOW": (["viz", "k.png", "k.png", "--force"], ("OUT would overwrite the input FLOW",)),
     "viz --error-out = --gt": (["viz", "f.flo", "v.png", "--gt", "k.png", "--error-out", "k.png", "--force"],
                                ("--error-out would overwrite the input --gt",)),
-    "flow OUT = --orthogonal": (["flow", "a.png", "b.png", "o.flo", "--orthogonal", "o.flo"],
+    "flow OUT = --orthogonal": (["flow", "a.png", "b.png", "o.flo", "--model", "prior-raft", "--orthogonal", "o.flo"],
                                 ("OUT and --orthogonal are the same file",)),
     "flow --png = IMAGE1": (["flow", "a.png", "b.png", "o.flo", "--png", "a.png", "--force"],
                             ("--png would overwrite the input IMAGE1",)),

@@ -240,7 +240,15 @@ def test_spherical_warp_is_the_librarys_warp() -> None:
 
 # ---------------------------------------------------------------------------------------------- the rule
 _SPHERE_OPS = {"grid_sample", "atan2", "asin", "acos", "remainder", "index_select", "gather"}
-_ALLOWED = {"geometry/official.py": _SPHERE_OPS, "blocks/layers.py": {"index_select"}}
+_ALLOWED = {
+    "geometry/official.py": _SPHERE_OPS,
+    "blocks/layers.py": {"index_select"},
+    # PWC-Net's own masked warp and cost volume, as its official code defines them (zero beyond the map);
+    # its seam-wrapping variant copies columns like layers.py's circular padding
+    "blocks/pwc.py": {"grid_sample", "index_select", "remainder"},
+    # samples a copy padded by spherekit's pad_erp (the seam and pole rule) at sphere_kernel_positions
+    "blocks/sphere_conv.py": {"grid_sample"},
+}
 
 
 def test_no_sampler_rotation_or_flow_conversion_is_defined_inside_spherekit_flow() -> None:

@@ -250,12 +250,12 @@ def test_cuda_mixed_precision(pair, cls, geometry: str) -> None:
 
 
 def test_docs_page_python_blocks_run(capsys) -> None:
-    """Every python block of docs/baselines.md runs, and prints what its comments say."""
-    text = (REPO / "docs" / "baselines.md").read_text()
+    """Every python block of docs/gma-skflow.md runs, and prints what its comments say."""
+    text = (REPO / "docs" / "gma-skflow.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, re.S)
     assert blocks
     for block in blocks:
-        exec(compile(block, "docs/baselines.md", "exec"), {})
+        exec(compile(block, "docs/gma-skflow.md", "exec"), {})
         printed = capsys.readouterr().out.split("\n")
         expected = [c.strip() for c in re.findall(r"^print\(.*\)[ \t]+#(.*)$", block, re.M)]
         assert [p.strip() for p in printed if p.strip()] == expected

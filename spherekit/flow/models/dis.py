@@ -37,6 +37,7 @@ import torch
 
 from ..._array import is_torch
 from ...errors import InputError, InputTypeError
+from ...flowfields import wrap_flow
 from ...projections import TangentImages
 from ...projections.merge import check_merge, view_tiles
 from ..geometry.base import Geometry
@@ -258,6 +259,4 @@ class ERPDIS(_DISModel):
         if m > W:
             raise InputError(f"margin must be at most the panorama's width {W}, got {m}")
         a, b = (torch.cat([x[..., W - m:], x, x[..., :m]], dim=-1) if m else x for x in (image1, image2))
-        flow = self.planar(a, b)[..., m:m + W]
-        du = torch.remainder(flow[:, :1] + W / 2, W) - W / 2  # the convention's [-W/2, W/2)
-        return torch.cat([du, flow[:, 1:]], dim=1)
+        return wrap_flow(self.planar(a, b)[..., m:m + W])  # du in the convention's [-W/2, W/2)
