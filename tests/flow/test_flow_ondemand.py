@@ -10,7 +10,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from spherekit.cli.flow import main
-from spherekit.flow import get_model, list_models
+from spherekit.flow import get_model, list_models, model_spec
 from spherekit.flow.blocks import ondemand
 from spherekit.flow.blocks.ondemand import CORR_BUDGET, OnDemandLevel, level_kinds, on_demand_levels
 from spherekit.flow.geometry.base import resolve_view
@@ -138,7 +138,8 @@ def _small(name: str, geometry: str):
     return get_model(name, geometry=geometry), ((64, 128) if geometry == "spherical" else (128, 128))
 
 
-CASES = [(n, g) for n in list_models() for g in ("spherical", "official")
+#: every model with a choice of cost lookup (the DIS models have none, PWC-Net's cost volume is local)
+CASES = [(n, g) for n in list_models() if "corr" in model_spec(n).options for g in ("spherical", "official")
          if g == "spherical" or n not in ("cubemap-raft", "tanimg-raft")]
 
 

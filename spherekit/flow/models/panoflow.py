@@ -13,6 +13,7 @@ from __future__ import annotations
 import torch
 
 from ...errors import InputError, InputTypeError
+from ..blocks.ondemand import CorrMode
 from ..cyclic import FUSIONS, fuse_cyclic, half_turn
 from ..geometry.base import Geometry
 from .base import FlowOutput
@@ -33,6 +34,7 @@ class PanoFlowRAFT(IterativeFlowModel):
         dropout: encoder output dropout in training mode.
         cfe: run cyclic flow estimation in eval mode (`False`: plain RAFT).
         fusion: the CFE fusion, one of `spherekit.flow.cyclic.FUSIONS` (`"center"`; `"min"`: PanoFlow's code).
+        corr: the cost lookups, `"auto"`, `"all-pairs"` or `"on-demand"` (see `spherekit.flow.blocks.ondemand`).
 
     In eval mode with `cfe`, `forward_all` runs the pair and its half turn as one batch of `2 B` and
     fuses every prediction (the upsampled flows at `W`, the 1/8-resolution ones at `W / 8`); the
@@ -51,12 +53,12 @@ class PanoFlowRAFT(IterativeFlowModel):
     parts = PlanarParts()
 
     def __init__(self, geometry: str | Geometry = "spherical", mixed_precision: bool = False,
-                 dropout: float = 0.0, cfe: bool = True, fusion: str = "center") -> None:
+                 dropout: float = 0.0, cfe: bool = True, fusion: str = "center", corr: CorrMode = "auto") -> None:
         if not isinstance(cfe, bool):
             raise InputTypeError(f"cfe must be True or False, got {cfe!r}")
         if fusion not in FUSIONS:
             raise InputError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
-        super().__init__(geometry, mixed_precision, dropout)
+        super().__init__(geometry, mixed_precision, dropout, corr)
         self.cfe = cfe
         self.fusion = fusion
 
