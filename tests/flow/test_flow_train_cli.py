@@ -145,7 +145,7 @@ def test_a_file_that_is_not_a_checkpoint_is_one_line_naming_it(tmp_path, capsys,
     garbage torch's advice to re-run with weights_only=False."""
     bad = tmp_path / "notes.pth"
     bad.write_bytes(content)
-    code = train_mod.main([*_ARGS, "--steps", "1", "--save-dir", str(tmp_path / "ck"), option, str(bad)])
+    code = cli_train.main([*_ARGS, "--steps", "1", "--save-dir", str(tmp_path / "ck"), option, str(bad)])
     err = capsys.readouterr().err
     assert code == 2, err
     assert err.count("\n") == 1 and f"{option} {bad} is not a PyTorch checkpoint" in err, err
@@ -159,7 +159,7 @@ def test_resume_rejects_a_state_whose_step_is_not_a_step_before_steps(tmp_path, 
     """Regression: a state at step -5 was accepted and wrote -4.pth ... 0.pth; 'abc' said 'invalid literal for int()'."""
     state = tmp_path / "state.pth"
     torch.save(_state(step=step), state)
-    code = train_mod.main([*_ARGS, "--steps", "3", "--save-dir", str(tmp_path / "ck"), "--resume", str(state)])
+    code = cli_train.main([*_ARGS, "--steps", "3", "--save-dir", str(tmp_path / "ck"), "--resume", str(state)])
     err = capsys.readouterr().err
     assert code == 2 and expected in err and err.count("\n") == 1, err
     assert not (tmp_path / "ck").exists()
@@ -169,7 +169,7 @@ def test_resume_of_another_models_state_says_it_does_not_fit_the_model(tmp_path,
     """Regression: a prior-raft state resumed with --model raft exited 1 with load_state_dict's RuntimeError."""
     state = tmp_path / "state.pth"
     torch.save(_state("prior-raft"), state)
-    code = train_mod.main([*_ARGS, "--model", "raft", "--steps", "2", "--save-dir", str(tmp_path / "ck"),
+    code = cli_train.main([*_ARGS, "--model", "raft", "--steps", "2", "--save-dir", str(tmp_path / "ck"),
                            "--resume", str(state)])
     err = capsys.readouterr().err
     assert code == 2 and f"--resume {state} does not fit --model raft" in err and err.count("\n") == 1, err
@@ -205,7 +205,7 @@ def test_a_second_train_into_a_held_save_dir_fails_in_one_line(tmp_path, capsys)
 
     save = tmp_path / "ck"
     with claim_folder(save):
-        code = train_mod.main([*_ARGS, "--steps", "1", "--save-dir", str(save), "--force"])
+        code = cli_train.main([*_ARGS, "--steps", "1", "--save-dir", str(save), "--force"])
         err = capsys.readouterr().err
         assert code == 2 and f"{save} is being written by another run" in err and err.count("\n") == 1, err
         assert sorted(p.name for p in save.iterdir()) == [LOCK_NAME]
