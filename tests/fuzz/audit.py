@@ -977,8 +977,8 @@ def model_option_cases() -> Iterator[Case]:
 
 def checkpoint_cases() -> Iterator[Case]:
     """Finding 11: files that are not checkpoints, and training states with a bad step."""
-    from spherekit.flow.checkpoint import CheckpointError, load_checkpoint, read_checkpoint
-    from spherekit.flow.train import resume_step
+    from spherekit.flow.training.checkpoint import CheckpointError, load_checkpoint, read_checkpoint
+    from spherekit.flow.training.loop import resume_step
 
     d = Path(tempfile.mkdtemp())
     model = torch.nn.Linear(3, 2)

@@ -144,11 +144,13 @@ def test_repeated_calls_reuse_the_grid_and_give_the_same_result():
     np.testing.assert_array_equal(erp_to_cubemap(img, 16), first)
 
 
-def test_integer_images_match_the_rounded_float_result_off_the_face_edges():
+def test_integer_images_are_within_a_grey_level_of_the_rounded_float_result():
     img = (np.random.default_rng(2).random((3, 32, 64)) * 255).astype(np.uint8)
     faces = erp_to_cubemap(img, 16)
     ref = np.clip(np.floor(erp_to_cubemap(img.astype(np.float32), 16) + 0.5), 0, 255)
-    np.testing.assert_array_equal(faces, ref)                  # ERP sources: the kernel rounds, no padding
+    # ERP sources, no padding: 8-bit images are blended with 15-bit fixed-point weights, within one grey
+    # level of the rounded float result (the bound tests/test_sampling_fixed_point.py derives)
+    assert faces.dtype == np.uint8 and np.abs(faces.astype(np.int16) - ref).max() <= 1
     back = cubemap_to_erp(faces, 32, 64)
     fback = cubemap_to_erp(faces.astype(np.float32), 32, 64)
     assert back.dtype == np.uint8 and np.abs(back - fback).max() <= 1.0 + 1e-3   # padding rounded too
