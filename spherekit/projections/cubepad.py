@@ -25,7 +25,7 @@ it. The canvas is continuous across every edge of the cross (and across the seam
 row, which wraps: `R`'s right edge meets `B`'s left edge), which is what makes a planar flow on
 it meaningful up to and beyond a face's border.
 
-A ray is imaged by its face in the cross ([`ray_to_pixel`][spherekit.projections.cubepad.CubePadding.ray_to_pixel]);
+A ray is imaged by its face in the cross (`CubePadding.ray_to_pixel`);
 [`resample_flow`][spherekit.projections.flow.resample_flow]`(flow, CubePadding(S), ERP(H, W))` brings
 a flow on the canvas to an ERP flow, its endpoints followed across the padding.
 """

@@ -50,8 +50,8 @@ def test_get_model_builds_the_class(name: str, cls: type, geometry: str) -> None
 
 
 def test_get_model_errors() -> None:
-    with pytest.raises(ValueError,
-                       match="unknown model 'flownet'.*gma, (.*, )?prior-gma, prior-raft, prior-skflow, (.*, )?raft, skflow"):
+    listed = "unknown model 'flownet'.*gma, (.*, )?prior-gma, prior-raft, prior-skflow, (.*, )?raft, skflow"
+    with pytest.raises(ValueError, match=listed):
         get_model("flownet")
     with pytest.raises(TypeError, match=r"model 'raft' takes the options .*unknown \['view'\]"):
         get_model("raft", view="x45")

@@ -281,7 +281,7 @@ def prior_variant(planar: type[IterativeFlowModel], name: str | None = None, *,
         description: the registry's one-line description (default: the class docstring's first line).
 
     Returns:
-        A `DualViewFlowModel` subclass `Prior<planar name>`, called like `spherekit.flow.PriorRAFT`.
+        A `DualViewFlowModel` subclass named `Prior` and the planar class's name, used like `PriorRAFT`.
 
     Raises:
         TypeError: `planar` is not an `IterativeFlowModel` subclass.
