@@ -257,6 +257,7 @@ def test_epe_and_wrap_at_half_width():
     assert np.all(w[0] == -W / 2) and np.all(w[1] == p[1])
 
 
+@given(st.integers(0, 10_000))
 def test_wrap_flow_range_and_sepe_invariance(seed):
     rng = np.random.default_rng(seed)
     W = 16
