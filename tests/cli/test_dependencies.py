@@ -48,13 +48,19 @@ def _one_line_error(res, command: str) -> str:
     ["flow", "a.png", "b.png", "o.flo"],
     ["train", "--dataset", "synthetic", "--save-dir", "run"],
     ["evaluate", "--checkpoint", "c.pth", "--dataset", "synthetic"],
-    ["flow", "--help"],
 ])
 def test_model_commands_without_torch_name_the_extra(tmp_path, argv):
     res = run_without(("torch",), argv, cwd=tmp_path)
     line = _one_line_error(res, argv[0])
     assert 'this command needs torch; install it with pip install "spherekit[torch]"' in line
     assert list(tmp_path.iterdir()) == []
+
+
+def test_flow_help_needs_no_torch(tmp_path):
+    """`spherekit flow --help` declares its options without torch (`spherekit.cli._flow_options`)."""
+    res = run_without(("torch",), ["flow", "--help"], cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "--model" in res.stdout and "tanimg-dis" in res.stdout
 
 
 def test_image_commands_without_pillow_name_the_extra(tmp_path):

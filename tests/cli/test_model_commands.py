@@ -205,7 +205,7 @@ def test_train_restore_ckpt_of_another_model(frames, capsys):
 
 
 def test_unexpected_failures_exit_1_and_point_to_debug(frames, capsys, monkeypatch):
-    from spherekit.cli import flow as infer
+    from spherekit.cli import _flow_run as infer
 
     def broken(*args, **kwargs):
         raise ZeroDivisionError("a bug")
